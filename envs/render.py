@@ -1,0 +1,83 @@
+"""Rendering of code grids: readable text, RGB frames drawn with numpy, and animated GIFs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from envs.codes import HAS_AGENT, HAS_BOX, HAS_TARGET, IS_CARRYING
+
+# One character per factor combination: box (#), target (o), box on target (*), agent uppercase.
+_TEXT = {
+    (0, 0, 0): ".", (1, 0, 0): "#", (0, 1, 0): "o", (1, 1, 0): "*",
+    (0, 0, 1): "A", (1, 0, 1): "B", (0, 1, 1): "T", (1, 1, 1): "X",
+}
+LEGEND = (". empty  # box  o target  * box on target  |  agent: A  B on box  T on target  "
+          "X on box on target  (lowercase: carrying a box)")
+
+_BACKGROUND = np.array([235, 235, 235], dtype=np.uint8)
+_GRID_LINE = np.array([160, 160, 160], dtype=np.uint8)
+_TARGET = np.array([250, 210, 60], dtype=np.uint8)
+_BOX = np.array([150, 95, 45], dtype=np.uint8)
+_AGENT = np.array([210, 40, 40], dtype=np.uint8)
+
+
+def grid_to_text(grid: np.ndarray) -> str:
+    """A readable text grid, targets shown; the agent's letter is lowercase while carrying."""
+    grid = np.asarray(grid, dtype=np.intp)
+    lines = []
+    for row in grid:
+        chars = []
+        for code in row:
+            char = _TEXT[(int(HAS_BOX[code]), int(HAS_TARGET[code]), int(HAS_AGENT[code]))]
+            chars.append(char.lower() if IS_CARRYING[code] else char)
+        lines.append(" ".join(chars))
+    return "\n".join(lines)
+
+
+def grid_to_rgb(grid: np.ndarray, cell_pixels: int = 32) -> np.ndarray:
+    """An RGB frame (H, W, 3) uint8 of a code grid, drawn with array operations only.
+
+    Targets fill the cell in yellow, a box is a brown square inside, the agent a red disc; a carried
+    box is drawn as a small brown square on the agent.
+    """
+    grid = np.asarray(grid, dtype=np.intp)
+    n = grid.shape[0]
+    p = cell_pixels
+    yy, xx = np.mgrid[0:p, 0:p]
+    centre = (p - 1) / 2
+    square = (np.abs(yy - centre) < 0.36 * p) & (np.abs(xx - centre) < 0.36 * p)
+    disc = (yy - centre) ** 2 + (xx - centre) ** 2 < (0.28 * p) ** 2
+    small = (np.abs(yy - centre) < 0.13 * p) & (np.abs(xx - centre) < 0.13 * p)
+    border = (yy == 0) | (xx == 0)
+
+    def expand(mask: np.ndarray) -> np.ndarray:  # per-cell flag (n, n) -> pixel mask (n*p, n*p)
+        return np.kron(mask.astype(np.uint8), np.ones((p, p), dtype=np.uint8)).astype(bool)
+
+    def tile(pattern: np.ndarray) -> np.ndarray:
+        return np.tile(pattern, (n, n))
+
+    frame = np.broadcast_to(_BACKGROUND, (n * p, n * p, 3)).copy()
+    frame[expand(HAS_TARGET[grid])] = _TARGET
+    frame[expand(HAS_BOX[grid]) & tile(square)] = _BOX
+    frame[expand(HAS_AGENT[grid]) & tile(disc)] = _AGENT
+    frame[expand(IS_CARRYING[grid]) & tile(small)] = _BOX
+    frame[tile(border)] = _GRID_LINE
+    return frame
+
+
+def save_gif(grids: Sequence[np.ndarray], path: str | Path, fps: int = 4, cell_pixels: int = 32) -> Path:
+    """Write an episode (sequence of code grids) as an animated GIF and return its path."""
+    from PIL import Image
+
+    if len(grids) == 0:
+        raise ValueError("grids must hold at least one frame")
+    if fps <= 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    frames = [Image.fromarray(grid_to_rgb(g, cell_pixels)) for g in grids]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    return path

@@ -1,0 +1,132 @@
+"""Tasks: a stitching regime with its train and test env configurations side by side.
+
+Later code (training, evaluation, analysis) takes a :class:`Task` and never re-derives the test split
+by hand, so the train/test pairing of each regime is defined exactly once, here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+
+from envs.config import EnvConfig
+
+REGIMES = ("no_stitching", "quarters", "few_to_many")
+SPLITS = ("train", "test")
+
+
+@dataclass(frozen=True)
+class Task:
+    """A regime's train and test env configurations.
+
+    Attributes
+    ----------
+    regime : str
+        One of ``REGIMES``.
+    params : dict
+        The arguments of :func:`make_task` that define it (for ids, configs and logs).
+    train, test : EnvConfig
+    """
+
+    regime: str
+    params: tuple[tuple[str, Any], ...]
+    train: EnvConfig
+    test: EnvConfig
+
+    @property
+    def task_id(self) -> str:
+        """A short readable id, e.g. ``few_to_many-g5-b3-m1`` or ``quarters-g4-b1``."""
+        p = dict(self.params)
+        parts = [self.regime, f"g{p['grid_size']}", f"b{p['n_boxes']}"]
+        if self.regime == "few_to_many":
+            parts.append(f"m{p['n_on_target']}")
+        if self.regime == "quarters" and p.get("quarter_size") not in (None, p["grid_size"] // 2):
+            parts.append(f"q{p['quarter_size']}")
+        if p.get("episode_length", 100) != 100:
+            parts.append(f"T{p['episode_length']}")
+        return "-".join(parts)
+
+    def config(self, split: str) -> EnvConfig:
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+        return self.train if split == "train" else self.test
+
+    def env_kwargs(self, split: str) -> dict[str, Any]:
+        """Kwargs for ``gymnasium.make("BoxMoving-v0", **kwargs)`` / ``BoxMovingVecEnv``."""
+        return self.config(split).kwargs()
+
+    def make_env(self, split: str = "train", **kwargs: Any) -> gym.Env:
+        from envs.box_moving import BoxMovingEnv
+
+        return BoxMovingEnv(**kwargs, **self.env_kwargs(split))
+
+    def make_vec_env(self, split: str = "train", n_envs: int = 1, seed: int | None = None, **kwargs: Any):
+        from envs.vec_env import BoxMovingVecEnv
+
+        return BoxMovingVecEnv(n_envs, seed=seed, **kwargs, **self.env_kwargs(split))
+
+
+def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: int | None = None,
+              quarter_size: int | None = None, episode_length: int = 100) -> Task:
+    """Build the train/test pair of a stitching regime.
+
+    - ``no_stitching``: every box moves, train == test.
+    - ``quarters``: train moves boxes between adjacent quarters (with the allowed-region filter), test
+      between diagonal quarters (no filter). Needs an even grid and ``n_boxes <= quarter_size ** 2``.
+    - ``few_to_many``: train with ``n_on_target`` of the ``n_boxes`` boxes already on their targets,
+      test with none (``1 <= n_on_target < n_boxes``).
+    """
+    if regime not in REGIMES:
+        raise ValueError(f"regime must be one of {REGIMES}, got {regime!r}")
+    common = {"grid_size": grid_size, "episode_length": episode_length}
+    if regime != "few_to_many" and n_on_target is not None:
+        raise ValueError(f"n_on_target applies to regime='few_to_many' only, got regime={regime!r}")
+    if regime != "quarters" and quarter_size is not None:
+        raise ValueError(f"quarter_size applies to regime='quarters' only, got regime={regime!r}")
+    params: dict[str, Any] = {"grid_size": grid_size, "n_boxes": n_boxes, "episode_length": episode_length}
+    if regime == "no_stitching":
+        train = test = EnvConfig(n_boxes=n_boxes, **common)
+    elif regime == "quarters":
+        params["quarter_size"] = quarter_size
+        quarters = {"generator": "quarters", "n_boxes": n_boxes, "quarter_size": quarter_size, **common}
+        train = EnvConfig(quarter_pairs="adjacent", quarter_filter=True, **quarters)
+        test = EnvConfig(quarter_pairs="diagonal", quarter_filter=False, **quarters)
+    else:
+        n_on_target = 1 if n_on_target is None else n_on_target
+        if not isinstance(n_on_target, int) or not 1 <= n_on_target < n_boxes:
+            raise ValueError(f"n_on_target must be in [1, n_boxes - 1] = [1, {n_boxes - 1}], got {n_on_target}")
+        params["n_on_target"] = n_on_target
+        train = EnvConfig(n_boxes=n_boxes, n_moving_max=n_boxes - n_on_target, **common)
+        test = EnvConfig(n_boxes=n_boxes, **common)
+    return Task(regime, tuple(params.items()), train, test)
+
+
+# The paper's set-ups, named by task id (also registered as gymnasium ids, see envs/__init__.py).
+PAPER_TASKS: dict[str, Task] = {
+    task.task_id: task
+    for task in [
+        make_task("quarters", 4, 1),
+        *[make_task("quarters", 6, n) for n in (1, 2, 3, 4)],
+        make_task("few_to_many", 4, 3, 1),
+        make_task("few_to_many", 5, 3, 1),
+        make_task("few_to_many", 6, 3, 1),
+        make_task("few_to_many", 4, 4, 1),
+        make_task("no_stitching", 4, 2),
+        make_task("no_stitching", 3, 1),
+    ]
+}
+
+
+def task_from_id(task_id: str) -> Task:
+    """Parse a task id (``regime-gN-bK[-mM][-qQ][-TL]``) back into a :class:`Task`."""
+    regime, *parts = task_id.split("-")
+    keys = {"g": "grid_size", "b": "n_boxes", "m": "n_on_target", "q": "quarter_size", "T": "episode_length"}
+    kwargs: dict[str, int] = {}
+    for part in parts:
+        if not part or part[0] not in keys or not part[1:].isdigit():
+            raise ValueError(f"cannot parse task id {task_id!r}: part {part!r} is not one of "
+                             f"g<grid> b<boxes> m<on target> q<quarter> T<episode length>")
+        kwargs[keys[part[0]]] = int(part[1:])
+    return make_task(regime, **kwargs)

@@ -1,0 +1,330 @@
+"""Torch building blocks for critics: grid-cell encodings and ensemble-native networks.
+
+The critics of this project are ensembles (twin Q-functions, bootstrapped heads). Evaluating E small
+networks one after another costs E times the Python and kernel-launch overhead, which dominates on the
+2-core CPU machines the experiments run on. The layers below instead hold every member's parameters in
+one stacked tensor, so a whole ensemble is evaluated with one batched matrix multiply per layer.
+
+Every network takes inputs of shape ``(E, B, in)`` (one batch per member, e.g. bootstrapped samples) or
+``(B, in)`` (one batch shared by all members) and returns ``(E, B, out)``.
+"""
+
+from __future__ import annotations
+
+import math
+from types import MappingProxyType
+from typing import Any, Mapping, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from envs.codes import FACTORS_OF, N_CODES
+
+ENCODINGS = ("raw", "scaled", "onehot", "factored")
+
+# Read-only so that a caller tweaking "its" defaults cannot silently change every later network.
+MLP_DEFAULTS: Mapping[str, Any] = MappingProxyType({"hidden_sizes": (256, 256)})
+# The "big" critic of Wang et al. (2025): width 1024, two residual blocks of four dense layers.
+RESIDUAL_DEFAULTS: Mapping[str, Any] = MappingProxyType({"width": 1024, "n_blocks": 2, "block_depth": 4})
+
+
+def _encoding_table(encoding: str) -> torch.Tensor:
+    """Float32 table ``(N_CODES, k)`` whose row ``c`` holds the features of cell code ``c``."""
+    codes = torch.arange(N_CODES, dtype=torch.float32)
+    if encoding == "raw":
+        return codes[:, None]
+    if encoding == "scaled":
+        return codes[:, None] / (N_CODES - 1)
+    if encoding == "onehot":
+        return torch.eye(N_CODES, dtype=torch.float32)
+    if encoding == "factored":
+        # Columns: box on the grid, target, agent, agent carrying a box (see envs.codes.FACTORS_OF).
+        return torch.as_tensor(FACTORS_OF, dtype=torch.float32)
+    raise ValueError(f"encoding must be one of {ENCODINGS}, got {encoding!r}")
+
+
+def _check_positive(**values: int) -> None:
+    """Raise ValueError naming the first size argument that is not a positive integer."""
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+class GridEncoding(nn.Module):
+    """Map flattened grids of cell codes ``(..., C)`` to float features ``(..., C * k)``.
+
+    Cell codes are categorical, so feeding them as numbers (``"raw"``, the paper's default) imposes a
+    meaningless order; the other encodings exist to measure how much that matters. Features are laid out
+    cell by cell: the ``k`` features of cell 0, then those of cell 1, and so on.
+
+    Parameters
+    ----------
+    encoding : str
+        ``"raw"`` (the code as a float), ``"scaled"`` (code / 11, keeping inputs in [0, 1]),
+        ``"onehot"`` (12 indicator features) or ``"factored"`` (4 binary features: a box lies on the
+        cell, the cell is a target, the agent stands on it, the agent carries a box).
+
+    Raises
+    ------
+    ValueError
+        If ``encoding`` is not one of the four names above.
+    """
+
+    def __init__(self, encoding: str = "raw") -> None:
+        super().__init__()
+        self.encoding = encoding
+        # A lookup table turns encoding into one gather; non-persistent because it follows from
+        # `encoding` alone and would only bloat (and pin the format of) saved state dicts.
+        self.register_buffer("table", _encoding_table(encoding), persistent=False)
+
+    @property
+    def features_per_cell(self) -> int:
+        """Number of features ``k`` each cell is encoded into."""
+        return self.table.shape[1]
+
+    def out_dim(self, n_cells: int) -> int:
+        """Length of the encoded feature vector of a grid with ``n_cells`` cells."""
+        _check_positive(n_cells=n_cells)
+        return n_cells * self.features_per_cell
+
+    def forward(self, cells: torch.Tensor) -> torch.Tensor:
+        """Encode integer cell codes ``(..., C)`` into float32 features ``(..., C * k)``.
+
+        Raises
+        ------
+        TypeError
+            If ``cells`` is not an integer tensor (floats would hide a wrong preprocessing step).
+        ValueError
+            If a code lies outside ``0..11``.
+        """
+        if cells.is_floating_point() or cells.is_complex() or cells.dtype == torch.bool:
+            raise TypeError(f"cells must be an integer tensor of cell codes, got dtype {cells.dtype}")
+        if cells.numel():
+            low, high = torch.aminmax(cells)
+            if low < 0 or high >= N_CODES:
+                raise ValueError(f"cells must hold codes in 0..{N_CODES - 1}, got {int(low)}..{int(high)}")
+        return F.embedding(cells.long(), self.table).flatten(-2)
+
+    def extra_repr(self) -> str:
+        return f"encoding={self.encoding!r}"
+
+
+class EnsembleLinear(nn.Module):
+    """``E`` independent affine maps ``x @ W[e] + b[e]`` evaluated with one ``torch.baddbmm``.
+
+    Weights are stored as ``(E, in, out)`` (already transposed) so the batched multiply needs no copy.
+    Each member's weight is drawn like ``torch.nn.Linear``'s default, U(-1/sqrt(in), 1/sqrt(in)),
+    independently of the other members, so members start decorrelated; biases start at zero.
+
+    Parameters
+    ----------
+    n_members : int
+        Ensemble size ``E``.
+    in_features, out_features : int
+        Input and output sizes of every member.
+    """
+
+    def __init__(self, n_members: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        _check_positive(n_members=n_members, in_features=in_features, out_features=out_features)
+        self.n_members = n_members
+        self.in_features = in_features
+        self.out_features = out_features
+        self.weight = nn.Parameter(torch.empty(n_members, in_features, out_features))
+        self.bias = nn.Parameter(torch.empty(n_members, 1, out_features))
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Redraw the weights (nn.Linear's kaiming_uniform(a=sqrt(5)) bound) and zero the biases.
+
+        ``nn.init.kaiming_uniform_`` cannot be used directly: on a 3-D tensor it would take
+        ``in * out`` as the fan-in, so the bound is written out.
+        """
+        bound = 1.0 / math.sqrt(self.in_features)
+        with torch.no_grad():
+            self.weight.uniform_(-bound, bound)
+            self.bias.zero_()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply every member to ``x`` of shape ``(E, B, in)`` or, shared by all members, ``(B, in)``."""
+        if x.dim() == 2:
+            # A stride-0 view: the shared batch is not copied E times.
+            x = x.expand(self.n_members, *x.shape)
+        elif x.dim() != 3 or x.shape[0] != self.n_members:
+            raise ValueError(
+                f"x must have shape (B, {self.in_features}) or ({self.n_members}, B, {self.in_features}),"
+                f" got {tuple(x.shape)}"
+            )
+        return torch.baddbmm(self.bias, x, self.weight)
+
+    def extra_repr(self) -> str:
+        return f"n_members={self.n_members}, in_features={self.in_features}, out_features={self.out_features}"
+
+
+class EnsembleLayerNorm(nn.Module):
+    """LayerNorm over the last dimension with a separate affine transform per ensemble member.
+
+    Parameters
+    ----------
+    n_members : int
+        Ensemble size ``E``.
+    dim : int
+        Size of the normalised (last) dimension.
+    eps : float
+        Added to the variance, as in ``torch.nn.LayerNorm``.
+    """
+
+    def __init__(self, n_members: int, dim: int, eps: float = 1e-5) -> None:
+        super().__init__()
+        _check_positive(n_members=n_members, dim=dim)
+        self.n_members = n_members
+        self.dim = dim
+        self.eps = eps
+        self.weight = nn.Parameter(torch.ones(n_members, 1, dim))
+        self.bias = nn.Parameter(torch.zeros(n_members, 1, dim))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalise ``x`` of shape ``(E, B, dim)`` and apply member ``e``'s affine map to ``x[e]``."""
+        # Normalisation is member-agnostic, so the fused kernel runs once over all members.
+        return torch.addcmul(self.bias, F.layer_norm(x, (self.dim,), eps=self.eps), self.weight)
+
+    def extra_repr(self) -> str:
+        return f"n_members={self.n_members}, dim={self.dim}, eps={self.eps}"
+
+
+class EnsembleMLP(nn.Module):
+    """Ensemble of MLPs: per hidden layer Linear -> GELU -> LayerNorm, then a linear output layer.
+
+    LayerNorm sits after the activation and not on the output, so the critic's values stay unbounded
+    while its hidden features stay well scaled under the moving TD targets.
+
+    Parameters
+    ----------
+    n_members : int
+        Ensemble size ``E``.
+    in_dim, out_dim : int
+        Input and output sizes of every member.
+    hidden_sizes : sequence of int
+        Widths of the hidden layers; empty gives an ensemble of linear models.
+    """
+
+    def __init__(
+        self,
+        n_members: int,
+        in_dim: int,
+        out_dim: int,
+        hidden_sizes: Sequence[int] = MLP_DEFAULTS["hidden_sizes"],
+    ) -> None:
+        super().__init__()
+        _check_positive(in_dim=in_dim, out_dim=out_dim)
+        for i, size in enumerate(hidden_sizes):
+            _check_positive(**{f"hidden_sizes[{i}]": size})
+        layers: list[nn.Module] = []
+        width = in_dim
+        for size in hidden_sizes:
+            layers += [EnsembleLinear(n_members, width, size), nn.GELU(), EnsembleLayerNorm(n_members, size)]
+            width = size
+        layers.append(EnsembleLinear(n_members, width, out_dim))
+        self.n_members = n_members
+        self.layers = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Map ``(E, B, in_dim)`` or shared ``(B, in_dim)`` inputs to ``(E, B, out_dim)``."""
+        return self.layers(x)
+
+
+def _dense_block(n_members: int, in_dim: int, width: int) -> list[nn.Module]:
+    """Dense -> LayerNorm -> Swish, the unit every layer of the residual net is made of."""
+    return [EnsembleLinear(n_members, in_dim, width), EnsembleLayerNorm(n_members, width), nn.SiLU()]
+
+
+class ResidualBlock(nn.Module):
+    """``x + f(x)`` where ``f`` is ``depth`` x [Dense -> LayerNorm -> Swish] at constant width.
+
+    The skip is added after the last activation (Wang et al., 2025), so a block whose inner layers
+    output zero is exactly the identity; that is what lets very deep critics train.
+    """
+
+    def __init__(self, n_members: int, width: int, depth: int) -> None:
+        super().__init__()
+        _check_positive(block_depth=depth)
+        self.inner = nn.Sequential(*(m for _ in range(depth) for m in _dense_block(n_members, width, width)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.inner(x)
+
+
+class EnsembleResidualNet(nn.Module):
+    """Ensemble of the scaled residual critics of Wang et al. (2025), "1000 Layer Networks for
+    Self-Supervised RL".
+
+    Structure: Dense(width) -> LayerNorm -> Swish, then ``n_blocks`` :class:`ResidualBlock` s of
+    ``block_depth`` dense layers each, then a linear output layer. All biases start at zero.
+
+    Parameters
+    ----------
+    n_members : int
+        Ensemble size ``E``.
+    in_dim, out_dim : int
+        Input and output sizes of every member.
+    width : int
+        Width of every hidden layer (the skips need a constant width).
+    n_blocks : int
+        Number of residual blocks.
+    block_depth : int
+        Dense layers per residual block.
+    """
+
+    def __init__(
+        self,
+        n_members: int,
+        in_dim: int,
+        out_dim: int,
+        width: int = RESIDUAL_DEFAULTS["width"],
+        n_blocks: int = RESIDUAL_DEFAULTS["n_blocks"],
+        block_depth: int = RESIDUAL_DEFAULTS["block_depth"],
+    ) -> None:
+        super().__init__()
+        _check_positive(in_dim=in_dim, out_dim=out_dim, width=width, n_blocks=n_blocks)
+        self.n_members = n_members
+        self.stem = nn.Sequential(*_dense_block(n_members, in_dim, width))
+        self.blocks = nn.Sequential(*(ResidualBlock(n_members, width, block_depth) for _ in range(n_blocks)))
+        self.head = EnsembleLinear(n_members, width, out_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Map ``(E, B, in_dim)`` or shared ``(B, in_dim)`` inputs to ``(E, B, out_dim)``."""
+        return self.head(self.blocks(self.stem(x)))
+
+
+# Architecture name -> (network class, its default keyword arguments).
+ARCHITECTURES: Mapping[str, tuple[type[nn.Module], Mapping[str, Any]]] = MappingProxyType(
+    {"mlp": (EnsembleMLP, MLP_DEFAULTS), "residual": (EnsembleResidualNet, RESIDUAL_DEFAULTS)}
+)
+
+
+def make_ensemble_network(arch: str, n_members: int, in_dim: int, out_dim: int, **arch_kwargs: Any) -> nn.Module:
+    """Build an ensemble critic body by name, so configs can pick the architecture as a string.
+
+    Parameters
+    ----------
+    arch : str
+        ``"mlp"`` (:class:`EnsembleMLP`) or ``"residual"`` (:class:`EnsembleResidualNet`).
+    n_members, in_dim, out_dim : int
+        Ensemble size and per-member input / output sizes.
+    **arch_kwargs
+        Overrides of the architecture's defaults (:data:`MLP_DEFAULTS` or :data:`RESIDUAL_DEFAULTS`).
+
+    Raises
+    ------
+    ValueError
+        If ``arch`` is unknown or ``arch_kwargs`` holds keys the architecture does not take; checked
+        here, not left to a TypeError, so that a typo in a config names the allowed keys.
+    """
+    if arch not in ARCHITECTURES:
+        raise ValueError(f"arch must be one of {tuple(ARCHITECTURES)}, got {arch!r}")
+    network, defaults = ARCHITECTURES[arch]
+    unknown = sorted(set(arch_kwargs) - set(defaults))
+    if unknown:
+        raise ValueError(f"unknown arch_kwargs {unknown} for arch {arch!r}; allowed: {sorted(defaults)}")
+    return network(n_members, in_dim, out_dim, **{**defaults, **arch_kwargs})
