@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from envs.config import EnvConfig, compute_reward
+from envs.config import EnvConfig, compute_reward, goal_key
 from envs.render import LEGEND, grid_to_rgb, grid_to_text
 
 
@@ -69,6 +69,10 @@ class BoxMovingEnv(gym.Env):
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
         return compute_reward(achieved_goal, desired_goal, info)
+
+    def goal_key(self, goals: np.ndarray) -> np.ndarray:
+        """Integer key whose equality is ``compute_reward`` (the replay buffer's fast path)."""
+        return goal_key(goals)
 
     def grid(self) -> np.ndarray:
         """The current code grid (N, N) int8, targets included."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -70,6 +70,12 @@ class EnvConfig:
         values = {k: v for k, v in asdict(self).items() if k != "level"}
         defaults = EnvConfig()
         return {k: v for k, v in values.items() if v is not None and (v != getattr(defaults, k) or k == "grid_size")}
+
+    def for_evaluation(self) -> EnvConfig:
+        """The same configuration without the Quarters training filter (evaluation never truncates)."""
+        if self.generator == "quarters" and self.level.filter_region:
+            return replace(self, quarter_filter=False)
+        return self
 
     def make_core(self, n_envs: int, seed: int | None = None) -> BoxMovingCore:
         return BoxMovingCore(n_envs, self.level, self.episode_length, self.terminate_on_success, seed)

@@ -49,6 +49,7 @@ class AutoResetStep(NamedTuple):
     done: np.ndarray  # (B,) bool
     terminal_observation: np.ndarray  # (n_done, C) uint8, last observations of ended envs
     terminal_goal: np.ndarray  # (n_done, C) uint8, their goals
+    terminal_length: np.ndarray  # (n_done,) int64, their episode lengths
 
 
 def check_actions(actions: np.ndarray, n_envs: int) -> np.ndarray:
@@ -207,10 +208,11 @@ class BoxMovingCore:
         ended = np.flatnonzero(done)
         terminal_obs = obs[ended]
         terminal_goal = self.goal[ended]
+        terminal_length = self.elapsed[ended]
         if ended.size:
             self.reset(ended)
             obs[ended] = self.observation()[ended]
-        return AutoResetStep(obs, result, done, terminal_obs, terminal_goal)
+        return AutoResetStep(obs, result, done, terminal_obs, terminal_goal, terminal_length)
 
 
 def observation_of_grid(grid: np.ndarray) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
+import time
 from typing import Any
 
 import gymnasium as gym
@@ -18,13 +19,15 @@ class StepInfos(Sequence):
 
     SB3's ``VecEnv`` contract is a list of dicts. Building 1024 of them per step in Python costs more
     than the step, while most consumers read only the few envs whose episode ended; this sequence
-    creates (and caches) ``{"is_success", "TimeLimit.truncated"[, "terminal_observation"]}`` on access.
+    creates (and caches) ``{"is_success", "TimeLimit.truncated"}`` on access, plus for ended episodes
+    ``"terminal_observation"`` and Monitor-style ``"episode": {"r", "l", "t"}`` statistics (so no
+    per-env ``VecMonitor`` loop is needed).
     """
 
-    __slots__ = ("_success", "_timeout", "_done_slot", "_terminal_obs", "_terminal_goal", "_cache")
+    __slots__ = ("_success", "_timeout", "_done_slot", "_terminal_obs", "_terminal_goal", "_episodes", "_cache")
 
     def __init__(self, success: np.ndarray, timeout: np.ndarray, done: np.ndarray,
-                 terminal_obs: np.ndarray, terminal_goal: np.ndarray) -> None:
+                 terminal_obs: np.ndarray, terminal_goal: np.ndarray, episodes: np.ndarray) -> None:
         self._success = success
         self._timeout = timeout
         # Position of each ended env in the terminal arrays (-1 when still running).
@@ -32,6 +35,7 @@ class StepInfos(Sequence):
         self._done_slot[done] = np.arange(int(done.sum()))
         self._terminal_obs = terminal_obs
         self._terminal_goal = terminal_goal
+        self._episodes = episodes
         self._cache: dict[int, dict[str, Any]] = {}
 
     def __len__(self) -> int:
@@ -54,6 +58,8 @@ class StepInfos(Sequence):
                 obs = self._terminal_obs[slot]
                 info["terminal_observation"] = {"observation": obs, "achieved_goal": obs.copy(),
                                                 "desired_goal": self._terminal_goal[slot]}
+                ret, length, elapsed = self._episodes[slot]
+                info["episode"] = {"r": float(ret), "l": int(length), "t": round(float(elapsed), 6)}
             self._cache[index] = info
         return info
 
@@ -87,6 +93,8 @@ class BoxMovingVecEnv(VecEnv):
         super().__init__(int(n_envs), self.config.observation_space(), self.config.action_space())
         self._actions: np.ndarray | None = None
         self._pending_seed: int | None = None
+        self._returns = np.zeros(self.num_envs, dtype=np.float64)
+        self._t_start = time.time()
 
     @staticmethod
     def _from_constructors(env_fns: Sequence[Callable[[], gym.Env]],
@@ -114,12 +122,14 @@ class BoxMovingVecEnv(VecEnv):
         else:
             self.core.reset()
         self._reset_options()
+        self._returns[:] = 0.0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return self._observations(self.core.observation())
 
     def reset_to(self, grids: np.ndarray, allowed_regions: np.ndarray | None = None) -> VecEnvObs:
         """Start the exact episodes ``grids`` (n_envs, N, N) with optional allowed regions."""
         self.core.load_grids(self.core._rows, grids, allowed_regions)
+        self._returns[:] = 0.0
         return self._observations(self.core.observation())
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -131,8 +141,15 @@ class BoxMovingVecEnv(VecEnv):
         out = self.core.step_autoreset(self._actions)
         self._actions = None
         result = out.result
+        self._returns += result.reward
+        episodes = np.empty((len(out.terminal_length), 3))
+        if len(episodes):
+            episodes[:, 0] = self._returns[out.done]
+            episodes[:, 1] = out.terminal_length
+            episodes[:, 2] = time.time() - self._t_start
+            self._returns[out.done] = 0.0
         infos = StepInfos(result.success, result.truncated & ~result.terminated, out.done,
-                          out.terminal_observation, out.terminal_goal)
+                          out.terminal_observation, out.terminal_goal, episodes)
         return self._observations(out.observation), result.reward, out.done, infos
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:

@@ -12,6 +12,7 @@ Every network takes inputs of shape ``(E, B, in)`` (one batch per member, e.g. b
 from __future__ import annotations
 
 import math
+from numbers import Integral
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
@@ -47,7 +48,7 @@ def _encoding_table(encoding: str) -> torch.Tensor:
 def _check_positive(**values: int) -> None:
     """Raise ValueError naming the first size argument that is not a positive integer."""
     for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        if isinstance(value, bool) or not isinstance(value, Integral) or value < 1:
             raise ValueError(f"{name} must be a positive integer, got {value!r}")
 
 

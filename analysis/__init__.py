@@ -1,0 +1,27 @@
+"""Support and optimality diagnostics of stitching experiments.
+
+- :mod:`analysis.keys`: exact integer keys of states, goals and (state, goal) pairs;
+- :mod:`analysis.support`: the training support (distinct states with visit counts), saved per run;
+- :mod:`analysis.tracker`: the SB3 callback that records it during ``learn()``;
+- :mod:`analysis.rollouts`: recorded test rollouts;
+- :mod:`analysis.planner`: exact optimal plans, and the breadth-first search that certifies them;
+- :mod:`analysis.measures`: coverage, off-support statistics, closed vs open, optimality.
+"""
+
+from analysis.keys import decode_keys, goal_keys, key_layout, pair_keys, state_keys
+from analysis.measures import (CLOSED_THRESHOLD, ClosedOpen, Coverage, OffSupport, PairNovelty,
+                               closed_vs_open, coverage, critic_rank_correlation, off_support,
+                               optimality_ratio, pair_novelty, reachable_state_count, reachable_states,
+                               state_count, state_distances)
+from analysis.planner import Plans, bfs_lengths, optimal_lengths, optimal_lengths_from, optimal_plans
+from analysis.rollouts import Rollouts, rollout
+from analysis.support import KeyCounts, SupportIndex
+from analysis.tracker import SupportTracker
+
+__all__ = [
+    "CLOSED_THRESHOLD", "ClosedOpen", "Coverage", "KeyCounts", "OffSupport", "PairNovelty", "Plans",
+    "Rollouts", "SupportIndex", "SupportTracker", "bfs_lengths", "closed_vs_open", "coverage",
+    "critic_rank_correlation", "decode_keys", "goal_keys", "key_layout", "off_support", "optimal_lengths",
+    "optimal_lengths_from", "optimal_plans", "optimality_ratio", "pair_keys", "pair_novelty",
+    "reachable_state_count", "reachable_states", "rollout", "state_count", "state_distances", "state_keys",
+]

@@ -1,0 +1,281 @@
+"""Support and optimality measures of a training run and its test rollouts.
+
+- coverage: the fraction of the states the training distribution can reach that training visited;
+- off-support: where test rollouts leave the training support, and how success differs when they do;
+- the (state, goal) view: test pairs whose start and goal were each seen in training, never together;
+- closed vs open (the paper's "Interpreting setups difficulty"): a test episode is *closed* when some
+  optimal solution stays on the training support, and a set-up is labelled closed when at least
+  ``CLOSED_THRESHOLD`` of its test episodes are;
+- optimality: steps to first success over the optimal length, and how well a critic ranks states by
+  their exact distance to the goal.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+from math import comb
+from typing import NamedTuple
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from analysis.keys import box_counts, sorted_contains, state_keys, tagged_keys
+from analysis.planner import Problem, optimal_lengths, optimal_lengths_from, optimal_path_within, successors
+from analysis.rollouts import Rollouts
+from analysis.support import SupportIndex
+from envs.codes import N_ACTIONS
+from envs.config import EnvConfig
+from envs.generators import QUARTER_PAIRS, DefaultGenerator, QuartersGenerator
+
+# A set-up is "closed" when at least this fraction of its test episodes has an optimal solution on the
+# training support. Not 1.0: with finite training data a handful of unlucky episodes should not flip
+# a set-up whose solutions are essentially all on support; 0.95 tolerates 1 in 20.
+CLOSED_THRESHOLD = 0.95
+# Enumerating reachable states is refused when the state space (its closed-form size) exceeds this.
+MAX_ENUMERATED_STATES = 5_000_000
+
+
+# ------------------------------------------------------------------------------------ coverage
+class Coverage(NamedTuple):
+    n_visited: int  # reachable states visited in training
+    n_reachable: int  # states the training generator (and its filter) can reach
+    fraction: float
+
+
+def state_count(grid_size: int, n_boxes_min: int, n_boxes_max: int) -> int:
+    """Number of states with ``n_boxes_min..n_boxes_max`` boxes, carried box included.
+
+    With ``n`` boxes on ``C = N * N`` cells: the agent is on any of the ``C`` cells, and either all
+    ``n`` boxes lie on the grid (``comb(C, n)`` layouts) or it carries one (``comb(C, n - 1)``).
+    """
+    cells = grid_size**2
+    return sum(cells * (comb(cells, n) + comb(cells, n - 1)) for n in range(n_boxes_min, n_boxes_max + 1))
+
+
+def _box_range(config: EnvConfig) -> tuple[int, int]:
+    level = config.level
+    if isinstance(level, QuartersGenerator):
+        return level.n_boxes, level.n_boxes
+    return level.n_boxes_min, level.n_boxes_max
+
+
+def _closed_form(config: EnvConfig) -> bool:
+    """The default generator starts from every layout with ``n`` boxes (agent anywhere), and every
+    carrying state is one pick-up (plus at most one move onto a box) away: with two steps per episode,
+    every state is reachable and the count is :func:`state_count`."""
+    return isinstance(config.level, DefaultGenerator) and config.episode_length >= 2
+
+
+def reachable_state_count(config: EnvConfig, max_states: int = MAX_ENUMERATED_STATES) -> int:
+    """Number of states the episodes of ``config`` can visit.
+
+    The closed form :func:`state_count` for the default generator; Quarters episodes are confined by
+    their start quarter, region filter and horizon, so their states are enumerated
+    (:func:`reachable_states`).
+    """
+    if _closed_form(config):
+        return state_count(config.grid_size, *_box_range(config))
+    return len(reachable_states(config, max_states))
+
+
+def _layouts(cells: np.ndarray, n_boxes: int, n_cells: int) -> np.ndarray:
+    """Every layout of ``n_boxes`` boxes on ``cells``, (K, n_cells) bool."""
+    chosen = np.array(list(combinations(cells.tolist(), n_boxes)), dtype=np.intp)
+    box = np.zeros((len(chosen), n_cells), dtype=bool)
+    box[np.arange(len(chosen))[:, None], chosen] = True
+    return box
+
+
+def _start_states(config: EnvConfig) -> tuple[Problem, np.ndarray, np.ndarray | None]:
+    """Every possible start state of ``config``: states, their region index, the region masks.
+
+    Quarters: per (box quarter, target quarter) pair, the box layouts and agent cells of the box
+    quarter; pairs sharing a bounding rectangle share a region. Default: every layout and agent cell.
+    """
+    level, n_cells = config.level, config.grid_size**2
+    groups: list[tuple[np.ndarray, np.ndarray, int]] = []  # (layouts, agent cells, region)
+    regions = None
+    if isinstance(level, QuartersGenerator):
+        quarters = level.quarter_cells()
+        pairs = QUARTER_PAIRS[level.pairs]
+        region_of = np.zeros(len(pairs), dtype=np.int64)
+        if level.filter_region:
+            regions, region_of = np.unique(level.region_masks(), axis=0, return_inverse=True)
+        for pair, (box_quarter, _) in enumerate(pairs):
+            groups.append((_layouts(quarters[box_quarter], level.n_boxes, n_cells), quarters[box_quarter],
+                           int(region_of.reshape(-1)[pair])))
+    else:
+        for n in range(level.n_boxes_min, level.n_boxes_max + 1):
+            groups.append((_layouts(np.arange(n_cells), n, n_cells), np.arange(n_cells), 0))
+    box = np.concatenate([np.repeat(layouts, len(agents), axis=0) for layouts, agents, _ in groups])
+    agent = np.concatenate([np.tile(agents, len(layouts)) for layouts, agents, _ in groups]).astype(np.int64)
+    region = np.concatenate([np.full(len(layouts) * len(agents), r) for layouts, agents, r in groups])
+    return Problem(box, box, agent, np.zeros(len(box), dtype=bool)), region, regions
+
+
+def reachable_states(config: EnvConfig, max_states: int = MAX_ENUMERATED_STATES) -> np.ndarray:
+    """Sorted state keys of every state an episode of ``config`` can observe.
+
+    Breadth-first search through the env core from every possible start state, ``episode_length``
+    steps deep, per allowed region: a step that leaves the region is observed (it is the episode's
+    terminal observation) but not expanded. Exponential in the number of boxes, so refused when the
+    closed-form size of the state space exceeds ``max_states``; ``terminate_on_success`` is refused
+    too (states past a success would depend on the targets, which the state keys leave out).
+    """
+    if config.terminate_on_success:
+        raise ValueError("reachable_states enumerates episodes without their targets; "
+                         "terminate_on_success must be False")
+    bound = state_count(config.grid_size, *_box_range(config))
+    if bound > max_states:
+        raise ValueError(f"enumerating the states of grid_size={config.grid_size} with {_box_range(config)} "
+                         f"boxes could visit {bound} states, above max_states={max_states}")
+    size = config.grid_size
+    front, region, regions = _start_states(config)
+    n_regions = int(region.max(initial=0)) + 1
+    keys = state_keys(front.observations(), size)
+    _, first = np.unique(tagged_keys(region, keys, size, n_regions), return_index=True)
+    front, region = Problem(*(field[first] for field in front)), region[first]
+    visited = np.sort(tagged_keys(region, keys[first], size, n_regions))
+    seen = [keys[first]]
+    for _ in range(config.episode_length):
+        if len(region) == 0:
+            break
+        succ = successors(front, None if regions is None else regions[region])
+        owner = np.repeat(region, N_ACTIONS)
+        plain = state_keys(succ.observation, size)
+        tagged, first = np.unique(tagged_keys(owner, plain, size, n_regions), return_index=True)
+        fresh = ~sorted_contains(visited, tagged)
+        visited = np.sort(np.concatenate([visited, tagged[fresh]]))
+        seen.append(plain[first[fresh]])
+        rows = first[fresh][~succ.left_region[first[fresh]]]
+        region = owner[rows]
+        front = Problem(succ.box[rows], succ.box[rows], succ.agent[rows], succ.carrying[rows])
+    return np.unique(np.concatenate(seen))
+
+
+def coverage(support: SupportIndex, config: EnvConfig, max_states: int = MAX_ENUMERATED_STATES) -> Coverage:
+    """Fraction of the states reachable under the training ``config`` that ``support`` visited."""
+    _check_grid(support, config.grid_size)
+    if _closed_form(config):
+        low, high = _box_range(config)
+        n_boxes = box_counts(support.states.keys, support.grid_size)
+        n_visited = int(np.count_nonzero((n_boxes >= low) & (n_boxes <= high)))
+        n_reachable = state_count(config.grid_size, low, high)
+    else:
+        reachable = reachable_states(config, max_states)
+        n_visited, n_reachable = int(support.states.contains(reachable).sum()), len(reachable)
+    return Coverage(n_visited, n_reachable, n_visited / n_reachable)
+
+
+def _check_grid(support: SupportIndex, grid_size: int) -> None:
+    if support.grid_size != grid_size:
+        raise ValueError(f"the support index is of grid_size={support.grid_size}, the episodes of "
+                         f"grid_size={grid_size}")
+
+
+# --------------------------------------------------------------------------------- off-support
+class OffSupport(NamedTuple):
+    on_support: np.ndarray  # (E, T + 1) bool, per recorded state (after the end: the last state's)
+    off_fraction: np.ndarray  # (E,) float, share of the episode's states off support
+    first_off_step: np.ndarray  # (E,) int64, first state off support (0 = the start), -1 if none
+    stayed: np.ndarray  # (E,) bool, the whole episode stayed on support
+    success_stayed: float  # success rate of the episodes that stayed (nan if none)
+    success_left: float  # success rate of the episodes that left (nan if none)
+
+
+def _rate(values: np.ndarray) -> float:
+    return float(values.mean()) if len(values) else float("nan")
+
+
+def off_support(rollouts: Rollouts, support: SupportIndex) -> OffSupport:
+    """Where test rollouts leave the training support, and their success with and without leaving."""
+    _check_grid(support, rollouts.grid_size)
+    on = support.contains(rollouts.states)
+    inside = rollouts.step_mask()
+    off = ~on & inside
+    off_fraction = off.sum(axis=1) / inside.sum(axis=1)
+    first_off = np.where(off.any(axis=1), off.argmax(axis=1), -1)
+    stayed = ~off.any(axis=1)
+    return OffSupport(on, off_fraction, first_off, stayed, _rate(rollouts.success[stayed]),
+                      _rate(rollouts.success[~stayed]))
+
+
+class PairNovelty(NamedTuple):
+    start_seen: np.ndarray  # (E,) bool, the start state was visited in training
+    goal_seen: np.ndarray  # (E,) bool, the goal's box layout was a training goal
+    pair_seen: np.ndarray  # (E,) bool, the start was visited while pursuing that goal
+    novel: np.ndarray  # (E,) bool, start and goal seen, never together: the stitching case
+    novel_fraction: float
+
+
+def pair_novelty(rollouts: Rollouts, support: SupportIndex) -> PairNovelty:
+    """The (state, goal) view of test episodes; needs an index built with ``track_pairs=True``."""
+    _check_grid(support, rollouts.grid_size)
+    starts = rollouts.states[:, 0]
+    start_seen = support.contains(starts)
+    goal_seen = support.contains_goals(rollouts.goals)
+    pair_seen = support.contains_pairs(starts, rollouts.goals)
+    novel = start_seen & goal_seen & ~pair_seen
+    return PairNovelty(start_seen, goal_seen, pair_seen, novel, float(novel.mean()))
+
+
+# ------------------------------------------------------------------------------ closed vs open
+class ClosedOpen(NamedTuple):
+    closed: np.ndarray  # (E,) bool, some optimal solution of the episode stays on the support
+    closed_fraction: float
+    label: str  # "closed" or "open"
+    threshold: float
+
+
+def closed_vs_open(init_grids: np.ndarray, support: SupportIndex,
+                   threshold: float = CLOSED_THRESHOLD) -> ClosedOpen:
+    """Label a set-up from its test start grids ``(E, N, N)`` (e.g. ``Rollouts.init_grids``).
+
+    An episode is closed when some optimal solution visits only training states (start and end
+    included), decided exactly by :func:`analysis.planner.optimal_path_within`. The set-up is
+    "closed" when at least ``threshold`` of its episodes are, else "open".
+    """
+    if not 0.0 < threshold <= 1.0:
+        raise ValueError(f"threshold must be in (0, 1], got {threshold}")
+    init_grids = np.asarray(init_grids)
+    _check_grid(support, init_grids.shape[-1])
+    closed = optimal_path_within(init_grids, support.states.contains)
+    fraction = float(closed.mean())
+    return ClosedOpen(closed, fraction, "closed" if fraction >= threshold else "open", threshold)
+
+
+# ---------------------------------------------------------------------------------- optimality
+def optimality_ratio(rollouts: Rollouts, optimal: np.ndarray | None = None) -> np.ndarray:
+    """Steps to first success over the optimal length, per episode (>= 1; nan if never solved).
+
+    ``optimal`` defaults to the planner's lengths of ``rollouts.init_grids``.
+    """
+    optimal = optimal_lengths(rollouts.init_grids) if optimal is None else np.asarray(optimal)
+    if optimal.shape != rollouts.first_success.shape:
+        raise ValueError(f"optimal must hold one length per episode {rollouts.first_success.shape}, "
+                         f"got {optimal.shape}")
+    solved = rollouts.first_success > 0
+    return np.where(solved, rollouts.first_success / np.maximum(optimal, 1), np.nan)
+
+
+def state_distances(rollouts: Rollouts) -> np.ndarray:
+    """Exact steps to the goal of every recorded state, (E, T + 1) int64 (for critic diagnostics)."""
+    e, t, c = rollouts.states.shape
+    goals = np.repeat(rollouts.goals, t, axis=0)
+    return optimal_lengths_from(rollouts.states.reshape(e * t, c), goals).reshape(e, t)
+
+
+def critic_rank_correlation(values: np.ndarray, optimal_distances: np.ndarray) -> float:
+    """Spearman rank correlation of critic values with minus the exact distances to the goal.
+
+    1 means the critic orders states exactly as the optimal distance does (closer is better); it
+    ignores the scale of the values, which differs between TD, MC and contrastive critics.
+    """
+    values = np.asarray(values, dtype=np.float64).reshape(-1)
+    distances = np.asarray(optimal_distances).reshape(-1)
+    if values.shape != distances.shape or len(values) < 2:
+        raise ValueError(f"values and optimal_distances need the same number (>= 2) of entries, got "
+                         f"{np.shape(values)} and {np.shape(optimal_distances)}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError("values must be finite")
+    return float(spearmanr(values, -distances).statistic)

@@ -1,0 +1,303 @@
+"""The paper's figures, drawn with seaborn from tidy tables and saved as PNG and PDF.
+
+Every function takes a DataFrame (or arrays) in the formats of :mod:`analysis.runs` and
+:mod:`analysis.stats`, returns the matplotlib Figure (so tests and notebooks can inspect its axes) and
+writes ``<path>.png`` and ``<path>.pdf`` when given a ``path``. Each data series is labelled (e.g.
+``"gcdqn_td train"``, ``"x = y"``) so that it can be found again by its label.
+
+Figures are built on the non-interactive Agg canvas rather than through pyplot: nothing opens a
+window on a headless machine, the global backend is left alone, and a report drawing dozens of
+figures does not accumulate them in pyplot's figure manager.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.stats
+import seaborn as sns
+from matplotlib import MatplotlibDeprecationWarning
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from analysis.runs import COLUMNS
+from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves
+from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES
+
+FIGURE_FORMATS = ("png", "pdf")
+SPLIT_STYLES = {"train": "-", "test": "--"}
+IDENTITY_LABEL = "x = y"
+PANEL_SIZE = (4.5, 3.6)
+
+
+def save_figure(fig: Figure, path: str | Path) -> list[Path]:
+    """Save ``fig`` as ``<path>.png`` and ``<path>.pdf`` (any suffix of ``path`` is replaced)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    saved = [path.with_suffix(f".{fmt}") for fmt in FIGURE_FORMATS]
+    for target in saved:
+        fig.savefig(target, bbox_inches="tight", dpi=150)
+    return saved
+
+
+def _finish(fig: Figure, path: str | Path | None) -> Figure:
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def _require(df: pd.DataFrame, columns: Sequence[str], name: str) -> None:
+    missing = [column for column in columns if column not in df.columns]
+    if missing:
+        raise ValueError(f"{name} lacks the columns {missing} (it needs {list(columns)})")
+    if df.empty:
+        raise ValueError(f"{name} is empty: nothing to plot")
+
+
+def _figure(n_rows: int, n_cols: int, style: str = "whitegrid", **kwargs) -> tuple[Figure, np.ndarray]:
+    """An Agg-backed figure with a ``(n_rows, n_cols)`` array of axes in a seaborn style."""
+    fig = Figure(figsize=(PANEL_SIZE[0] * n_cols, PANEL_SIZE[1] * n_rows))
+    FigureCanvasAgg(fig)
+    with sns.axes_style(style):
+        axes = fig.subplots(n_rows, n_cols, squeeze=False, **kwargs)
+    return fig, axes
+
+
+def _panels(n: int, sharey: bool = True) -> tuple[Figure, np.ndarray]:
+    """A row of ``n`` panels (one per task), as a flat array of axes."""
+    fig, axes = _figure(1, n, sharey=sharey)
+    return fig, axes[0]
+
+
+def with_method(df: pd.DataFrame) -> pd.DataFrame:
+    """Add a ``method`` column: the algo, with the critic size appended once several sizes appear.
+
+    Curves are drawn per method, so runs of one algorithm with different critics never collapse into
+    one series, while single-critic studies keep short labels.
+    """
+    if df["critic"].nunique() > 1:
+        return df.assign(method=df["algo"] + " [" + df["critic"] + "]")
+    return df.assign(method=df["algo"])
+
+
+def _palette(labels: Sequence[str]) -> dict[str, tuple[float, float, float]]:
+    labels = sorted(set(labels))
+    return dict(zip(labels, sns.color_palette("colorblind", len(labels))))
+
+
+def _check_runs(df: pd.DataFrame, metric: str, splits: Sequence[str]) -> None:
+    """Check ``df`` is a loaded runs table holding ``metric`` on every split of ``splits``."""
+    _require(df, [column for column in COLUMNS if column != "run_dir"], "df")
+    for split in splits:
+        if not ((df["metric"] == metric) & (df["split"] == split)).any():
+            raise ValueError(f"df holds no {metric!r} values on the {split!r} split")
+
+
+def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.DataFrame | None = None,
+                         path: str | Path | None = None, reps: int = DEFAULT_REPS,
+                         seed: int = DEFAULT_SEED) -> Figure:
+    """``metric`` vs environment steps on the train (solid) and test (dashed) split, one panel per task.
+
+    Lines are the IQM over seeds at each evaluation step, bands its 95% stratified bootstrap CI; one
+    colour per method (see :func:`with_method`).
+
+    Parameters
+    ----------
+    curves : pandas.DataFrame, optional
+        ``learning_curves(df, metric)``, passed by the report so the figure shows its table's numbers.
+    """
+    _check_runs(df, metric, tuple(SPLIT_STYLES))
+    if curves is None:
+        curves = learning_curves(df, metric, tuple(SPLIT_STYLES), reps=reps, seed=seed)
+    curves = with_method(curves)
+    tasks = sorted(curves["task"].unique())
+    palette = _palette(curves["method"])
+    fig, axes = _panels(len(tasks))
+    for ax, task in zip(axes, tasks):
+        for (method, split), curve in curves[curves["task"] == task].groupby(["method", "split"]):
+            color = palette[method]
+            ax.plot(curve["timesteps"], curve["iqm"], color=color, linestyle=SPLIT_STYLES[split],
+                    label=f"{method} {split}")
+            ax.fill_between(curve["timesteps"], curve["ci_low"], curve["ci_high"], color=color, alpha=0.2,
+                            linewidth=0)
+        ax.set(title=task, xlabel="environment steps", ylabel=f"{metric} (IQM)")
+    axes[-1].legend(fontsize="small", loc="best")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_train_vs_test(df: pd.DataFrame, metric: str = "success", summary: pd.DataFrame | None = None,
+                       path: str | Path | None = None, reps: int = DEFAULT_REPS,
+                       seed: int = DEFAULT_SEED) -> Figure:
+    """Final train vs test IQM per algorithm (colour) and critic size (marker), with the x = y line.
+
+    The paper's scaling figure: a point's distance below the diagonal is its generalization gap, so a
+    bigger critic that moves a point towards the line narrows the gap. One panel per task.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame, optional
+        ``final_summary(df)``, passed by the report so the figure shows its table's numbers.
+    """
+    _check_runs(df, metric, tuple(SPLIT_STYLES))
+    if summary is None:
+        summary = final_summary(df, reps=reps, seed=seed)
+    points = (summary[(summary["metric"] == metric) & summary["split"].isin(SPLIT_STYLES)]
+              .pivot_table(index=["task", "algo", "critic"], columns="split", values="iqm").reset_index())
+    missing = [split for split in SPLIT_STYLES if split not in points.columns]
+    if missing:
+        raise ValueError(f"df holds no final {metric!r} on the split(s) {missing}")
+    points = points.dropna(subset=list(SPLIT_STYLES))
+    tasks = sorted(points["task"].unique())
+    palette = _palette(points["algo"])
+    critics = sorted(points["critic"].unique())
+    fig, axes = _panels(len(tasks))
+    for ax, task in zip(axes, tasks):
+        sns.scatterplot(points[points["task"] == task], x="train", y="test", hue="algo", style="critic",
+                        hue_order=list(palette), style_order=critics, palette=palette, s=80, ax=ax,
+                        legend=ax is axes[-1])
+        ax.plot([0, 1], [0, 1], color="gray", linestyle=":", label=IDENTITY_LABEL)
+        ax.set(title=task, xlabel=f"train {metric} (IQM)", ylabel=f"test {metric} (IQM)",
+               xlim=(-0.05, 1.05), ylim=(-0.05, 1.05), aspect="equal")
+    axes[-1].legend(fontsize="small", loc="upper left")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_generalization_gap(df: pd.DataFrame, summary: pd.DataFrame | None = None,
+                            path: str | Path | None = None, reps: int = DEFAULT_REPS,
+                            seed: int = DEFAULT_SEED) -> Figure:
+    """Final generalization gap (train - test success) per algorithm: IQM bars with 95% CI error bars.
+
+    Bars are grouped by algorithm, one colour per critic size; one panel per task.
+    """
+    _check_runs(df, "success", ("gap",))
+    if summary is None:
+        summary = final_summary(df, reps=reps, seed=seed)
+    gaps = summary[(summary["split"] == "gap") & (summary["metric"] == "success")]
+    tasks = sorted(gaps["task"].unique())
+    algos = sorted(gaps["algo"].unique())
+    critics = sorted(gaps["critic"].unique())
+    palette = _palette(critics)
+    width = 0.8 / len(critics)
+    fig, axes = _panels(len(tasks))
+    for ax, task in zip(axes, tasks):
+        for i, critic in enumerate(critics):
+            bars = (gaps[(gaps["task"] == task) & (gaps["critic"] == critic)]
+                    .set_index("algo").reindex(algos).dropna(subset=["iqm"]))
+            x = np.array([algos.index(algo) for algo in bars.index]) - 0.4 + width * (i + 0.5)
+            errors = np.stack([bars["iqm"] - bars["ci_low"], bars["ci_high"] - bars["iqm"]])
+            ax.bar(x, bars["iqm"], width=width, yerr=errors, capsize=3, color=palette[critic],
+                   label=f"critic {critic}")
+        ax.axhline(0, color="black", linewidth=0.8)
+        ax.set_xticks(range(len(algos)), algos, rotation=30, ha="right")
+        ax.set(title=task, xlabel="algorithm", ylabel="gap: train - test success (IQM)")
+    axes[-1].legend(fontsize="small", loc="best")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def spearman_title(x: pd.Series, y: pd.Series) -> str:
+    """``"Spearman ρ = -0.83"``, or ``n/a`` where rho is undefined (under two points, a constant input)."""
+    if len(x) < 2 or x.nunique() < 2 or y.nunique() < 2:
+        return "Spearman ρ = n/a"
+    return f"Spearman ρ = {scipy.stats.spearmanr(x, y).statistic:.2f}"
+
+
+def plot_off_support_vs_success(table: pd.DataFrame, path: str | Path | None = None) -> Figure:
+    """Test success vs the fraction of visited states outside the training support, per algorithm.
+
+    ``table`` has one row per run or per episode with columns ``algo, off_support_fraction, success``.
+    The title gives Spearman's rho over all rows: a negative rho says failures come with leaving the
+    support, i.e. the paper's "open" failure mode rather than a failure to stitch known states.
+    """
+    _require(table, ("algo", "off_support_fraction", "success"), "table")
+    palette = _palette(table["algo"])
+    fig, axes = _panels(1)
+    ax = axes[0]
+    sns.scatterplot(table, x="off_support_fraction", y="success", hue="algo", hue_order=list(palette),
+                    palette=palette, alpha=0.6, ax=ax)
+    ax.set(title=spearman_title(table["off_support_fraction"], table["success"]),
+           xlabel="off-support fraction of visited states", ylabel="test success", xlim=(-0.05, 1.05),
+           ylim=(-0.05, 1.05))
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def visitation(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-cell agent visitation and box occupancy frequencies of observations ``(..., C)``.
+
+    Returns two ``(n, n)`` arrays: the fraction of observations with the agent on each cell (sums to 1)
+    and the fraction with a box lying on each cell (a carried box is not on the grid). Observation
+    codes hide targets, so the box codes are {1, 5, 11} and the agent codes {3, 4, 5, 11}.
+    """
+    observations = np.asarray(observations)
+    n_cells = observations.shape[-1] if observations.ndim else 0
+    grid_size = int(round(np.sqrt(n_cells)))
+    if observations.ndim < 2 or observations.size == 0 or grid_size ** 2 != n_cells:
+        raise ValueError(f"observations must be a non-empty (..., C) array with C a square number of cells, "
+                         f"got shape {observations.shape}")
+    flat = observations.reshape(-1, n_cells)
+    invalid = np.setdiff1d(np.unique(flat), OBSERVATION_CODES)
+    if invalid.size:
+        raise ValueError(f"observations hold codes {invalid.tolist()} outside the observation codes "
+                         f"{OBSERVATION_CODES.tolist()}")
+    codes = flat.astype(np.intp)
+    agent = HAS_AGENT[codes].mean(axis=0).reshape(grid_size, grid_size)
+    box = HAS_BOX[codes].mean(axis=0).reshape(grid_size, grid_size)
+    return agent, box
+
+
+def plot_visitation(observations: Mapping[str, np.ndarray], path: str | Path | None = None) -> Figure:
+    """Agent visitation and box occupancy heatmaps on the grid, one row per split (train, test).
+
+    Both splits share each column's colour scale, so a cell the test rollouts visit and the training
+    rollouts never do stands out as bright in the bottom row only.
+
+    Parameters
+    ----------
+    observations : mapping of str to numpy.ndarray
+        Split name to observations ``(..., C)`` uint8 of that split's rollouts.
+    """
+    if not observations:
+        raise ValueError("observations must map at least one split to its observations, got none")
+    maps = {split: visitation(obs) for split, obs in observations.items()}
+    vmax = [max(m[k].max() for m in maps.values()) for k in range(2)]
+    fig, axes = _figure(len(maps), 2, style="white")
+    for row, (split, split_maps) in zip(axes, maps.items()):
+        for ax, grid, what, top in zip(row, split_maps, ("agent visitation", "box occupancy"), vmax):
+            annotate = grid.shape[0] <= 8
+            sns.heatmap(grid, vmin=0, vmax=top, cmap="rocket_r", annot=annotate, fmt=".2f", square=True,
+                        ax=ax)
+            ax.set(title=f"{split}: {what}", xlabel="column", ylabel="row")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_value_vs_distance(table: pd.DataFrame, path: str | Path | None = None) -> Figure:
+    """Critic value per optimal distance to the goal: box plots, Spearman's rho in each title.
+
+    A critic that ranks states by how far they are from the goal has rho near -1 (values fall with
+    distance); ``table`` has columns ``optimal_distance`` and ``value`` (e.g. ``max_a Q(s, a, g)``),
+    and optionally ``algo`` for one panel per algorithm. Unreachable (non-finite) distances are dropped.
+    """
+    _require(table, ("optimal_distance", "value"), "table")
+    table = table[np.isfinite(table["optimal_distance"].astype(float))]
+    if table.empty:
+        raise ValueError("table holds no finite optimal_distance")
+    table = table.assign(optimal_distance=table["optimal_distance"].astype(int))
+    groups = list(table.groupby("algo")) if "algo" in table.columns else [("critic", table)]
+    fig, axes = _panels(len(groups), sharey=False)
+    for ax, (name, group) in zip(axes, groups):
+        with warnings.catch_warnings():
+            # seaborn 0.13 passes matplotlib >= 3.11 the deprecated ``vert``; nothing to fix on our side.
+            warnings.simplefilter("ignore", MatplotlibDeprecationWarning)
+            sns.boxplot(group, x="optimal_distance", y="value", color="C0", fliersize=2, ax=ax)
+        ax.set(title=f"{name}: {spearman_title(group['optimal_distance'], group['value'])}",
+               xlabel="optimal distance to the goal (steps)", ylabel="critic value")
+    fig.tight_layout()
+    return _finish(fig, path)

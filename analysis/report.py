@@ -1,0 +1,327 @@
+"""Write the analysis of a set of runs: CSV tables, every figure (PNG + PDF) and ``report.md``.
+
+The part of the report read from ``evaluations.csv`` (success tables, learning curves, train vs test,
+generalization gap) always runs. The part that needs the trained models (off-support fraction of test
+rollouts, visitation heatmaps, critic value vs optimal distance, closed/open labels) also needs
+``model.zip`` and ``train_support.npz`` in the run directories and the rollout, support, planner and
+measures modules of this package; when either is missing the report says which sections it skipped
+and why instead of failing, so a quick look at curves never waits on models.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from rich.console import Console
+from rich.markup import escape
+from tqdm import tqdm
+
+from analysis import plots
+from analysis.runs import MODEL_FILE, SUPPORT_FILE, find_run_dirs, load_model, load_runs, read_config
+from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
+                            print_table, save_table, success_overview)
+from envs.tasks import task_from_id
+
+DEFAULT_EPISODES = 20
+DEFAULT_VALUE_STATES = 500
+REPORT_FILE = "report.md"
+FIGURES_DIR = "figures"
+ROLLOUT_SPLITS = ("train", "test")
+ROLLOUT_SECTIONS = ("closed/open labels", "off-support fraction vs test success", "visitation heatmaps",
+                    "critic value vs optimal distance")
+
+
+@dataclass(frozen=True)
+class RolloutAPI:
+    """The calls into the rollout, support, planner and measures modules that the report makes.
+
+    Gathered in one place so the report reaches those modules through these five functions only (and
+    tests can stand in for them):
+
+    - ``load_support(path)``: :meth:`analysis.support.SupportIndex.load`;
+    - ``rollout(policy, env_config, n_episodes, seed)``: :func:`analysis.rollouts.rollout`, whose
+      ``Rollouts`` give ``states`` (E, T + 1, C), ``goals`` (E, C), ``success`` (E,), ``init_grids``
+      and ``step_mask()``;
+    - ``off_support(rollouts, support)``: :func:`analysis.measures.off_support` (``off_fraction`` (E,));
+    - ``closed_vs_open(init_grids, support)``: :func:`analysis.measures.closed_vs_open` (``label``,
+      ``closed_fraction``);
+    - ``optimal_distances(observations, goals)``: :func:`analysis.planner.optimal_lengths_from`.
+    """
+
+    load_support: Callable[[Path], Any]
+    rollout: Callable[[Any, Any, int, int], Any]
+    off_support: Callable[[Any, Any], Any]
+    closed_vs_open: Callable[[np.ndarray, Any], Any]
+    optimal_distances: Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def rollout_api() -> RolloutAPI:
+    """Import the modules the model-based sections need; raises ImportError or AttributeError."""
+    from analysis.measures import closed_vs_open, off_support
+    from analysis.planner import optimal_lengths_from
+    from analysis.rollouts import rollout
+    from analysis.support import SupportIndex
+
+    return RolloutAPI(SupportIndex.load, rollout, off_support, closed_vs_open, optimal_lengths_from)
+
+
+@dataclass
+class Report:
+    """Markdown sections, the files written and the sections skipped, as the report is built."""
+
+    out_dir: Path
+    lines: list[str] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+
+    def table(self, table: pd.DataFrame, name: str) -> None:
+        self.files.append(save_table(table, self.out_dir / f"{name}.csv"))
+
+    def figure(self, fig: Figure, name: str, caption: str) -> None:
+        paths = plots.save_figure(fig, self.out_dir / FIGURES_DIR / slug(name))
+        self.files.extend(paths)
+        self.lines += [f"![{caption}]({paths[0].relative_to(self.out_dir).as_posix()})", ""]
+
+
+def slug(name: str) -> str:
+    """A file-name-safe version of a label such as ``"gcdqn_td [big]"`` (no dots: suffixes are added)."""
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")
+
+
+def markdown_table(table: pd.DataFrame, digits: int = 3) -> str:
+    """A DataFrame as a GitHub markdown table (floats rounded to ``digits``)."""
+    def cell(value: Any) -> str:
+        if isinstance(value, (float, np.floating)):
+            return "n/a" if np.isnan(value) else f"{value:.{digits}f}"
+        return str(value).replace("|", "\\|")
+
+    lines = ["| " + " | ".join(map(str, table.columns)) + " |", "|" + "---|" * len(table.columns)]
+    lines += ["| " + " | ".join(cell(value) for value in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join(lines)
+
+
+def _evaluation_sections(report: Report, df: pd.DataFrame, reps: int, seed: int, console: Console) -> None:
+    """Tables and figures 1-3, from evaluations.csv alone."""
+    summary = final_summary(df, reps=reps, seed=seed)
+    curves = learning_curves(df, reps=reps, seed=seed)
+    report.table(summary, "final_summary")
+    report.table(curves, "learning_curves")
+    overview = success_overview(summary)
+    print_table(overview, title=f"Final success: IQM [{CONFIDENCE:.0%} CI] over seeds", console=console)
+    report.lines += ["## Final success", "",
+                     f"IQM over seeds of the last evaluation, {CONFIDENCE:.0%} stratified bootstrap CI "
+                     f"({reps} replications, seed {seed}); gap = train - test. Every metric is in "
+                     "`final_summary.csv`, the curves in `learning_curves.csv`.", "",
+                     markdown_table(overview), ""]
+    report.lines += ["## Learning curves", ""]
+    report.figure(plots.plot_learning_curves(df, curves=curves), "learning_curves",
+                  "success vs environment steps")
+    report.lines += ["## Train vs test success", ""]
+    report.figure(plots.plot_train_vs_test(df, summary=summary), "train_vs_test",
+                  "final train vs test success")
+    if (df["split"] == "gap").any():
+        report.lines += ["## Generalization gap", ""]
+        report.figure(plots.plot_generalization_gap(df, summary=summary), "generalization_gap",
+                      "final generalization gap")
+    else:
+        report.skipped.append("generalization gap: evaluations.csv holds no split=gap rows")
+
+
+@dataclass
+class RunRollouts:
+    """What the model-based sections need from one run's rollouts."""
+
+    episodes: pd.DataFrame  # one row per episode: split, episode, success, off_support_fraction
+    observations: dict[str, np.ndarray]  # split -> every state visited within its episode, (N, C)
+    values: pd.DataFrame  # optimal_distance, value of sampled test states
+    label: str  # closed / open, from the test start states
+    closed_fraction: float  # test episodes with an optimal solution on the training support
+
+
+def _critic_values(model: Any, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """``max_a Q(s, a, g)``: the critic's value of reaching ``g`` from ``s``, for a batch of states."""
+    obs = {"observation": observations, "achieved_goal": observations, "desired_goal": goals}
+    return np.asarray(model.policy.predict_values(obs)).max(axis=1)
+
+
+def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, value_states: int
+                 ) -> RunRollouts:
+    """Roll out a run's model on both splits, measure its support and critic values.
+
+    Train rollouts use ``seed``, test rollouts ``seed + 1`` (as the training-time evaluation does); the
+    critic is probed on up to ``value_states`` states drawn from the test rollouts.
+    """
+    task = task_from_id(read_config(run_dir)["task_id"])
+    model = load_model(run_dir)
+    support = api.load_support(run_dir / SUPPORT_FILE)
+    episodes, observations = [], {}
+    for offset, split in enumerate(ROLLOUT_SPLITS):
+        rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
+        off_fraction = api.off_support(rollouts, support).off_fraction
+        episodes.append(pd.DataFrame({"split": split, "episode": np.arange(len(rollouts.success)),
+                                      "success": np.asarray(rollouts.success, dtype=float),
+                                      "off_support_fraction": off_fraction}))
+        inside = rollouts.step_mask()
+        observations[split] = rollouts.states[inside]
+    # ``rollouts`` is the test split's now: the closed/open label and the critic probe are about it.
+    goals = np.broadcast_to(rollouts.goals[:, None], rollouts.states.shape)[inside]
+    pick = np.random.default_rng(seed).permutation(len(goals))[:value_states]
+    states, goals = observations["test"][pick], goals[pick]
+    values = pd.DataFrame({"optimal_distance": np.asarray(api.optimal_distances(states, goals), dtype=float),
+                           "value": _critic_values(model, states, goals)})
+    closed = api.closed_vs_open(rollouts.init_grids, support)
+    return RunRollouts(pd.concat(episodes, ignore_index=True), observations, values, str(closed.label),
+                       float(closed.closed_fraction))
+
+
+@dataclass
+class RolloutTables:
+    """The rollouts of every run with a model, labelled by run (algo, task, critic, seed)."""
+
+    episodes: pd.DataFrame  # one row per (run, split, episode)
+    values: pd.DataFrame  # one row per probed state, with a ``method`` label for the figures
+    labels: pd.DataFrame  # one row per run: closed / open
+    observations: dict[tuple[str, str], dict[str, np.ndarray]]  # (task, method) -> split -> pooled states
+
+
+def roll_out_runs(df: pd.DataFrame, run_dirs: list[Path], api: RolloutAPI, n_episodes: int, seed: int,
+                  value_states: int) -> RolloutTables:
+    """:func:`roll_out_run` for every run (with a progress bar), gathered into labelled tables."""
+    identity = plots.with_method(df[["run_dir", "algo", "task", "critic", "seed"]].drop_duplicates())
+    identity = identity.set_index("run_dir")
+    episodes, values, labels, pooled = [], [], [], {}
+    for run_dir in tqdm(run_dirs, desc="rolling out models", unit="run"):
+        run = roll_out_run(run_dir, api, n_episodes, seed, value_states)
+        who = identity.loc[str(run_dir)]
+        keys = {"algo": who["algo"], "task": who["task"], "critic": who["critic"], "seed": who["seed"]}
+        episodes.append(run.episodes.assign(**keys))
+        values.append(run.values.assign(**keys, method=who["method"]))
+        labels.append({**keys, "label": run.label, "closed_fraction": run.closed_fraction})
+        for split, obs in run.observations.items():
+            pooled.setdefault((who["task"], who["method"]), {}).setdefault(split, []).append(obs)
+    observations = {group: {split: np.concatenate(obs) for split, obs in splits.items()}
+                    for group, splits in sorted(pooled.items())}
+    return RolloutTables(pd.concat(episodes, ignore_index=True), pd.concat(values, ignore_index=True),
+                         pd.DataFrame(labels), observations)
+
+
+def _model_figures(report: Report, tables: RolloutTables, n_episodes: int, value_states: int) -> None:
+    """The closed/open table and figures 4-6 from the rollout tables."""
+    labels = tables.labels.groupby(["task", "label"]).size().rename("runs").reset_index()
+    report.lines += ["## Closed vs open", "",
+                     "A run is *closed* when (nearly) every test episode has an optimal solution on the "
+                     "run's training support, *open* otherwise (`stitching_labels.csv`: per run, with the "
+                     "closed fraction of its test episodes).", "",
+                     markdown_table(labels), ""]
+    report.lines += ["## Off-support fraction vs test success", "",
+                     f"Per run: mean over {n_episodes} test episodes (`rollout_episodes.csv`).", ""]
+    test = tables.episodes[tables.episodes["split"] == "test"]
+    per_run = test.groupby(["task", "algo", "critic", "seed"], as_index=False)[
+        ["off_support_fraction", "success"]].mean()
+    # The figures colour by their "algo" column: give them the method label (algo [critic]).
+    per_run = plots.with_method(per_run).drop(columns="algo").rename(columns={"method": "algo"})
+    for task, group in per_run.groupby("task"):
+        report.lines += [f"### {task}", ""]
+        report.figure(plots.plot_off_support_vs_success(group), f"off_support_{task}",
+                      f"off-support fraction vs test success, {task}")
+    report.lines += ["## Visitation", "", "Agent visitation and box occupancy of the rollouts, pooled over "
+                     "seeds; both rows share each column's colour scale.", ""]
+    for (task, method), observations in tables.observations.items():
+        report.lines += [f"### {task}, {method}", ""]
+        report.figure(plots.plot_visitation(observations), f"visitation_{task}_{method}",
+                      f"visitation, {task}, {method}")
+    report.lines += ["## Critic value vs optimal distance", "",
+                     f"Up to {value_states} test states per run, `max_a Q(s, a, g)` against the planner's "
+                     "fewest steps to the goal (`critic_values.csv`).", ""]
+    for task, group in tables.values.groupby("task"):
+        report.lines += [f"### {task}", ""]
+        panels = group.drop(columns="algo").rename(columns={"method": "algo"})
+        report.figure(plots.plot_value_vs_distance(panels), f"critic_value_{task}",
+                      f"critic value vs optimal distance, {task}")
+
+
+def _model_sections(report: Report, df: pd.DataFrame, run_dirs: list[Path], n_episodes: int, seed: int,
+                    value_states: int) -> None:
+    """Roll out the runs that have a model and a support, or record why these sections are skipped."""
+    ready = [d for d in run_dirs if (d / MODEL_FILE).is_file() and (d / SUPPORT_FILE).is_file()]
+    if not ready:
+        report.skipped.append(f"{', '.join(ROLLOUT_SECTIONS)}: no run directory holds both {MODEL_FILE} and "
+                              f"{SUPPORT_FILE}")
+        return
+    try:
+        api = rollout_api()
+    except (ImportError, AttributeError) as error:
+        report.skipped.append(f"{', '.join(ROLLOUT_SECTIONS)}: the rollout/support/planner/measures modules "
+                              f"are not available ({error})")
+        return
+    if len(ready) < len(run_dirs):
+        report.skipped.append(f"rollouts of {len(run_dirs) - len(ready)} of {len(run_dirs)} runs: they lack "
+                              f"{MODEL_FILE} or {SUPPORT_FILE}")
+    tables = roll_out_runs(df, ready, api, n_episodes, seed, value_states)
+    report.table(tables.episodes, "rollout_episodes")
+    report.table(tables.values, "critic_values")
+    report.table(tables.labels, "stitching_labels")
+    _model_figures(report, tables, n_episodes, value_states)
+
+
+def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Path,
+                 rollout_episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED, reps: int = DEFAULT_REPS,
+                 value_states: int = DEFAULT_VALUE_STATES, console: Console | None = None) -> Path:
+    """Analyse the runs under ``run_dirs`` and write tables, figures and ``report.md`` to ``out_dir``.
+
+    Parameters
+    ----------
+    run_dirs : path or iterable of paths
+        Run directories and/or roots holding them (see :func:`analysis.runs.find_run_dirs`).
+    out_dir : path
+        Created if needed; receives ``*.csv``, ``figures/*.png|pdf`` and ``report.md``.
+    rollout_episodes : int
+        Episodes per split and run for the model-based sections.
+    seed : int
+        Seeds both the bootstrap and the rollouts, so a report is reproducible.
+    reps : int
+        Bootstrap replications of every confidence interval.
+    value_states : int
+        Test states per run on which the critic is compared with the optimal distance.
+    console : rich.console.Console, optional
+        Where the tables are printed (stdout by default).
+
+    Returns
+    -------
+    pathlib.Path
+        The written ``report.md``.
+    """
+    for name, value in (("rollout_episodes", rollout_episodes), ("value_states", value_states)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    console = console or Console()
+    paths = find_run_dirs(run_dirs)
+    df = load_runs(paths)
+    report = Report(Path(out_dir))
+    report.out_dir.mkdir(parents=True, exist_ok=True)
+    _evaluation_sections(report, df, reps, seed, console)
+    _model_sections(report, df, paths, rollout_episodes, seed, value_states)
+
+    def listed(column: str) -> str:
+        return ", ".join(sorted(df[column].unique()))
+
+    header = ["# sb3-stitch report", "",
+              f"{len(paths)} runs: algorithms {listed('algo')}; tasks {listed('task')}; critics "
+              f"{listed('critic')}; {df['seed'].nunique()} seed(s).", ""]
+    if report.skipped:
+        header += ["**Skipped sections**", "", *[f"- {reason}" for reason in report.skipped], ""]
+        for reason in report.skipped:
+            console.print(f"[yellow]skipped[/yellow] {escape(reason)}")
+    files = ["## Files", "", *(f"- `{path.relative_to(report.out_dir).as_posix()}`" for path in report.files),
+             ""]
+    path = report.out_dir / REPORT_FILE
+    path.write_text("\n".join(header + report.lines + files))
+    console.print(f"report written to {path}")
+    return path

@@ -1,0 +1,149 @@
+"""Training throughput: collection transitions/s, gradient updates/s end to end, the bare update ceiling.
+
+Same task for every row (5x5 grid, 3 boxes, batch 256, hidden (256, 256)); stock SB3 DQN + HER over
+DummyVecEnv is measured in the same run, so the ratios are on one machine state. Prints a table.
+
+    python bench/train_throughput.py [--n-envs 256] [--rollouts 3] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch as th
+from rich.console import Console
+from rich.table import Table
+from stable_baselines3 import DQN, HerReplayBuffer
+from stable_baselines3.common.env_util import make_vec_env
+
+import envs
+from sb3_stitch import ALGORITHMS
+
+TASK = envs.make_task("no_stitching", grid_size=5, n_boxes=3)
+
+
+class Timer:
+    """Accumulates the wall time of calls to a wrapped bound method."""
+
+    def __init__(self, obj: Any, name: str) -> None:
+        self.seconds = 0.0
+        self.calls = 0
+        method = getattr(obj, name)
+
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - start
+                self.calls += 1
+
+        setattr(obj, name, timed)
+
+
+def measure_learn(model, n_envs: int, rollouts: int, steps_per_rollout: int, gradient_steps: int) -> dict[str, float]:
+    """Run ``learn`` and split its time into collection and training."""
+    collect = Timer(model, "collect_rollouts")
+    train = Timer(model, "train")
+    model.learn(n_envs * steps_per_rollout * rollouts)
+    updates = gradient_steps * max(train.calls, 1)
+    return {
+        "collect_tps": n_envs * steps_per_rollout * rollouts / collect.seconds,
+        "updates_per_s": updates / train.seconds if train.seconds else float("nan"),
+    }
+
+
+def bare_update_rate(update: Callable[[], None], n: int = 100) -> float:
+    """Updates/s of one optimizer step on a fixed batch (no sampling, no relabeling)."""
+    for _ in range(5):
+        update()
+    start = time.perf_counter()
+    for _ in range(n):
+        update()
+    return n / (time.perf_counter() - start)
+
+
+def ours(name: str, n_envs: int, rollouts: int, policy_kwargs: dict[str, Any], **kwargs: Any) -> dict[str, float]:
+    env = TASK.make_vec_env("train", n_envs=n_envs, seed=0)
+    algo = ALGORITHMS[name]
+    model = algo("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0, train_freq=100,
+                 gradient_steps=50, policy_kwargs=policy_kwargs, seed=0, **kwargs)
+    figures = measure_learn(model, n_envs, rollouts, 100, 50)
+    batch = model.replay_buffer.sample(model.batch_size)
+
+    def update() -> None:
+        loss, _ = model.critic_loss(batch)
+        model.policy.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        model.policy.optimizer.step()
+        if model.uses_target_network:
+            with th.no_grad():
+                th._foreach_lerp_(model._target_params, model._online_params, model.tau)
+
+    figures["bare_updates_per_s"] = bare_update_rate(update)
+    start = time.perf_counter()
+    for _ in range(200):
+        model.replay_buffer.sample(model.batch_size)
+    figures["sample_ms"] = (time.perf_counter() - start) / 200 * 1e3
+    return figures
+
+
+def stock_sb3(n_envs: int, rollouts: int) -> dict[str, float]:
+    env = make_vec_env(envs.BoxMovingEnv, n_envs=n_envs, env_kwargs=TASK.env_kwargs("train"), seed=0)
+    model = DQN("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0, train_freq=100,
+                gradient_steps=50, batch_size=256, replay_buffer_class=HerReplayBuffer,
+                replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+                policy_kwargs={"net_arch": [256, 256]}, seed=0)
+    figures = measure_learn(model, n_envs, rollouts, 100, 50)
+    start = time.perf_counter()
+    for _ in range(50):
+        model.replay_buffer.sample(256, env=None)
+    figures["sample_ms"] = (time.perf_counter() - start) / 50 * 1e3
+    figures["bare_updates_per_s"] = float("nan")
+    return figures
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--n-envs", type=int, default=256)
+    parser.add_argument("--rollouts", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="GCDQN rows and stock SB3 only")
+    args = parser.parse_args()
+    small = {"net_arch": "small"}
+    rows: list[tuple[str, dict[str, float]]] = [
+        ("GCDQN-TD (ensemble 2)", ours("gcdqn", args.n_envs, args.rollouts, small, target="td")),
+        ("GCDQN-TD (ensemble 1)", ours("gcdqn", args.n_envs, args.rollouts, {**small, "n_critics": 1}, target="td")),
+        ("GCDQN-MC (ensemble 2)", ours("gcdqn", args.n_envs, args.rollouts, small, target="mc")),
+    ]
+    if not args.quick:
+        for name in sorted(set(ALGORITHMS) - {"gcdqn"}):
+            variants = [{"target": "td"}, {"target": "mc"}] if name == "clearning" else [{}]
+            for extra in variants:
+                label = f"{name}{'-' + extra['target'].upper() if extra else ''}"
+                rows.append((label, ours(name, args.n_envs, args.rollouts, small, **extra)))
+        if "crl" in ALGORITHMS:
+            rows.append(("crl (big: residual 1024 x 2)", ours("crl", args.n_envs, 1, {"net_arch": "big"})))
+    stock_envs = min(args.n_envs, 64)
+    rows.append((f"SB3 DQN + HER, DummyVecEnv x{stock_envs}", stock_sb3(stock_envs, args.rollouts)))
+
+    table = Table(title=f"Training throughput, {TASK.task_id}, batch 256, torch threads {th.get_num_threads()}")
+    for column in ("agent", "collect transitions/s", "updates/s (end to end)", "bare updates/s", "% of bare",
+                   "sample(256) ms"):
+        table.add_column(column, justify="right")
+    for label, f in rows:
+        share = 100 * f["updates_per_s"] / f["bare_updates_per_s"] if np.isfinite(f["bare_updates_per_s"]) else np.nan
+        table.add_row(label, f"{f['collect_tps']:,.0f}", f"{f['updates_per_s']:,.0f}",
+                      f"{f['bare_updates_per_s']:,.0f}", f"{share:.0f}%", f"{f['sample_ms']:.2f}")
+    Console().print(table)
+    ours_1 = dict(rows)["GCDQN-TD (ensemble 1)"]
+    stock = rows[-1][1]
+    Console().print(f"ensemble-1 GCDQN vs stock DQN+HER updates/s: {ours_1['updates_per_s'] / stock['updates_per_s']:.1f}x; "
+                    f"collection: {rows[0][1]['collect_tps'] / stock['collect_tps']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,157 @@
+"""Stitching evaluation: success on the train and on the test split of a task, and the gap.
+
+All episodes of a split run at once in one batched core (one row per episode, no auto-reset), so 500
+evaluation episodes cost about as much as 100 batched policy calls.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from envs.config import EnvConfig
+from envs.tasks import SPLITS, Task
+
+METRICS = ("success", "success_any", "boxes_on_target", "first_success_step")
+
+
+class Predictor(Protocol):
+    def predict(self, observation: dict[str, np.ndarray], state=None, episode_start=None,
+                deterministic: bool = False) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass(frozen=True)
+class SplitResult:
+    """Per-split evaluation figures (the paper's metric is ``success``: solved at the episode end)."""
+
+    success: float
+    success_any: float
+    boxes_on_target: float
+    first_success_step: float  # mean over episodes that succeeded at some step; nan if none did
+    n_episodes: int
+
+    def as_dict(self) -> dict[str, float]:
+        return {metric: getattr(self, metric) for metric in METRICS}
+
+
+def rollout_split(model: Predictor, config: EnvConfig, n_episodes: int, seed: int,
+                  deterministic: bool = False) -> SplitResult:
+    """Play ``n_episodes`` episodes of ``config`` (without the training filter) to the horizon."""
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    config = config.for_evaluation()
+    core = config.make_core(n_episodes, seed)
+    core.reset()
+    first_success = np.full(n_episodes, -1, dtype=np.int64)
+    success = np.zeros(n_episodes, dtype=bool)
+    with th.random.fork_rng():
+        th.manual_seed(seed)
+        for step in range(config.episode_length):
+            obs = core.observation()
+            actions, _ = model.predict({"observation": obs, "achieved_goal": obs, "desired_goal": core.goal},
+                                       deterministic=deterministic)
+            success = core.step(np.asarray(actions).reshape(n_episodes)).success
+            first_success[(first_success < 0) & success] = step + 1
+    solved = first_success > 0
+    if config.terminate_on_success:
+        success = solved
+    boxes_on_target = (core.box & core.target).sum(axis=1)
+    return SplitResult(
+        success=float(success.mean()),
+        success_any=float(solved.mean()),
+        boxes_on_target=float(boxes_on_target.mean()),
+        first_success_step=float(first_success[solved].mean()) if solved.any() else float("nan"),
+        n_episodes=n_episodes,
+    )
+
+
+def evaluate_stitching(model: Predictor, task: Task, n_episodes: int = 200, seed: int = 0,
+                       deterministic: bool = False) -> dict[str, Any]:
+    """Evaluate on the task's train and test splits.
+
+    Actions are sampled from the Boltzmann policy by default, as the paper evaluates. Returns
+    ``{"train": SplitResult, "test": SplitResult, "gap": train success - test success}``.
+    """
+    results: dict[str, Any] = {
+        split: rollout_split(model, task.config(split), n_episodes, seed + i, deterministic)
+        for i, split in enumerate(SPLITS)
+    }
+    results["gap"] = results["train"].success - results["test"].success
+    return results
+
+
+def evaluation_rows(results: dict[str, Any], timesteps: int) -> list[dict[str, Any]]:
+    """Tidy rows (timesteps, split, metric, value) of one evaluation, as in ``evaluations.csv``."""
+    rows = [{"timesteps": timesteps, "split": split, "metric": metric, "value": value}
+            for split in SPLITS for metric, value in results[split].as_dict().items()]
+    rows.append({"timesteps": timesteps, "split": "gap", "metric": "success", "value": results["gap"]})
+    return rows
+
+
+class StitchingEvalCallback(BaseCallback):
+    """Evaluate train and test success every ``eval_freq`` env steps (per env) during ``learn()``.
+
+    Logs ``eval/train/<metric>``, ``eval/test/<metric>`` and ``eval/gap`` to SB3's logger (so to
+    tensorboard and CSV), appends tidy rows to ``log_path`` (``evaluations.csv``) and keeps the best
+    model by test success in ``best_model_save_path``.
+    """
+
+    def __init__(self, task: Task, eval_freq: int = 10_000, n_eval_episodes: int = 200, seed: int = 0,
+                 deterministic: bool = False, log_path: str | os.PathLike | None = None,
+                 best_model_save_path: str | os.PathLike | None = None, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if eval_freq < 1:
+            raise ValueError(f"eval_freq must be >= 1, got {eval_freq}")
+        self.task = task
+        self.eval_freq = eval_freq
+        self.n_eval_episodes = n_eval_episodes
+        self.seed = seed
+        self.deterministic = deterministic
+        self.log_path = Path(log_path) if log_path is not None else None
+        self.best_model_save_path = Path(best_model_save_path) if best_model_save_path is not None else None
+        self.best_test_success = -np.inf
+        self.last_results: dict[str, Any] | None = None
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.eval_freq == 0:
+            self.evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.last_results is None or self.last_results.get("timesteps") != self.num_timesteps:
+            self.evaluate()
+
+    def evaluate(self) -> dict[str, Any]:
+        results = evaluate_stitching(self.model, self.task, self.n_eval_episodes, self.seed, self.deterministic)
+        results["timesteps"] = self.num_timesteps
+        self.last_results = results
+        for split in SPLITS:
+            for metric, value in results[split].as_dict().items():
+                self.logger.record(f"eval/{split}/{metric}", value)
+        self.logger.record("eval/gap", results["gap"])
+        if self.verbose:
+            print(f"Eval at {self.num_timesteps} steps: train success {results['train'].success:.3f}, "
+                  f"test success {results['test'].success:.3f}, gap {results['gap']:+.3f}")
+        if self.log_path is not None:
+            self._append_rows(evaluation_rows(results, self.num_timesteps))
+        if self.best_model_save_path is not None and results["test"].success > self.best_test_success:
+            self.best_test_success = results["test"].success
+            self.best_model_save_path.mkdir(parents=True, exist_ok=True)
+            self.model.save(self.best_model_save_path / "best_model")
+        return results
+
+    def _append_rows(self, rows: list[dict[str, Any]]) -> None:
+        new_file = not self.log_path.exists()
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        with self.log_path.open("a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=["timesteps", "split", "metric", "value"])
+            if new_file:
+                writer.writeheader()
+            writer.writerows(rows)

@@ -1,0 +1,253 @@
+"""The goal-conditioned off-policy base class shared by every algorithm of the paper.
+
+It owns what the algorithms have in common: the space checks, the goal-relabeling replay buffer with
+the algorithm's default goal mixture, the training loop (sample, loss, optimizer step, temperature
+update, Polyak target update), logging and the save parameters. An algorithm adds only
+:meth:`critic_loss` and its policy.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, GoalReplaySamples
+from sb3_stitch.common.policies import GoalConditionedPolicy
+
+GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
+TEMPERATURE_GOALS = ("random", "batch")
+
+
+def check_goal_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
+    """Raise a clear error unless the spaces are a GoalEnv dict of uint8 grids and discrete actions."""
+    if not isinstance(observation_space, spaces.Dict) or set(observation_space.spaces) != set(GOAL_KEYS):
+        raise ValueError(
+            f"observation space must be a GoalEnv spaces.Dict with keys {list(GOAL_KEYS)}, got {observation_space}"
+        )
+    shapes = {key: observation_space[key].shape for key in GOAL_KEYS}
+    if len(set(shapes.values())) != 1 or any(
+        not isinstance(observation_space[key], spaces.Box) or observation_space[key].dtype != np.uint8
+        for key in GOAL_KEYS
+    ):
+        raise ValueError(f"observation, achieved_goal and desired_goal must be uint8 Box spaces of one shape, "
+                         f"got {observation_space}")
+    if not isinstance(action_space, spaces.Discrete):
+        raise ValueError(f"action space must be spaces.Discrete, got {action_space}")
+
+
+class GoalConditionedAlgorithm(OffPolicyAlgorithm):
+    """Off-policy goal-conditioned RL with hindsight relabeling and a Boltzmann policy.
+
+    Training alternates, as in the paper, between a rollout of ``train_freq`` steps in every env and
+    ``gradient_steps`` updates on relabeled batches. Each update also tunes the temperature so the
+    policy's entropy on (observation, random goal) pairs approaches ``target_entropy``.
+
+    Parameters (beyond SB3's ``OffPolicyAlgorithm``)
+    ----------
+    goal_mixture : dict, optional
+        Fractions of relabeled goal sources ("future", "random", "next", "env"); the algorithm's
+        default (``default_goal_mixture``) when None.
+    temperature_goals : {"random", "batch"}
+        Goals paired with the batch observations for the temperature loss: fresh random stored goals
+        (the paper's choice) or the batch's own relabeled goals (one forward pass cheaper).
+    """
+
+    default_goal_mixture: ClassVar[dict[str, float]] = {"future": 0.5, "random": 0.5}
+    uses_target_network: ClassVar[bool] = True
+    policy: GoalConditionedPolicy
+    replay_buffer: GoalRelabelingReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[GoalConditionedPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 1000,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 100,
+        gradient_steps: int = 100,
+        goal_mixture: dict[str, float] | None = None,
+        temperature_goals: str = "random",
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if temperature_goals not in TEMPERATURE_GOALS:
+            raise ValueError(f"temperature_goals must be one of {TEMPERATURE_GOALS}, got {temperature_goals!r}")
+        if not 0.0 < tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {tau}")
+        if not 0.0 < gamma < 1.0:
+            raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            replay_buffer_class=GoalRelabelingReplayBuffer,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            support_multi_env=True,
+            supported_action_spaces=(spaces.Discrete,),
+        )
+        self.goal_mixture = dict(self.default_goal_mixture if goal_mixture is None else goal_mixture)
+        self.temperature_goals = temperature_goals
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------------------ set-up
+    def _setup_model(self) -> None:
+        check_goal_spaces(self.observation_space, self.action_space)
+        # The buffer is built here (SB3 skips building an existing one) so that the env's reward
+        # function reaches it without being stored in replay_buffer_kwargs, which are saved.
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        compute_reward, goal_key = reward_functions(self.env)
+        self.replay_buffer = GoalRelabelingReplayBuffer(
+            self.buffer_size,
+            self.observation_space,
+            self.action_space,
+            device=self.device,
+            n_envs=self.n_envs,
+            compute_reward=compute_reward,
+            goal_key=goal_key,
+            **{**self.replay_buffer_kwargs, "goal_mixture": self.goal_mixture, "gamma": self.gamma,
+               "compute_mc_returns": self.needs_mc_returns},
+        )
+        super()._setup_model()
+        self._create_aliases()
+
+    @property
+    def needs_mc_returns(self) -> bool:
+        """Whether batches need Monte-Carlo returns under the relabeled goal."""
+        return False
+
+    def _attach_reward_fn(self) -> None:
+        """Give the buffer the env's vectorised reward (and goal key), as HER needs for relabeling."""
+        self.replay_buffer.set_reward_fn(*reward_functions(self.env))
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        self._attach_reward_fn()
+
+    def load_replay_buffer(self, path, truncate_last_traj: bool = True) -> None:
+        super().load_replay_buffer(path, truncate_last_traj)
+        self._attach_reward_fn()
+
+    # ---------------------------------------------------------------------------- training
+    @abstractmethod
+    def critic_loss(self, batch: GoalReplaySamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """The algorithm's loss on a relabeled batch, and detached scalars to log."""
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.policy.optimizer, self.policy.temperature_optimizer])
+        sums: dict[str, th.Tensor] = {}
+        for _ in range(gradient_steps):
+            batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            loss, logs = self.critic_loss(batch)
+            self.policy.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.policy.optimizer.step()
+            logs["temperature_loss"] = self._update_temperature(batch)
+            if self.uses_target_network:
+                with th.no_grad():
+                    th._foreach_lerp_(self._target_params, self._online_params, self.tau)
+            logs["loss"] = loss.detach()
+            for key, value in logs.items():
+                sums[key] = sums.get(key, 0.0) + value
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/alpha", self.policy.temperature.alpha.item())
+        for key, value in sums.items():
+            self.logger.record(f"train/{key}", float(value) / max(gradient_steps, 1))
+
+    def _update_temperature(self, batch: GoalReplaySamples) -> th.Tensor:
+        """One step on log_alpha towards the target entropy; returns the detached loss."""
+        observations = batch.observations["observation"]
+        if self.temperature_goals == "random":
+            goals = self.replay_buffer.sample_goals(len(observations))
+        else:
+            goals = batch.observations["desired_goal"]
+        with th.no_grad():
+            logits = self.policy.action_logits(observations, goals)
+        temperature_loss = self.policy.temperature.loss(logits)
+        self.policy.temperature_optimizer.zero_grad(set_to_none=True)
+        temperature_loss.backward()
+        self.policy.temperature_optimizer.step()
+        return temperature_loss.detach()
+
+    def _create_aliases(self) -> None:
+        """Cache the parameter lists the Polyak update walks every gradient step."""
+        if self.uses_target_network:
+            self._online_params = list(self.policy.critic.parameters())
+            self._target_params = list(self.policy.critic_target.parameters())
+
+    # ------------------------------------------------------------------- fast collection path
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
+        """Uniform warm-up actions drawn in one call (SB3 samples them one env at a time)."""
+        if self.num_timesteps < learning_starts:
+            actions = np.random.randint(self.action_space.n, size=n_envs)
+            return actions, actions
+        return super()._sample_action(learning_starts, action_noise, n_envs)
+
+    def _update_info_buffer(self, infos, dones: np.ndarray | None = None) -> None:
+        """Read the infos of ended episodes only: episode stats and success exist only there."""
+        if dones is None:
+            return super()._update_info_buffer(infos, dones)
+        for idx in np.flatnonzero(dones):
+            info = infos[idx]
+            if info.get("episode") is not None:
+                self.ep_info_buffer.extend([info["episode"]])
+            if info.get("is_success") is not None:
+                self.ep_success_buffer.append(info["is_success"])
+
+    # -------------------------------------------------------------------------- save / load
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params()]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer", "policy.temperature_optimizer"], []
+
+
+def _reward_fn_missing(achieved_goal, desired_goal, info):
+    raise RuntimeError("this model has no env to relabel rewards with: pass env= to load() or call set_env()")
+
+
+def reward_functions(env: VecEnv | None):
+    """The env's vectorised ``compute_reward`` and, where it has one, its ``goal_key`` (None otherwise)."""
+    if env is None:
+        return _reward_fn_missing, None
+    compute_reward = getattr(env, "compute_reward", None)
+    goal_key = getattr(env, "goal_key", None)
+    if compute_reward is None:
+        compute_reward = env.get_attr("compute_reward", indices=[0])[0]
+        if env.has_attr("goal_key"):
+            goal_key = env.get_attr("goal_key", indices=[0])[0]
+    return compute_reward, goal_key

@@ -1,0 +1,170 @@
+"""The goal-conditioned Boltzmann policy every algorithm of the paper shares.
+
+There is no separate actor: actions are sampled from ``softmax(logits(s, g, .) / alpha)`` where the
+logits are the algorithm's action values (averaged over the critic ensemble) and ``alpha`` a learned
+temperature tuned to a target entropy. Algorithms only define :meth:`action_logits` and their critic
+modules; sampling, the temperature, the optimizers and save/load live here.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+
+from sb3_stitch.common.networks import GridEncoding, make_ensemble_network
+from sb3_stitch.common.temperature import BoltzmannTemperature
+
+CRITIC_SIZES = {
+    # The paper's two critics: the default MLP and the scaled residual network of its scaling section.
+    "small": {"arch": "mlp", "hidden_sizes": (256, 256)},
+    "big": {"arch": "residual", "width": 1024, "n_blocks": 2},
+}
+
+
+def resolve_critic(net_arch: str | dict[str, Any] | None) -> dict[str, Any]:
+    """Critic architecture from a size name ("small" / "big") or an explicit dict with ``arch``."""
+    if net_arch is None:
+        net_arch = "small"
+    if isinstance(net_arch, str):
+        if net_arch not in CRITIC_SIZES:
+            raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)} or a dict with 'arch', got {net_arch!r}")
+        return dict(CRITIC_SIZES[net_arch])
+    if not isinstance(net_arch, dict) or "arch" not in net_arch:
+        raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)} or a dict with 'arch', got {net_arch!r}")
+    return dict(net_arch)
+
+
+class GoalConditionedPolicy(BasePolicy):
+    """Boltzmann policy over a goal-conditioned critic ensemble.
+
+    Parameters
+    ----------
+    observation_space : spaces.Dict
+        GoalEnv dict space (``observation``, ``achieved_goal``, ``desired_goal``), uint8 grids.
+    action_space : spaces.Discrete
+    lr_schedule : Schedule
+        Learning rate of the critic and of the temperature.
+    net_arch : str or dict
+        "small" (MLP (256, 256), the paper's default), "big" (residual, width 1024, 2 blocks) or a
+        dict ``{"arch": "mlp" | "residual", ...network kwargs}``.
+    encoding : str
+        Input encoding of the grid codes: "raw" (paper default), "scaled", "onehot", "factored".
+    n_critics : int
+        Ensemble size (2, the paper's).
+    target_entropy : float
+        Target entropy of the Boltzmann policy in nats (1.1 ~ ln(|A| / 2)).
+    init_alpha : float
+        Initial temperature.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Discrete,
+        lr_schedule: Schedule,
+        net_arch: str | dict[str, Any] | None = None,
+        encoding: str = "raw",
+        n_critics: int = 2,
+        target_entropy: float = 1.1,
+        init_alpha: float = 1.0,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(observation_space, action_space, optimizer_class=optimizer_class,
+                         optimizer_kwargs=optimizer_kwargs)
+        if not isinstance(n_critics, int) or n_critics < 1:
+            raise ValueError(f"n_critics must be a positive integer, got {n_critics!r}")
+        if target_entropy >= np.log(action_space.n):
+            raise ValueError(f"target_entropy must be below ln(n_actions) = {np.log(action_space.n):.3f}, "
+                             f"got {target_entropy}")
+        self.net_arch = resolve_critic(net_arch)
+        self.encoding = encoding
+        self.n_critics = n_critics
+        self.n_actions = int(action_space.n)
+        self.n_cells = int(np.prod(observation_space["observation"].shape))
+        self.target_entropy = target_entropy
+        self.init_alpha = init_alpha
+        self.grid_encoding = GridEncoding(encoding)
+        self.temperature = BoltzmannTemperature(init_alpha=init_alpha, target_entropy=target_entropy)
+        self._build(lr_schedule)
+
+    # --------------------------------------------------------------------------- construction
+    def _build(self, lr_schedule: Schedule) -> None:
+        self._build_critic()
+        critic_params = [p for name, p in self.named_parameters()
+                         if not name.startswith(("temperature.", "critic_target."))]
+        self.optimizer = self.optimizer_class(critic_params, lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.temperature_optimizer = self.optimizer_class(self.temperature.parameters(), lr=lr_schedule(1))
+
+    @abstractmethod
+    def _build_critic(self) -> None:
+        """Create the critic modules (and ``critic_target`` where the algorithm bootstraps)."""
+
+    def make_network(self, in_dim: int, out_dim: int) -> th.nn.Module:
+        """An ensemble of ``n_critics`` networks of the configured architecture."""
+        kwargs = dict(self.net_arch)
+        arch = kwargs.pop("arch")
+        return make_ensemble_network(arch, self.n_critics, in_dim, out_dim, **kwargs)
+
+    @property
+    def grid_features(self) -> int:
+        """Width of one encoded grid."""
+        return self.grid_encoding.out_dim(self.n_cells)
+
+    def encode(self, *grids: th.Tensor) -> th.Tensor:
+        """Concatenated encodings of uint8 grids (B, C) each."""
+        return th.cat([self.grid_encoding(g) for g in grids], dim=-1)
+
+    # ------------------------------------------------------------------------------- acting
+    @abstractmethod
+    def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
+        """Boltzmann logits (B, n_actions) of observations and goals (uint8 (B, C))."""
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        logits = self.action_logits(observation["observation"], observation["desired_goal"])
+        return self.temperature.sample(logits, deterministic)
+
+    def predict_values(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The critic's action values (Boltzmann logits) for a numpy dict batch, (B, n_actions)."""
+        obs, _ = self.obs_to_tensor(observation)
+        with th.no_grad():
+            logits = self.action_logits(obs["observation"], obs["desired_goal"])
+        return logits.cpu().numpy()
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,
+                    optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding, n_critics=self.n_critics,
+                    target_entropy=self.target_entropy, init_alpha=self.init_alpha)
+        return data
+
+
+class ActionValuePolicy(GoalConditionedPolicy):
+    """A critic ensemble with one output per action, f(s, g, .), and a Polyak-averaged target copy.
+
+    GCDQN reads the outputs as Q-values and C-learning as classifier logits; both act on the ensemble
+    mean.
+    """
+
+    def _build_critic(self) -> None:
+        self.critic = self.make_network(2 * self.grid_features, self.n_actions)
+        self.critic_target = self.make_network(2 * self.grid_features, self.n_actions)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+
+    def action_values(self, observation: th.Tensor, goal: th.Tensor, target: bool = False) -> th.Tensor:
+        """Per-member outputs (n_critics, B, n_actions) of the online or the target critic."""
+        network = self.critic_target if target else self.critic
+        return network(self.encode(observation, goal))
+
+    def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
+        return self.action_values(observation, goal).mean(dim=0)

@@ -1,0 +1,129 @@
+"""Contrastive critics: a state-action encoder and a goal encoder whose energy scores reachability."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.type_aliases import Schedule
+
+from sb3_stitch.common.policies import GoalConditionedPolicy
+from sb3_stitch.common.quasimetrics import euclidean_distances, mrn_distance
+
+ENERGIES = ("dot", "l2", "cosine", "mrn")
+
+
+def pairwise_energy(energy: str, x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor:
+    """Energies ``(..., P, R)`` of every embedding of ``x`` ``(..., P, d)`` with every one of ``y`` ``(..., R, d)``.
+
+    Parameters
+    ----------
+    energy : {"dot", "l2", "cosine", "mrn"}
+        ``x . y / sqrt(d)`` (the paper's; the scaling keeps initial logits O(1) whatever ``d``),
+        ``-||x - y||_2``, the cosine similarity (bounded in [-1, 1]) or minus the MRN quasimetric
+        ``d(x, y)`` (:func:`sb3_stitch.common.quasimetrics.mrn_distance`, ``n_components`` components).
+    """
+    if energy == "dot":
+        return x @ y.mT / math.sqrt(x.shape[-1])
+    if energy == "l2":
+        return -euclidean_distances(x, y)
+    if energy == "cosine":
+        return F.normalize(x, dim=-1) @ F.normalize(y, dim=-1).mT
+    if energy == "mrn":
+        return -mrn_distance(x, y, n_components)
+    raise ValueError(f"energy must be one of {ENERGIES}, got {energy!r}")
+
+
+class ContrastivePolicy(GoalConditionedPolicy):
+    """Boltzmann policy over a contrastive critic ``Q(s, a, g) = exp(e(phi(s, a), psi(g)))``.
+
+    Each of the ``n_critics`` ensemble members has its own pair of encoders; both encoders are ensemble
+    networks of the configured ``net_arch``, so all members are evaluated in one batched call. The
+    Boltzmann logits are ``log mean_members Q`` (a logsumexp over members minus ``log E``): the
+    ensemble averages Q itself (the occupancy ratio the energies estimate in log space), not the energies.
+
+    The action enters ``phi`` as a one-hot vector concatenated to the encoded observation, the faithful
+    reading of ``phi(s, a)`` (and the paper's code). Acting therefore encodes ``(s, a)`` for every action,
+    ``B * n_actions`` rows; ``psi(g)`` is computed once per row.
+
+    Parameters
+    ----------
+    repr_dim : int
+        Width of the embeddings (64, the paper's representation dimension).
+    energy : {"dot", "l2", "cosine", "mrn"}
+        See :func:`pairwise_energy`.
+    n_components : int
+        MRN components (``energy="mrn"`` only); ``repr_dim`` must be a multiple of ``2 * n_components``.
+    Other parameters: see :class:`sb3_stitch.common.policies.GoalConditionedPolicy`.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Discrete,
+        lr_schedule: Schedule,
+        repr_dim: int = 64,
+        energy: str = "dot",
+        n_components: int = 8,
+        **kwargs: Any,
+    ) -> None:
+        for name, value in (("repr_dim", repr_dim), ("n_components", n_components)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if energy not in ENERGIES:
+            raise ValueError(f"energy must be one of {ENERGIES}, got {energy!r}")
+        if energy == "mrn" and repr_dim % (2 * n_components):
+            raise ValueError(f"repr_dim must be a multiple of 2 * n_components = {2 * n_components} for the MRN "
+                             f"energy, got repr_dim={repr_dim}")
+        self.repr_dim = repr_dim
+        self.energy = energy
+        self.n_components = n_components
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _build_critic(self) -> None:
+        self.phi = self.make_network(self.grid_features + self.n_actions, self.repr_dim)
+        self.psi = self.make_network(self.grid_features, self.repr_dim)
+
+    # ---------------------------------------------------------------------------- embeddings
+    def _embed_encoded(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """phi of encoded observations ``(N, F)`` and integer actions ``(N,)``: ``(E, N, repr_dim)``."""
+        one_hot = F.one_hot(actions.long().view(-1), self.n_actions).to(features.dtype)
+        return self.phi(th.cat([features, one_hot], dim=-1))
+
+    def embed_state_actions(self, observation: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)`` or ``(B, 1)``."""
+        return self._embed_encoded(self.encode(observation), actions)
+
+    def embed_goals(self, goal: th.Tensor) -> th.Tensor:
+        """psi(g) ``(E, B, repr_dim)`` of uint8 goals ``(B, C)``."""
+        return self.psi(self.encode(goal))
+
+    # ------------------------------------------------------------------------------ energies
+    def energy_matrix(self, observation: th.Tensor, actions: th.Tensor, goal: th.Tensor) -> th.Tensor:
+        """Energies ``(E, B, B)`` of every (s_i, a_i) of the batch with every goal g_j (positives on the diagonal)."""
+        return pairwise_energy(self.energy, self.embed_state_actions(observation, actions), self.embed_goals(goal),
+                               self.n_components)
+
+    def action_energies(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
+        """Energies ``(E, B, n_actions)`` of every action at each row's (s, g)."""
+        n_rows = len(observation)
+        features = self.encode(observation).repeat_interleave(self.n_actions, dim=0)
+        actions = th.arange(self.n_actions, device=features.device).repeat(n_rows)
+        phi = self._embed_encoded(features, actions).unflatten(1, (n_rows, self.n_actions))
+        psi = self.embed_goals(goal).unsqueeze(2)
+        return pairwise_energy(self.energy, phi, psi, self.n_components).squeeze(-1)
+
+    def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
+        energies = self.action_energies(observation, goal)
+        return th.logsumexp(energies, dim=0) - math.log(energies.shape[0])
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(repr_dim=self.repr_dim, energy=self.energy, n_components=self.n_components)
+        return data
+
+
+MultiInputPolicy = ContrastivePolicy

@@ -1,0 +1,95 @@
+"""``python -m sb3_stitch.zoo train|enjoy [rl-zoo options]``: rl-zoo with the sb3-stitch algorithms.
+
+Before handing the command line over to rl-zoo's ``train()`` or ``enjoy()`` unchanged, the launcher
+
+- registers the algorithms of ``sb3_stitch.ALGORITHMS`` (and their Optuna samplers, for ``-optimize``);
+- makes :func:`sb3_stitch.zoo.make_box_moving_vec_env` the vec env class when ``--env`` is a
+  box-moving id (``--vec-env`` is then ignored: the native env is already batched);
+- ``train`` with one of our algorithms and no ``-conf``: uses the CPU-scale config
+  ``zoo_configs/cpu/<algo>.yml`` (full scale: ``-conf zoo_configs/<algo>.yml``), and checks the YAML
+  section rl-zoo will read, so that a bad key or value fails before any env is built;
+- ``enjoy`` on a box-moving id: adds ``--no-render`` (the env renders to text or RGB arrays, not to a
+  window; record GIFs with ``sb3-stitch record``).
+
+Examples::
+
+    python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -f logs
+    python -m sb3_stitch.zoo train --algo crl --env BoxMoving-few_to_many-g5-b3-m1-train-v0 \\
+        -conf zoo_configs/crl.yml -params "target_entropy:1.0" --seed 1
+    python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -params "target:'mc'"
+    python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -optimize --n-trials 20
+    python -m sb3_stitch.zoo enjoy --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -f logs
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from rl_zoo3.enjoy import enjoy
+from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.train import train
+
+from sb3_stitch import ALGORITHMS
+from sb3_stitch.zoo import is_box_moving, make_box_moving_vec_env, register
+from sb3_stitch.zoo.config import ConfigError, check_section, config_path, load_config_file, select_section
+
+COMMANDS = {"train": train, "enjoy": enjoy}
+USAGE = f"usage: python -m sb3_stitch.zoo {{{','.join(COMMANDS)}}} [rl-zoo options]  (--help for rl-zoo's help)"
+
+
+def _peek(args: Sequence[str]) -> argparse.Namespace:
+    """The options the launcher acts on, parsed with rl-zoo's spellings (abbreviations included)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--algo")
+    parser.add_argument("--env")
+    parser.add_argument("-conf", "--conf-file")
+    return parser.parse_known_args(args)[0]
+
+
+def _check_config(algo: str, env_id: str, path: str) -> None:
+    """Check the section rl-zoo will read from a YAML config (``.py`` configs and modules are rl-zoo's)."""
+    if not path.endswith((".yml", ".yaml")):
+        return
+    name, section = select_section(load_config_file(path), env_id, path)
+    check_section(ALGORITHMS[algo], section, f"{path} [{name}]")
+
+
+def prepare(command: str, args: Sequence[str]) -> list[str]:
+    """Register, pick the vec env class, and return rl-zoo's argument list for ``command``."""
+    register()
+    args = list(args)
+    peek = _peek(args)
+    box_moving = is_box_moving(peek.env)
+    if box_moving:
+        ExperimentManager.default_vec_env_cls = make_box_moving_vec_env
+    if command == "train" and peek.algo in ALGORITHMS:
+        conf = peek.conf_file
+        if conf is None:
+            conf = str(config_path(peek.algo))
+            args += ["--conf-file", conf]
+        _check_config(peek.algo, peek.env or "", conf)
+    if command == "enjoy" and box_moving and "--no-render" not in args:
+        args.append("--no-render")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in COMMANDS:
+        print(USAGE, file=sys.stderr)
+        return 2
+    command = argv[0]
+    try:
+        args = prepare(command, argv[1:])
+    except ConfigError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    sys.argv = [f"python -m sb3_stitch.zoo {command}", *args]
+    COMMANDS[command]()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

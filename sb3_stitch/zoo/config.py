@@ -1,0 +1,189 @@
+"""rl-zoo style hyperparameter files: where they live, how a section is chosen, and how it is checked.
+
+The ``zoo_configs/`` YAML files are read twice: by rl-zoo itself (through ``python -m sb3_stitch.zoo``)
+and by ``sb3-stitch train``. Both read them through the helpers below so that a section means the same
+in both, and so that a typo in a key or an out-of-range value is reported, naming the key and what is
+allowed, before any env or model is built.
+
+A section maps rl-zoo's own keys (:data:`ZOO_KEYS`) and the keyword arguments of the algorithm's
+constructor (found by signature, so every algorithm of ``sb3_stitch.ALGORITHMS`` is covered without a
+list of its own) to values. ``policy_kwargs`` is checked against the policy's constructor the same way.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import numbers
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sb3_stitch.common.policies import resolve_critic
+
+# The repository's config folder; the CPU-scale files, the default of both launchers, sit in cpu/.
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "zoo_configs"
+SCALES = {"cpu": CONFIG_DIR / "cpu", "full": CONFIG_DIR}
+BIG_CRITIC_DIR = "big"
+DEFAULT_SECTION = "default"
+
+# Keys rl-zoo consumes itself (not constructor arguments). The CLI reads n_envs, n_timesteps and policy
+# and ignores monitor_kwargs (it logs success through its own stitching evaluation).
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "monitor_kwargs")
+# Constructor arguments that the launchers set, so a config must not.
+LAUNCHER_KEYS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"})
+POLICY_LAUNCHER_KEYS = frozenset({"observation_space", "action_space", "lr_schedule"})
+
+
+class ConfigError(ValueError):
+    """A config file, section, key or value that cannot be used (the message names it)."""
+
+
+def config_path(algo: str, scale: str = "cpu", critic: str | None = None) -> Path:
+    """The shipped config of ``algo`` at ``scale`` ("cpu" or "full").
+
+    ``critic="big"`` picks the big-critic file (``<scale dir>/big/<algo>.yml``) where one is shipped:
+    its sections are keyed by env id like the others, so the big-critic runs need files of their own.
+    """
+    if scale not in SCALES:
+        raise ConfigError(f"scale must be one of {sorted(SCALES)}, got {scale!r}")
+    folder = SCALES[scale]
+    if critic == "big" and (folder / BIG_CRITIC_DIR / f"{algo}.yml").is_file():
+        folder = folder / BIG_CRITIC_DIR
+    return folder / f"{algo}.yml"
+
+
+def load_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read a YAML config: a mapping of section name (env id or ``default``) to a mapping of keys."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    with path.open() as handle:
+        sections = yaml.safe_load(handle)
+    if not isinstance(sections, dict) or not sections:
+        raise ConfigError(f"config file {path} must map section names (env ids or {DEFAULT_SECTION!r}) to "
+                          f"hyperparameters, got {type(sections).__name__}")
+    for name, section in sections.items():
+        if not isinstance(section, dict):
+            raise ConfigError(f"section {name!r} of {path} must be a mapping of hyperparameters, "
+                              f"got {type(section).__name__}")
+    return sections
+
+
+def select_section(sections: Mapping[str, dict[str, Any]], env_id: str, path: str | Path) -> tuple[str, dict]:
+    """The section of ``env_id``, else the ``default`` one (rl-zoo's rule), as ``(name, copy)``."""
+    for name in (env_id, DEFAULT_SECTION):
+        if name in sections:
+            return name, dict(sections[name])
+    raise ConfigError(f"{path} has no section {env_id!r} and no {DEFAULT_SECTION!r} section; "
+                      f"its sections: {sorted(sections)}")
+
+
+def constructor_parameters(cls: type) -> dict[str, inspect.Parameter]:
+    """Keyword parameters of ``cls(...)``, following ``**kwargs`` up the MRO to the base constructors."""
+    parameters: dict[str, inspect.Parameter] = {}
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        forwards = False
+        for name, parameter in inspect.signature(vars(klass)["__init__"]).parameters.items():
+            if parameter.kind is inspect.Parameter.VAR_KEYWORD:
+                forwards = True
+            elif name != "self" and parameter.kind is not inspect.Parameter.VAR_POSITIONAL:
+                parameters.setdefault(name, parameter)
+        if not forwards:
+            break
+    return parameters
+
+
+def policy_class(algo_class: type, policy: Any) -> type:
+    """The policy class a config's ``policy`` names: an alias of the algorithm or a dotted import path."""
+    aliases = getattr(algo_class, "policy_aliases", {})
+    if isinstance(policy, type):
+        return policy
+    if isinstance(policy, str) and policy in aliases:
+        return aliases[policy]
+    if isinstance(policy, str) and "." in policy:
+        module_name, _, name = policy.rpartition(".")
+        try:
+            return getattr(importlib.import_module(module_name), name)
+        except (ImportError, AttributeError) as error:
+            raise ConfigError(f"policy {policy!r} cannot be imported: {error}") from error
+    raise ConfigError(f"policy must be one of {sorted(aliases)} or a dotted import path, got {policy!r}")
+
+
+def _number(key: str, value: Any, low: float, strict: bool = True, integer: bool = False) -> None:
+    kind = numbers.Integral if integer else numbers.Real
+    ok = isinstance(value, kind) and not isinstance(value, bool) and (value > low if strict else value >= low)
+    if not ok:
+        what = "an integer" if integer else "a number"
+        bound = f"> {low}" if strict else f">= {low}"
+        raise ConfigError(f"{key} must be {what} {bound}, got {value!r}")
+
+
+def check_values(section: Mapping[str, Any], where: str = "config") -> None:
+    """Range checks of the keys whose bad values SB3 would only notice during training (or never)."""
+    try:
+        for key in ("n_envs", "n_timesteps", "batch_size"):
+            if key in section:
+                _number(key, section[key], 0, integer=True)
+        if "learning_starts" in section:
+            _number("learning_starts", section["learning_starts"], 0, strict=False, integer=True)
+        if "learning_rate" in section:
+            _number("learning_rate", section["learning_rate"], 0)
+        if "gradient_steps" in section and section["gradient_steps"] != -1:
+            _number("gradient_steps (or -1: one per collected step)", section["gradient_steps"], 0, integer=True)
+        if "train_freq" in section:
+            freq = section["train_freq"]
+            pair = isinstance(freq, (list, tuple)) and len(freq) == 2
+            frequency, unit = (freq[0], freq[1]) if pair else (freq, "step")
+            _number("train_freq", frequency, 0, integer=True)
+            if unit not in ("step", "episode"):
+                raise ConfigError(f"train_freq must be an integer or [n, 'step' | 'episode'], got {freq!r}")
+        if "buffer_size" in section:
+            n_envs = section.get("n_envs", 1)
+            _number("buffer_size", section["buffer_size"], 0, integer=True)
+            if section["buffer_size"] < 2 * n_envs:
+                raise ConfigError(f"buffer_size must give at least 2 slots per env (>= 2 * n_envs = {2 * n_envs}), "
+                                  f"got {section['buffer_size']}")
+    except ConfigError as error:
+        raise ConfigError(f"{where}: {error}") from None
+
+
+def check_section(algo_class: type, section: Mapping[str, Any], where: str = "config") -> None:
+    """Check a section's keys (and ``policy_kwargs`` keys) against the algorithm and policy constructors.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first unknown or launcher-owned key with the valid keys, or an out-of-range value.
+    """
+    accepted = set(constructor_parameters(algo_class)) - LAUNCHER_KEYS
+    valid = sorted(accepted | set(ZOO_KEYS))
+    unknown = sorted(set(section) - set(valid))
+    if unknown:
+        owned = sorted(set(unknown) & LAUNCHER_KEYS)
+        if owned:
+            raise ConfigError(f"{where}: {owned} are set by the launcher (command-line options), not by configs")
+        raise ConfigError(f"{where}: unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
+    check_values(section, where)
+    policy = policy_class(algo_class, section.get("policy", "MultiInputPolicy"))
+    policy_kwargs = section.get("policy_kwargs") or {}
+    if not isinstance(policy_kwargs, Mapping):
+        raise ConfigError(f"{where}: policy_kwargs must be a mapping, got {policy_kwargs!r}")
+    policy_valid = sorted(set(constructor_parameters(policy)) - POLICY_LAUNCHER_KEYS)
+    unknown = sorted(set(policy_kwargs) - set(policy_valid))
+    if unknown:
+        raise ConfigError(f"{where}: unknown policy_kwargs {unknown} for {policy.__name__}; valid: {policy_valid}")
+    if "net_arch" in policy_kwargs:
+        try:
+            resolve_critic(policy_kwargs["net_arch"])
+        except ValueError as error:
+            raise ConfigError(f"{where}: policy_kwargs.{error}") from None
+
+
+def model_kwargs(section: Mapping[str, Any]) -> dict[str, Any]:
+    """The section's constructor arguments (rl-zoo's own keys removed; ``policy`` is positional)."""
+    return {key: value for key, value in section.items() if key not in ZOO_KEYS}

@@ -1,0 +1,372 @@
+"""Run loading, figures and the analyze command (analysis.runs / plots / report / __main__).
+
+Run directories are written by hand (config.yml + evaluations.csv), and the model-based sections run
+on a stand-in for the rollout/support modules, so these tests depend on neither training nor those
+modules.
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+from matplotlib.container import ErrorbarContainer
+
+from analysis import plots, report
+from analysis.__main__ import main
+from analysis.runs import COLUMNS, final_values, find_run_dirs, load_model, load_runs, read_config
+from analysis.stats import final_summary
+
+ALGOS = ("crl", "gcdqn_td")
+SEEDS = (0, 1, 2)
+TASK = "quarters-g4-b1"
+STEPS = (1000, 2000, 3000)
+REPS = "200"
+
+
+def expected_train(algo, seed, step):
+    return round(step / 3000 - 0.1 * seed, 3)
+
+
+def expected_test(algo, seed, step):
+    return round(expected_train(algo, seed, step) * (0.5 if algo == "crl" else 0.8), 3)
+
+
+def write_run(root, algo, seed, critic="small", task=TASK, evaluations=True, gap=True):
+    """A run directory as training writes it: config.yml and a tidy evaluations.csv."""
+    run_dir = root / f"{algo}_{critic}" / task / f"seed_{seed}"
+    run_dir.mkdir(parents=True)
+    config = {"algo": algo, "algo_class": "sb3_stitch.GCDQN", "task_id": task, "regime": "quarters",
+              "task": {"grid_size": 4, "n_boxes": 1}, "critic": critic, "seed": seed, "n_envs": 4,
+              "n_timesteps": STEPS[-1], "hyperparams": {}}
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+    if evaluations:
+        rows = []
+        for step in STEPS:
+            train, test = expected_train(algo, seed, step), expected_test(algo, seed, step)
+            for split, value in (("train", train), ("test", test)):
+                rows += [(step, split, "success", value), (step, split, "success_any", value),
+                         (step, split, "boxes_on_target", value), (step, split, "first_success_step", 30.0)]
+            if gap:
+                rows.append((step, "gap", "success", train - test))
+        pd.DataFrame(rows, columns=["timesteps", "split", "metric", "value"]).to_csv(
+            run_dir / "evaluations.csv", index=False)
+    return run_dir
+
+
+@pytest.fixture
+def runs(tmp_path):
+    root = tmp_path / "runs"
+    for algo in ALGOS:
+        for seed in SEEDS:
+            write_run(root, algo, seed)
+    return root
+
+
+# ---------------------------------------------------------------------------------------- loading
+def test_loading_a_root_gives_one_tidy_table(runs):
+    df = load_runs(runs)
+    assert list(df.columns) == list(COLUMNS)
+    assert len(df) == len(ALGOS) * len(SEEDS) * len(STEPS) * 9
+    assert df["run_dir"].nunique() == 6
+    assert sorted(df["algo"].unique()) == list(ALGOS)
+    assert set(df["task"]) == {TASK} and set(df["critic"]) == {"small"}
+    assert sorted(df["seed"].unique()) == list(SEEDS)
+    row = df[(df["algo"] == "crl") & (df["seed"] == 1) & (df["timesteps"] == 2000) & (df["split"] == "test")
+             & (df["metric"] == "success")]
+    assert row["value"].item() == pytest.approx(expected_test("crl", 1, 2000))
+
+
+def test_explicit_run_dirs_and_roots_can_be_mixed(runs):
+    one = runs / "crl_small" / TASK / "seed_0"
+    assert find_run_dirs([one]) == [one]
+    assert len(find_run_dirs([one, runs / "gcdqn_td_small"])) == 4
+
+
+def test_final_values_keep_the_last_evaluation_per_run(runs):
+    final = final_values(load_runs(runs))
+    assert set(final["timesteps"]) == {STEPS[-1]}
+    assert len(final) == 6 * 9
+    crl = final[(final["algo"] == "crl") & (final["split"] == "train") & (final["metric"] == "success")]
+    assert sorted(crl["value"]) == sorted(expected_train("crl", s, STEPS[-1]) for s in SEEDS)
+
+
+def test_a_run_without_evaluations_is_an_error_naming_the_file(tmp_path):
+    run_dir = write_run(tmp_path, "crl", 0, evaluations=False)
+    with pytest.raises(FileNotFoundError, match="evaluations.csv"):
+        load_runs(run_dir)
+    with pytest.raises(FileNotFoundError, match="evaluations.csv"):
+        load_runs(tmp_path)
+
+
+def test_a_folder_without_runs_is_an_error_naming_config_yml(tmp_path):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="config.yml"):
+        load_runs(tmp_path / "empty")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        load_runs(tmp_path / "missing")
+
+
+def test_bad_config_and_evaluations_are_named(tmp_path):
+    run_dir = write_run(tmp_path, "crl", 0)
+    (run_dir / "config.yml").write_text(yaml.safe_dump({"algo": "crl", "seed": 0}))
+    with pytest.raises(ValueError, match="task_id"):
+        read_config(run_dir)
+    run_dir = write_run(tmp_path, "cmd", 0)
+    pd.DataFrame({"timesteps": [1], "value": [0.5]}).to_csv(run_dir / "evaluations.csv", index=False)
+    with pytest.raises(ValueError, match="split"):
+        load_runs(run_dir)
+
+
+def test_load_model_resolves_algo_class_and_names_a_missing_model(tmp_path):
+    run_dir = write_run(tmp_path, "crl", 0)
+    with pytest.raises(FileNotFoundError, match="model.zip"):
+        load_model(run_dir)
+    (run_dir / "model.zip").write_bytes(b"")
+    config = read_config(run_dir) | {"algo_class": "GCDQN"}
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+    with pytest.raises(ValueError, match="algo_class"):
+        load_model(run_dir)
+
+
+# ---------------------------------------------------------------------------------------- figures
+def data_lines(ax):
+    return {line.get_label(): line for line in ax.get_lines() if len(line.get_xdata())}
+
+
+def test_learning_curves_draw_train_and_test_per_algo(runs):
+    df = load_runs(runs)
+    fig = plots.plot_learning_curves(df, reps=int(REPS))
+    (ax,) = fig.axes
+    lines = data_lines(ax)
+    assert sorted(lines) == sorted(f"{a} {s}" for a in ALGOS for s in ("train", "test"))
+    assert ax.get_xlabel() == "environment steps" and ax.get_ylabel() == "success (IQM)"
+    assert ax.get_title() == TASK
+    assert lines["crl train"].get_linestyle() == "-" and lines["crl test"].get_linestyle() == "--"
+    np.testing.assert_array_equal(lines["crl train"].get_xdata(), STEPS)
+    assert len(ax.collections) == 4  # one CI band per line
+
+
+def test_several_critic_sizes_get_their_own_curves_and_markers(runs):
+    for seed in SEEDS:
+        write_run(runs, "crl", seed, critic="big")
+    df = load_runs(runs)
+    assert "crl [big] train" in data_lines(plots.plot_learning_curves(df, reps=50).axes[0])
+    ax = plots.plot_train_vs_test(df, reps=50).axes[0]
+    (points,) = ax.collections
+    assert len(points.get_offsets()) == 3  # crl small, crl big, gcdqn_td small
+    assert {"small", "big"} <= set(ax.get_legend_handles_labels()[1])
+
+
+def test_train_vs_test_scatter_has_one_point_per_algo_and_the_identity_line(runs):
+    df = load_runs(runs)
+    summary = final_summary(df, reps=int(REPS))
+    ax = plots.plot_train_vs_test(df, summary=summary).axes[0]
+    identity = data_lines(ax)[plots.IDENTITY_LABEL]
+    np.testing.assert_array_equal(identity.get_xdata(), identity.get_ydata())
+    (points,) = ax.collections
+    offsets = np.asarray(points.get_offsets())
+    assert len(offsets) == len(ALGOS)
+    expected = summary[(summary["metric"] == "success") & (summary["split"] == "train")]["iqm"]
+    np.testing.assert_allclose(sorted(offsets[:, 0]), sorted(expected))
+    assert ax.get_xlabel() == "train success (IQM)" and ax.get_ylabel() == "test success (IQM)"
+
+
+def test_gap_bars_have_one_bar_and_error_bar_per_algo(runs):
+    df = load_runs(runs)
+    ax = plots.plot_generalization_gap(df, reps=int(REPS)).axes[0]
+    assert len(ax.patches) == len(ALGOS)
+    (errors,) = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+    assert len(errors.lines[2][0].get_segments()) == len(ALGOS)
+    assert [tick.get_text() for tick in ax.get_xticklabels()] == list(ALGOS)
+    assert ax.get_xlabel() == "algorithm" and "gap" in ax.get_ylabel()
+
+
+def test_run_figures_refuse_tables_without_the_needed_rows(runs):
+    df = load_runs(runs)
+    with pytest.raises(ValueError, match="'gap'"):
+        plots.plot_generalization_gap(df[df["split"] != "gap"])
+    with pytest.raises(ValueError, match="'test'"):
+        plots.plot_learning_curves(df[df["split"] != "test"])
+    with pytest.raises(ValueError, match="seed"):
+        plots.plot_train_vs_test(df.drop(columns="seed"))
+
+
+def test_off_support_scatter_titles_spearman_rho():
+    table = pd.DataFrame({"algo": ["crl"] * 3 + ["cmd"] * 3, "off_support_fraction": [0, .2, .4, .6, .8, 1.0],
+                          "success": [1.0, .9, .8, .5, .2, 0.0]})
+    ax = plots.plot_off_support_vs_success(table).axes[0]
+    assert ax.get_title() == "Spearman ρ = -1.00"
+    assert len(ax.collections[0].get_offsets()) == 6
+    assert ax.get_xlabel() == "off-support fraction of visited states" and ax.get_ylabel() == "test success"
+    with pytest.raises(ValueError, match="off_support_fraction"):
+        plots.plot_off_support_vs_success(table.drop(columns="off_support_fraction"))
+    constant = plots.plot_off_support_vs_success(table.assign(success=0.0)).axes[0]
+    assert constant.get_title() == "Spearman ρ = n/a"
+
+
+def grid_observations(agent_cells, box_cells, n_cells=16):
+    """Observations with the agent (code 3, or 5 on a box) and one box (code 1) per row."""
+    obs = np.zeros((len(agent_cells), n_cells), dtype=np.uint8)
+    rows = np.arange(len(agent_cells))
+    obs[rows, box_cells] = 1
+    obs[rows, agent_cells] = np.where(np.asarray(agent_cells) == box_cells, 5, 3)
+    return obs
+
+
+def test_visitation_heatmaps_show_agent_and_box_frequencies():
+    train = grid_observations([0, 0, 1, 5], [15, 15, 15, 5])
+    test = grid_observations([2, 2], [3, 3])[None]  # (episodes, T, C) works too
+    agent, box = plots.visitation(train)
+    assert agent.shape == (4, 4) and agent.sum() == pytest.approx(1.0)
+    assert agent[0, 0] == pytest.approx(0.5) and box[3, 3] == pytest.approx(0.75)
+    assert box[1, 1] == pytest.approx(0.25)  # code 5: the agent stands on a box
+    fig = plots.plot_visitation({"train": train, "test": test})
+    heatmaps = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in heatmaps] == ["train: agent visitation", "train: box occupancy",
+                                                   "test: agent visitation", "test: box occupancy"]
+    assert heatmaps[2].collections[0].get_array().reshape(4, 4)[0, 2] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("observations, match", [
+    (np.zeros((3, 15), dtype=np.uint8), "square"), (np.full((2, 16), 2, dtype=np.uint8), r"\[2\]"),
+])
+def test_visitation_rejects_non_grids_and_target_codes(observations, match):
+    with pytest.raises(ValueError, match=match):
+        plots.visitation(observations)
+
+
+def test_value_vs_distance_boxes_per_distance_with_spearman_rho():
+    distance = np.repeat([0, 1, 2, 3, np.inf], 4)
+    table = pd.DataFrame({"algo": "crl", "optimal_distance": distance, "value": np.nan_to_num(-distance)})
+    ax = plots.plot_value_vs_distance(table).axes[0]
+    assert ax.get_title() == "crl: Spearman ρ = -1.00"
+    assert [tick.get_text() for tick in ax.get_xticklabels()] == ["0", "1", "2", "3"]
+    assert ax.get_xlabel() == "optimal distance to the goal (steps)" and ax.get_ylabel() == "critic value"
+
+
+def test_figures_are_saved_as_png_and_pdf(tmp_path):
+    table = pd.DataFrame({"optimal_distance": [0, 1, 2], "value": [3.0, 2.0, 1.0]})
+    plots.plot_value_vs_distance(table, path=tmp_path / "figs" / "value")
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["value.pdf", "value.png"]
+
+
+# ---------------------------------------------------------------------------------------- command
+FIGURES = ("learning_curves", "train_vs_test", "generalization_gap")
+
+
+def test_analyze_writes_tables_figures_and_a_report_referencing_each(runs, tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main([str(runs), "--out", str(out), "--reps", REPS]) == 0
+    for name in ("final_summary.csv", "learning_curves.csv", "report.md"):
+        assert (out / name).is_file()
+    for name in FIGURES:
+        for fmt in ("png", "pdf"):
+            assert (out / "figures" / f"{name}.{fmt}").stat().st_size > 0
+    text = (out / "report.md").read_text()
+    for name in FIGURES:
+        assert f"](figures/{name}.png)" in text
+    assert "Skipped sections" in text and "model.zip" in text
+    assert "| crl | quarters-g4-b1 | small |" in text
+    summary = pd.read_csv(out / "final_summary.csv")
+    assert len(summary) == len(ALGOS) * 9
+    printed = capsys.readouterr().out
+    assert "Final success" in printed and "gcdqn_td" in printed
+
+
+def test_a_report_without_gap_rows_skips_only_the_gap_figure(tmp_path):
+    for seed in SEEDS:
+        write_run(tmp_path / "runs", "crl", seed, gap=False)
+    path = report.write_report(tmp_path / "runs", tmp_path / "out", reps=50)
+    text = path.read_text()
+    assert "- generalization gap: evaluations.csv holds no split=gap rows" in text
+    assert "](figures/train_vs_test.png)" in text and "generalization_gap.png" not in text
+
+
+def test_analyze_help_shows_every_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    help_text = capsys.readouterr().out
+    defaults = ("(default: report)", "(default: 20)", "(default: 0)", "(default: 2000)", "(default: 500)")
+    for default in defaults:
+        assert default in help_text
+
+
+def test_analyze_reports_bad_input_with_exit_status_2(tmp_path, capsys):
+    assert main([str(tmp_path / "missing"), "--out", str(tmp_path / "out")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="rollout_episodes"):
+        report.write_report(tmp_path, tmp_path / "out", rollout_episodes=0)
+
+
+class FakePolicy:
+    """Critic values that fall with the number of boxes off their goal cells."""
+
+    def predict_values(self, obs):
+        boxes = np.isin(obs["observation"], (1, 5, 11))
+        wanted = np.isin(obs["desired_goal"], (1, 5, 11))
+        value = -(boxes != wanted).sum(axis=1).astype(float)
+        return np.repeat(value[:, None], 6, axis=1)
+
+
+def fake_api():
+    """Stand-in for the rollout/support/planner/measures modules with the signatures the report uses."""
+    def rollout(policy, env_config, n_episodes, seed):
+        rng = np.random.default_rng(seed)
+        states = np.stack([grid_observations(rng.integers(0, 16, 5), rng.integers(0, 16, 5))
+                           for _ in range(n_episodes)])
+        lengths = np.full(n_episodes, 3)
+        return SimpleNamespace(
+            states=states, goals=grid_observations(np.zeros(n_episodes, int), np.full(n_episodes, 15)),
+            success=rng.random(n_episodes) < 0.5, init_grids=np.zeros((n_episodes, 4, 4), np.int8),
+            step_mask=lambda: np.arange(5)[None, :] <= lengths[:, None])
+
+    def off_support(rollouts, support):
+        return SimpleNamespace(off_fraction=(rollouts.states[:, :, 0] == 0).mean(axis=1))
+
+    return report.RolloutAPI(
+        load_support=lambda path: {"path": path},
+        rollout=rollout,
+        off_support=off_support,
+        closed_vs_open=lambda init_grids, support: SimpleNamespace(label="open", closed_fraction=0.25),
+        optimal_distances=lambda obs, goals: (np.isin(obs, (1, 5)).argmax(axis=1) != 15).astype(float),
+    )
+
+
+def test_model_sections_run_when_models_and_supports_exist(runs, tmp_path, monkeypatch):
+    for run_dir in find_run_dirs(runs):
+        (run_dir / "model.zip").write_bytes(b"")
+        (run_dir / "train_support.npz").write_bytes(b"")
+    monkeypatch.setattr(report, "rollout_api", fake_api)
+    monkeypatch.setattr(report, "load_model", lambda run_dir: SimpleNamespace(policy=FakePolicy()))
+    out = tmp_path / "report"
+    report.write_report(runs, out, rollout_episodes=3, reps=int(REPS), value_states=10)
+    text = (out / "report.md").read_text()
+    assert "Skipped sections" not in text
+    names = [*FIGURES, f"off_support_{TASK}", f"critic_value_{TASK}",
+             *(f"visitation_{TASK}_{algo}" for algo in ALGOS)]
+    for name in names:
+        assert f"](figures/{name}.png)" in text
+        assert (out / "figures" / f"{name}.pdf").is_file()
+    episodes = pd.read_csv(out / "rollout_episodes.csv")
+    assert len(episodes) == 6 * 2 * 3
+    assert set(episodes.columns) >= {"algo", "seed", "split", "episode", "success", "off_support_fraction"}
+    values = pd.read_csv(out / "critic_values.csv")
+    assert len(values) == 6 * 10 and values["value"].le(0).all()
+    labels = pd.read_csv(out / "stitching_labels.csv")
+    assert labels["label"].eq("open").all() and len(labels) == 6
+    assert labels["closed_fraction"].eq(0.25).all()
+
+
+def test_model_sections_are_skipped_with_the_reason_when_modules_are_missing(runs, tmp_path, monkeypatch):
+    run_dir = find_run_dirs(runs)[0]
+    (run_dir / "model.zip").write_bytes(b"")
+    (run_dir / "train_support.npz").write_bytes(b"")
+
+    def missing():
+        raise ImportError("No module named 'analysis.rollouts'")
+
+    monkeypatch.setattr(report, "rollout_api", missing)
+    path = report.write_report(runs, tmp_path / "report", reps=50)
+    assert "No module named 'analysis.rollouts'" in path.read_text()

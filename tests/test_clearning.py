@@ -1,0 +1,173 @@
+"""Tests of C-learning: TD and MC classifier losses against numpy, gradient paths, save/load, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from envs import make_task
+from sb3_stitch import CLearning, evaluate_stitching
+from sb3_stitch.common.buffers import GoalReplaySamples
+
+GAMMA = 0.9
+# Linear critics on the raw cell codes, so that numpy can recompute the logits from the weights.
+LINEAR = {"net_arch": {"arch": "mlp", "hidden_sizes": ()}}
+SMALL = {"buffer_size": 1000, "seed": 0}
+
+
+@pytest.fixture(autouse=True)
+def _one_intra_op_thread():
+    """One torch thread: the tensors are tiny and parallel test workers would oversubscribe the cores."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_task("no_stitching", grid_size=3, n_boxes=1).make_vec_env("train", n_envs=2, seed=0)
+
+
+def hand_built_batch(batch_size: int = 6, seed: int = 0) -> GoalReplaySamples:
+    """Random 3x3 grids: states, next states (whose roll gives the negatives) and relabeled goals."""
+    rng = np.random.default_rng(seed)
+    obs, next_obs, goals = (torch.as_tensor(rng.integers(0, 12, size=(batch_size, 9), dtype=np.uint8))
+                            for _ in range(3))
+    zeros = torch.zeros(batch_size, 1)
+    return GoalReplaySamples(
+        observations={"observation": obs, "achieved_goal": obs, "desired_goal": goals},
+        actions=torch.as_tensor(rng.integers(0, 6, size=(batch_size, 1))),
+        next_observations={"observation": next_obs, "achieved_goal": next_obs, "desired_goal": goals},
+        dones=zeros, rewards=zeros, mc_returns=None, goal_sources=torch.zeros(batch_size, dtype=torch.int8),
+    )
+
+
+def make_model(env, target: str, weighting: str = "self_normalized") -> CLearning:
+    """A linear C-learning model with fixed online and target weights and a near-zero temperature.
+
+    The target weights are large so that the [-10, 20] logit clip and the ratio clip are exercised; the
+    tiny temperature makes the Boltzmann sample a' the argmax, which numpy can reproduce.
+    """
+    model = CLearning("MultiInputPolicy", env, target=target, weighting=weighting, gamma=GAMMA,
+                      policy_kwargs=LINEAR, **SMALL)
+    generator = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for network, scale in ((model.policy.critic, 0.05), (model.policy.critic_target, 1.0)):
+            layer = network.layers[0]
+            layer.weight.copy_(torch.randn(layer.weight.shape, generator=generator) * scale)
+            layer.bias.copy_(torch.randn(layer.bias.shape, generator=generator) * scale)
+        model.policy.temperature.log_alpha.fill_(-30.0)
+    return model
+
+
+def numpy_logits(network, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """f(s, g, .) ``(E, B, A)`` of a linear ensemble: [s, g] @ W[e] + b[e]."""
+    layer = network.layers[0]
+    inputs = np.concatenate([obs, goals], axis=1).astype(np.float64)
+    return inputs @ layer.weight.detach().numpy().astype(np.float64) + layer.bias.detach().numpy()
+
+
+def log_sigmoid(x: np.ndarray) -> np.ndarray:
+    return -np.logaddexp(0.0, -x)
+
+
+def numpy_terms(model: CLearning, batch: GoalReplaySamples) -> tuple[np.ndarray, np.ndarray]:
+    """The positive and negative terms of the issue's formulas, from the weights alone."""
+    obs = batch.observations["observation"].numpy()
+    next_obs = batch.next_observations["observation"].numpy()
+    goals = batch.observations["desired_goal"].numpy()
+    negatives = np.roll(batch.next_observations["achieved_goal"].numpy(), 1, axis=0)
+    rows, actions = np.arange(len(obs)), batch.actions.numpy().ravel()
+    positive_logits = numpy_logits(model.policy.critic, obs, goals)[:, rows, actions]
+    negative_logits = numpy_logits(model.policy.critic, obs, negatives)[:, rows, actions]
+    negative = log_sigmoid(-negative_logits)
+    if model.target == "mc":
+        return log_sigmoid(positive_logits), negative
+    next_actions = numpy_logits(model.policy.critic, next_obs, negatives).mean(axis=0).argmax(axis=1)
+    target_logits = np.clip(numpy_logits(model.policy.critic_target, next_obs, negatives)[:, rows, next_actions],
+                            -10, 20)
+    odds = np.exp(target_logits.min(axis=0))
+    weights = odds / odds.mean() if model.weighting == "self_normalized" else np.minimum(odds, 1 / (1 - GAMMA))
+    positive = (1 - GAMMA) * log_sigmoid(positive_logits) + GAMMA * weights * log_sigmoid(negative_logits)
+    return positive, negative
+
+
+@pytest.mark.parametrize("target, weighting", [("td", "self_normalized"), ("td", "ratio"), ("mc", "self_normalized")])
+def test_loss_matches_numpy(env, target, weighting):
+    model = make_model(env, target, weighting)
+    batch = hand_built_batch()
+    positive, negative = numpy_terms(model, batch)
+    actual_positive, actual_negative = model.classifier_terms(batch)
+    np.testing.assert_allclose(actual_positive.detach().numpy(), positive, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(actual_negative.detach().numpy(), negative, rtol=1e-5, atol=1e-6)
+    loss, _ = model.critic_loss(batch)
+    assert loss.item() == pytest.approx(-np.mean(positive + negative), rel=1e-5)
+
+
+def test_ratio_weights_are_clipped_and_self_normalized_weights_average_one(env):
+    batch = hand_built_batch(batch_size=32)
+    negatives = torch.roll(batch.next_observations["achieved_goal"], 1, 0)
+    next_obs = batch.next_observations["observation"]
+    ratio = make_model(env, "td", "ratio").negative_weights(next_obs, negatives)
+    assert ratio.max().item() == pytest.approx(1 / (1 - GAMMA)) and ratio.min() < 1 / (1 - GAMMA)
+    normalized = make_model(env, "td").negative_weights(next_obs, negatives)
+    assert normalized.mean().item() == pytest.approx(1.0)
+
+
+def test_td_mc_switch_changes_exactly_the_positive_term(env):
+    batch = hand_built_batch()
+    td_positive, td_negative = make_model(env, "td").classifier_terms(batch)
+    mc_positive, mc_negative = make_model(env, "mc").classifier_terms(batch)
+    torch.testing.assert_close(td_negative, mc_negative)
+    assert (td_positive - mc_positive).abs().min() > 0
+
+
+def test_gradients_reach_only_the_online_critic(env):
+    model = make_model(env, "td")
+    batch = hand_built_batch()
+    weights = model.negative_weights(batch.next_observations["observation"],
+                                     torch.roll(batch.next_observations["achieved_goal"], 1, 0))
+    assert not weights.requires_grad
+    loss, _ = model.critic_loss(batch)
+    loss.backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.policy.critic.parameters())
+    assert all(p.grad is None for p in model.policy.critic_target.parameters())
+    assert model.policy.temperature.log_alpha.grad is None
+
+
+@pytest.mark.parametrize("target, mixture", [("td", {"next": 1.0}), ("mc", {"future": 1.0})])
+def test_defaults_follow_the_issue_and_paper(env, target, mixture):
+    model = CLearning("MultiInputPolicy", env, target=target, **SMALL)
+    assert model.goal_mixture == mixture
+    assert {key: value for key, value in model.replay_buffer.goal_mixture.items() if value} == mixture
+    assert model.uses_target_network == (target == "td")
+    assert (model.learning_rate, model.batch_size, model.gamma, model.weighting) == (3e-4, 256, 0.99,
+                                                                                     "self_normalized")
+    assert model.policy.n_critics == 2 and model.policy.temperature.target_entropy == 1.1
+    override = CLearning("MultiInputPolicy", env, target=target, goal_mixture={"future": 0.5, "random": 0.5},
+                         **SMALL)
+    assert override.goal_mixture == {"future": 0.5, "random": 0.5}
+
+
+@pytest.mark.parametrize("kwargs, name", [({"target": "q"}, "target"), ({"weighting": "clipped"}, "weighting")])
+def test_bad_parameters_raise_value_errors_naming_them(env, kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        CLearning("MultiInputPolicy", env, **kwargs, **SMALL)
+
+
+@pytest.mark.parametrize("target", ["td", "mc"])
+def test_save_load_round_trip_and_target_updates(env, tmp_path, target):
+    model = CLearning("MultiInputPolicy", env, target=target, weighting="ratio", batch_size=16, learning_starts=40,
+                      train_freq=10, gradient_steps=5, buffer_size=400, seed=0)
+    initial_target = [p.clone() for p in model.policy.critic_target.parameters()]
+    model.learn(100)
+    moved = any(not torch.equal(a, b) for a, b in zip(initial_target, model.policy.critic_target.parameters()))
+    assert moved == (target == "td")  # MC does not bootstrap, so it skips the Polyak update
+    model.save(tmp_path / "clearning")
+    loaded = CLearning.load(tmp_path / "clearning", env=env)
+    assert (loaded.target, loaded.weighting, loaded.goal_mixture) == (target, "ratio", model.goal_mixture)
+    assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
+    obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
