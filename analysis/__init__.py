@@ -5,7 +5,10 @@
 - :mod:`analysis.tracker`: the SB3 callback that records it during ``learn()``;
 - :mod:`analysis.rollouts`: recorded test rollouts;
 - :mod:`analysis.planner`: exact optimal plans, and the breadth-first search that certifies them;
-- :mod:`analysis.measures`: coverage, off-support statistics, closed vs open, optimality.
+- :mod:`analysis.measures`: coverage, off-support statistics, closed vs open, optimality;
+- :mod:`analysis.runs`, :mod:`analysis.stats`: run directories as one tidy table, IQM with bootstrap CIs;
+- :mod:`analysis.plots`, :mod:`analysis.report`: the figures and ``report.md`` (imported on demand:
+  they load matplotlib and seaborn, which training processes do not need).
 """
 
 from analysis.keys import decode_keys, goal_keys, key_layout, pair_keys, state_keys
@@ -13,15 +16,21 @@ from analysis.measures import (CLOSED_THRESHOLD, ClosedOpen, Coverage, OffSuppor
                                closed_vs_open, coverage, critic_rank_correlation, off_support,
                                optimality_ratio, pair_novelty, reachable_state_count, reachable_states,
                                state_count, state_distances)
-from analysis.planner import Plans, bfs_lengths, optimal_lengths, optimal_lengths_from, optimal_plans
+from analysis.planner import (Plans, bfs_lengths, optimal_lengths, optimal_lengths_from, optimal_plans,
+                              optimal_plans_from)
 from analysis.rollouts import Rollouts, rollout
+from analysis.runs import final_values, find_run_dirs, load_model, load_runs
+from analysis.stats import final_summary, iqm, iqm_ci, learning_curves, print_summary, save_table, summarize
 from analysis.support import KeyCounts, SupportIndex
 from analysis.tracker import SupportTracker
 
 __all__ = [
     "CLOSED_THRESHOLD", "ClosedOpen", "Coverage", "KeyCounts", "OffSupport", "PairNovelty", "Plans",
     "Rollouts", "SupportIndex", "SupportTracker", "bfs_lengths", "closed_vs_open", "coverage",
-    "critic_rank_correlation", "decode_keys", "goal_keys", "key_layout", "off_support", "optimal_lengths",
-    "optimal_lengths_from", "optimal_plans", "optimality_ratio", "pair_keys", "pair_novelty",
-    "reachable_state_count", "reachable_states", "rollout", "state_count", "state_distances", "state_keys",
+    "critic_rank_correlation", "decode_keys", "final_summary", "final_values", "find_run_dirs",
+    "goal_keys", "iqm", "iqm_ci", "key_layout", "learning_curves", "load_model", "load_runs",
+    "off_support", "optimal_lengths", "print_summary", "save_table", "summarize",
+    "optimal_lengths_from", "optimal_plans", "optimal_plans_from", "optimality_ratio", "pair_keys",
+    "pair_novelty", "reachable_state_count", "reachable_states", "rollout", "state_count",
+    "state_distances", "state_keys",
 ]

@@ -91,6 +91,7 @@ def _start_states(config: EnvConfig) -> tuple[Problem, np.ndarray, np.ndarray | 
 
     Quarters: per (box quarter, target quarter) pair, the box layouts and agent cells of the box
     quarter; pairs sharing a bounding rectangle share a region. Default: every layout and agent cell.
+    Targets do not change the dynamics, so the problems' targets are placeholders (the boxes).
     """
     level, n_cells = config.level, config.grid_size**2
     groups: list[tuple[np.ndarray, np.ndarray, int]] = []  # (layouts, agent cells, region)
@@ -149,6 +150,7 @@ def reachable_states(config: EnvConfig, max_states: int = MAX_ENUMERATED_STATES)
         seen.append(plain[first[fresh]])
         rows = first[fresh][~succ.left_region[first[fresh]]]
         region = owner[rows]
+        # Targets are placeholders again (the boxes): only the dynamics matter here.
         front = Problem(succ.box[rows], succ.box[rows], succ.agent[rows], succ.carrying[rows])
     return np.unique(np.concatenate(seen))
 

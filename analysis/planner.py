@@ -231,7 +231,15 @@ def optimal_plans(grids: np.ndarray) -> Plans:
     Each plan walks rows first, then columns, between its pick-up and put-down cells; executed from
     the grid it reaches the goal exactly at its last action.
     """
-    problem = problem_from_grids(grids)
+    return _plans(problem_from_grids(grids))
+
+
+def optimal_plans_from(observations: np.ndarray, goals: np.ndarray) -> Plans:
+    """:func:`optimal_plans` from observations ``(E, C)`` and goal observations ``(E, C)``."""
+    return _plans(problem_from_observations(observations, goals))
+
+
+def _plans(problem: Problem) -> Plans:
     lengths, routes = _solve(problem, with_routes=True)
     actions = np.full((len(lengths), int(lengths.max(initial=0))), -1, dtype=np.int8)
     for rows, route in routes:

@@ -23,6 +23,8 @@ FILE_NAME = "train_support.npz"
 _FORMAT = "sb3-stitch-support"
 _VERSION = 1
 _STAGE_SIZE = 1 << 20
+# Query batches from this size on are sorted before the binary searches (see KeyCounts._positions).
+_SORTED_QUERIES = 4096
 
 
 class KeyCounts:
@@ -40,10 +42,26 @@ class KeyCounts:
         if not isinstance(stage_size, (int, np.integer)) or stage_size < 1:
             raise ValueError(f"stage_size must be a positive integer, got {stage_size!r}")
         self.dtype = np.dtype(dtype)
+        self.stage_size = int(stage_size)
         self._keys = np.zeros(0, dtype=self.dtype)
         self._counts = np.zeros(0, dtype=np.int64)
-        self._stage = np.zeros(int(stage_size), dtype=self.dtype)
+        self._stage: np.ndarray | None = None  # allocated by the first add: loaded indices need none
         self._staged = 0
+
+    @classmethod
+    def from_arrays(cls, keys: np.ndarray, counts: np.ndarray, dtype: np.dtype) -> KeyCounts:
+        """A multiset from sorted distinct ``keys`` and their positive int64 ``counts`` (validated)."""
+        keys, counts = np.asarray(keys), np.asarray(counts)
+        if keys.dtype != np.dtype(dtype):
+            raise ValueError(f"keys have dtype {keys.dtype}, expected {np.dtype(dtype)}")
+        if keys.ndim != 1 or counts.shape != keys.shape or counts.dtype != np.int64 or np.any(counts < 1):
+            raise ValueError("counts must be positive int64 counts, one per key")
+        unique = np.unique(keys)
+        if len(unique) != len(keys) or not np.all(unique == keys):
+            raise ValueError("keys are not sorted distinct keys")
+        counter = cls(dtype)
+        counter._keys, counter._counts = keys, counts
+        return counter
 
     def add(self, keys: np.ndarray, counts: np.ndarray | None = None) -> None:
         """Add keys (any shape), each once or ``counts`` times (e.g. to merge another multiset)."""
@@ -56,11 +74,13 @@ class KeyCounts:
                                  f"got {counts.dtype} {counts.shape}")
             self._merge(*_unique_counts(keys, counts))
             return
-        if self._staged + len(keys) > len(self._stage):
+        if self._staged + len(keys) > self.stage_size:
             self.flush()
-        if len(keys) > len(self._stage):
+        if len(keys) > self.stage_size:
             self._merge(*np.unique(keys, return_counts=True))
             return
+        if self._stage is None:
+            self._stage = np.zeros(self.stage_size, dtype=self.dtype)
         self._stage[self._staged: self._staged + len(keys)] = keys
         self._staged += len(keys)
 
@@ -108,12 +128,22 @@ class KeyCounts:
         return len(self.keys)
 
     def _positions(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        queries = self._checked(queries)
-        flat = queries.reshape(-1)
+        """Position in ``keys`` and membership of every query.
+
+        Large batches are searched in sorted order: consecutive binary searches then walk the same
+        cache lines, which more than pays for the sort (about 2x on a training-sized index).
+        """
+        flat = self._checked(queries).reshape(-1)
         keys = self.keys
+        index = np.zeros(len(flat), dtype=np.intp)
         if len(keys) == 0:
-            return np.zeros(len(flat), dtype=np.intp), np.zeros(len(flat), dtype=bool)
-        index = np.minimum(np.searchsorted(keys, flat), len(keys) - 1)
+            return index, np.zeros(len(flat), dtype=bool)
+        if len(flat) < _SORTED_QUERIES:
+            index[:] = np.searchsorted(keys, flat)
+        else:
+            order = np.argsort(flat)
+            index[order] = np.searchsorted(keys, flat[order])
+        index = np.minimum(index, len(keys) - 1)
         return index, keys[index] == flat
 
     def contains(self, queries: np.ndarray) -> np.ndarray:
@@ -220,7 +250,11 @@ class SupportIndex:
                 arrays[f"{name}_keys"], arrays[f"{name}_counts"] = counter.keys, counter.counts
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
-            np.savez(tmp, **arrays)
+            try:
+                np.savez(tmp, **arrays)
+            except BaseException:
+                os.unlink(tmp.name)
+                raise
         os.replace(tmp.name, path)
         return path
 
@@ -263,17 +297,13 @@ class SupportIndex:
             counter = getattr(index, name)
             if counter is None:
                 continue
-            keys, counts = arrays.get(f"{name}_keys"), arrays.get(f"{name}_counts")
-            if keys is None or counts is None:
+            if f"{name}_keys" not in arrays or f"{name}_counts" not in arrays:
                 raise fail(f"missing {name}_keys or {name}_counts")
-            if keys.dtype != counter.dtype:
-                raise fail(f"{name}_keys have dtype {keys.dtype}, grid_size={stored} needs {counter.dtype}")
-            if keys.ndim != 1 or counts.shape != keys.shape or counts.dtype != np.int64 or np.any(counts < 1):
-                raise fail(f"{name}_counts must be positive int64 counts, one per key")
-            unique = np.unique(keys)
-            if len(unique) != len(keys) or not np.all(unique == keys):
-                raise fail(f"{name}_keys are not sorted distinct keys")
-            counter._keys, counter._counts = keys, counts
+            try:
+                setattr(index, name, KeyCounts.from_arrays(arrays[f"{name}_keys"], arrays[f"{name}_counts"],
+                                                           counter.dtype))
+            except ValueError as error:
+                raise fail(f"{name}: {error}") from error
         try:
             box_counts(index.states.keys, stored)  # raises if a key holds bits outside the layout
         except ValueError as error:

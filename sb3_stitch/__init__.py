@@ -12,5 +12,13 @@ __version__ = "0.1.0"
 
 ALGORITHMS = {"gcdqn": GCDQN, "clearning": CLearning, "crl": CRL, "cmd": CMD}
 
-__all__ = ["ALGORITHMS", "CLearning", "CMD", "CRL", "GCDQN", "GoalRelabelingReplayBuffer", "StitchingEvalCallback",
-           "evaluate_stitching"]
+__all__ = [
+    "ALGORITHMS",
+    "CLearning",
+    "CMD",
+    "CRL",
+    "GCDQN",
+    "GoalRelabelingReplayBuffer",
+    "StitchingEvalCallback",
+    "evaluate_stitching",
+]

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from analysis.keys import state_keys
 from analysis.planner import (MAX_MOVING_BOXES, bfs_lengths, optimal_lengths, optimal_lengths_from,
-                              optimal_path_within, optimal_plans)
+                              optimal_path_within, optimal_plans, optimal_plans_from)
 from envs.codes import encode, remove_targets
 from envs.core import BoxMovingCore
 from envs.generators import DefaultGenerator
@@ -99,6 +99,8 @@ def test_lengths_from_observations_match_lengths_from_grids() -> None:
     grids = core.grids()
     observations = remove_targets(grids).reshape(200, -1).astype(np.uint8)
     np.testing.assert_array_equal(optimal_lengths_from(observations, core.goal), optimal_lengths(grids))
+    np.testing.assert_array_equal(optimal_plans_from(observations, core.goal).actions,
+                                  optimal_plans(grids).actions)
 
 
 @needs_golden

@@ -171,3 +171,20 @@ def test_save_load_round_trip_and_target_updates(env, tmp_path, target):
     assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
     obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+# A budget of seconds: a short horizon (the 3x3 task takes about ten steps) bootstraps and separates
+# positives from negatives faster than gamma = 0.99, and one-hot cells make "same content" an easy feature.
+SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800, "train_freq": 25,
+                "gradient_steps": 25, "buffer_size": 32_000, "seed": 0, "policy_kwargs": {"encoding": "onehot"}}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target, timesteps", [("td", 32_000), ("mc", 24_000)])
+def test_learns_the_tiny_task(target, timesteps):
+    """A uniform policy ends about 5% of these episodes solved."""
+    task = make_task("no_stitching", grid_size=3, n_boxes=1)
+    model = CLearning("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), target=target,
+                      **SMOKE_KWARGS)
+    model.learn(timesteps)
+    assert evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success >= 0.3

@@ -82,7 +82,7 @@ def env():
 
 def test_cmd_is_crl_with_the_mrn_energy_and_its_loss(env):
     """CMD trains with CRL's loss on e = -d(phi(s, a), psi(g)); checked against numpy with linear encoders."""
-    model = CMD("MultiInputPolicy", env, loss="infonce", logsumexp_penalty=0.1, seed=0,
+    model = CMD("MultiInputPolicy", env, loss="infonce", logsumexp_penalty=0.1, buffer_size=1000, seed=0,
                 policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": ()}, "repr_dim": 8, "n_components": 2})
     assert isinstance(model, CRL) and model.policy.energy == "mrn"
     rng = np.random.default_rng(1)
@@ -105,9 +105,9 @@ def test_cmd_is_crl_with_the_mrn_energy_and_its_loss(env):
 
 def test_cmd_policy_rejects_non_quasimetric_energy_and_bad_split(env):
     with pytest.raises(ValueError, match="energy"):
-        CMD("MultiInputPolicy", env, policy_kwargs={"energy": "dot"})
+        CMD("MultiInputPolicy", env, buffer_size=1000, policy_kwargs={"energy": "dot"})
     with pytest.raises(ValueError, match="repr_dim"):
-        CMD("MultiInputPolicy", env, policy_kwargs={"repr_dim": 20, "n_components": 4})
+        CMD("MultiInputPolicy", env, buffer_size=1000, policy_kwargs={"repr_dim": 20, "n_components": 4})
 
 
 def test_cmd_save_load_round_trip(env, tmp_path):
@@ -118,18 +118,20 @@ def test_cmd_save_load_round_trip(env, tmp_path):
     loaded = CMD.load(tmp_path / "cmd", env=env)
     assert (loaded.policy.repr_dim, loaded.policy.n_components) == (16, 4)
     assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
-    obs = {key: np.stack([space.sample() % 12 for _ in range(8)]) for key, space in env.observation_space.items()}
+    obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+# A budget of seconds: a short horizon (the 3x3 task takes about ten steps) separates positives from
+# negatives faster than gamma = 0.99, and one-hot cells make "same content" an easy feature.
+SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800, "train_freq": 25,
+                "gradient_steps": 25, "buffer_size": 16_000, "seed": 0, "policy_kwargs": {"encoding": "onehot"}}
 
 
 @pytest.mark.slow
 def test_cmd_learns_the_tiny_task():
+    """A uniform policy ends about 5% of these episodes solved."""
     task = make_task("no_stitching", grid_size=3, n_boxes=1)
     model = CMD("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), **SMOKE_KWARGS)
-    model.learn(SMOKE_STEPS)
-    assert evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success >= SMOKE_SUCCESS
-
-
-SMOKE_KWARGS: dict = {}
-SMOKE_STEPS = 0
-SMOKE_SUCCESS = 0.0
+    model.learn(12_000)
+    assert evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success >= 0.3

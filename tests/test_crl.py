@@ -13,6 +13,7 @@ from sb3_stitch.crl.crl import contrastive_loss
 from sb3_stitch.crl.policies import pairwise_energy
 
 LINEAR = {"net_arch": {"arch": "mlp", "hidden_sizes": ()}, "repr_dim": 4}
+SMALL = {"buffer_size": 1000, "seed": 0}
 
 
 @pytest.fixture(autouse=True)
@@ -78,7 +79,7 @@ def numpy_loss(logits: np.ndarray, loss: str, penalty: float) -> float:
 @pytest.mark.parametrize("loss", ["sigmoid_bce", "infonce"])
 @pytest.mark.parametrize("penalty", [0.0, 0.3])
 def test_critic_loss_matches_numpy(env, energy, loss, penalty):
-    model = CRL("MultiInputPolicy", env, loss=loss, logsumexp_penalty=penalty, seed=0,
+    model = CRL("MultiInputPolicy", env, loss=loss, logsumexp_penalty=penalty, **SMALL,
                 policy_kwargs={**LINEAR, "energy": energy})
     batch = hand_built_batch()
     phi, psi = numpy_embeddings(model, batch)
@@ -89,7 +90,7 @@ def test_critic_loss_matches_numpy(env, energy, loss, penalty):
 
 
 def test_gradients_reach_both_encoders_and_not_the_temperature(env):
-    model = CRL("MultiInputPolicy", env, seed=0, policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": (8,)}})
+    model = CRL("MultiInputPolicy", env, policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": (8,)}}, **SMALL)
     assert not hasattr(model.policy, "critic_target") and not model.uses_target_network
     value, _ = model.critic_loss(hand_built_batch())
     value.backward()
@@ -100,7 +101,7 @@ def test_gradients_reach_both_encoders_and_not_the_temperature(env):
 
 def test_acting_energies_agree_with_the_training_matrix(env):
     """The diagonal of the B x B matrix is e(s_i, a_i, g_i); acting evaluates the same e for every action."""
-    model = CRL("MultiInputPolicy", env, seed=0)
+    model = CRL("MultiInputPolicy", env, **SMALL)
     batch = hand_built_batch(batch_size=7)
     obs, goals = batch.observations["observation"], batch.observations["desired_goal"]
     with torch.no_grad():
@@ -132,11 +133,11 @@ def test_contrastive_loss_rejects_unknown_names():
 ])
 def test_bad_parameters_raise_value_errors_naming_them(env, kwargs, name):
     with pytest.raises(ValueError, match=name):
-        CRL("MultiInputPolicy", env, **kwargs)
+        CRL("MultiInputPolicy", env, **kwargs, **SMALL)
 
 
 def test_defaults_follow_the_paper(env):
-    model = CRL("MultiInputPolicy", env)
+    model = CRL("MultiInputPolicy", env, **SMALL)
     assert model.goal_mixture == {"future": 1.0}
     assert (model.learning_rate, model.batch_size, model.gamma) == (3e-4, 256, 0.99)
     assert (model.loss, model.policy.energy, model.policy.repr_dim) == ("sigmoid_bce", "dot", 64)

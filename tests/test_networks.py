@@ -21,16 +21,6 @@ from sb3_stitch.common.networks import (
     make_ensemble_network,
 )
 
-@pytest.fixture(autouse=True)
-def _one_intra_op_thread():
-    """Run on one torch thread: these tensors are too small to gain from more, and under
-    ``pytest -n 2`` the workers' OpenMP threads spin against each other (seconds per test)."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
-
-
 # A 3x3 grid, flattened: agent carrying a box on a target, a box, a box on a target, empty cells.
 GRID = torch.tensor([[0, 1, 10], [7, 0, 2], [0, 0, 0]], dtype=torch.uint8).reshape(1, 9)
 
@@ -208,7 +198,9 @@ def _types(module: nn.Module) -> list[type]:
 def test_mlp_layer_order_has_layer_norm_after_each_activation_only():
     mlp = EnsembleMLP(2, 10, 4, hidden_sizes=(16, 8))
     assert _types(mlp.layers) == [
-        EnsembleLinear, nn.GELU, EnsembleLayerNorm, EnsembleLinear, nn.GELU, EnsembleLayerNorm, EnsembleLinear,
+        EnsembleLinear, nn.GELU, EnsembleLayerNorm,
+        EnsembleLinear, nn.GELU, EnsembleLayerNorm,
+        EnsembleLinear,
     ]
     assert [(m.in_features, m.out_features) for m in mlp.layers if isinstance(m, EnsembleLinear)] == [
         (10, 16), (16, 8), (8, 4),
@@ -334,7 +326,9 @@ def test_factory_rejects_unknown_arch_and_kwargs():
         make_ensemble_network("mlp", 2, 10, 4, width=3)
 
 
-@pytest.mark.parametrize("kwargs, name", [({"hidden_sizes": (16, 0)}, r"hidden_sizes\[1\]"), ({"in_dim": 0}, "in_dim")])
+@pytest.mark.parametrize(
+    "kwargs, name", [({"hidden_sizes": (16, 0)}, r"hidden_sizes\[1\]"), ({"in_dim": 0}, "in_dim")]
+)
 def test_mlp_rejects_bad_sizes(kwargs, name):
     arguments = {"n_members": 2, "in_dim": 10, "out_dim": 4, **kwargs}
     with pytest.raises(ValueError, match=name):

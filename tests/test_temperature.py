@@ -9,16 +9,6 @@ import torch
 
 from sb3_stitch.common.temperature import BoltzmannTemperature
 
-@pytest.fixture(autouse=True)
-def _one_intra_op_thread():
-    """Run on one torch thread: these tensors are too small to gain from more, and under
-    ``pytest -n 2`` the workers' OpenMP threads spin against each other (seconds per test)."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
-
-
 # 0.999 quantile of the chi-square distribution with 5 degrees of freedom (six actions).
 CHI2_5DOF_999 = 20.515
 

@@ -47,8 +47,8 @@ class CLearning(GoalConditionedAlgorithm):
     Boltzmann policy at ``(s', g-)``, from the target critic's logits clipped to [-10, 20] and minimised
     over the ensemble (against over-estimation). ``weighting="self_normalized"`` (the paper's code)
     divides ``exp(logits)`` by its batch mean, so the bootstrapped positives carry weight ``gamma`` per
-    row on average, whatever the critic's scale; ``"ratio"`` (the original C-learning) uses the odds ``C / (1 - C) = exp(logits)``
-    themselves, clipped to ``[0, 1 / (1 - gamma)]``.
+    row on average, whatever the critic's scale; ``"ratio"`` (the original C-learning) uses the odds
+    ``C / (1 - C) = exp(logits)`` themselves, clipped to ``[0, 1 / (1 - gamma)]``.
 
     The positive goal is the batch's relabeled goal, so a ``goal_mixture`` other than the target's
     default changes what counts as a positive. MC does not bootstrap and skips the Polyak update (its
@@ -86,7 +86,8 @@ class CLearning(GoalConditionedAlgorithm):
     @th.no_grad()
     def negative_weights(self, next_observations: th.Tensor, negative_goals: th.Tensor) -> th.Tensor:
         """TD weights ``w`` (B,) of the bootstrapped positives (see the class docstring)."""
-        next_actions = self.policy.temperature.sample(self.policy.action_logits(next_observations, negative_goals))
+        policy_logits = self.policy.action_logits(next_observations, negative_goals)
+        next_actions = self.policy.temperature.sample(policy_logits)
         target_values = self.policy.action_values(next_observations, negative_goals, target=True)
         logits = taken_action_values(target_values, next_actions).clamp(*LOGIT_CLIP)
         odds = logits.amin(dim=0).exp()
@@ -104,14 +105,14 @@ class CLearning(GoalConditionedAlgorithm):
         # Positive and negative goals go through the critic in one call.
         values = self.policy.action_values(observations.repeat(2, 1),
                                            th.cat([batch.observations["desired_goal"], negative_goals]))
-        positive_logits, negative_logits = taken_action_values(values, batch.actions.view(-1).repeat(2)).chunk(2, 1)
+        actions = batch.actions.view(-1).repeat(2)
+        positive_logits, negative_logits = taken_action_values(values, actions).chunk(2, dim=1)
         negative = F.logsigmoid(-negative_logits)
         if self.target == "mc":
             return F.logsigmoid(positive_logits), negative
         weights = self.negative_weights(batch.next_observations["observation"], negative_goals)
-        positive = (1.0 - self.gamma) * F.logsigmoid(positive_logits) + self.gamma * weights * F.logsigmoid(
-            negative_logits)
-        return positive, negative
+        bootstrapped = self.gamma * weights * F.logsigmoid(negative_logits)
+        return (1.0 - self.gamma) * F.logsigmoid(positive_logits) + bootstrapped, negative
 
     def critic_loss(self, batch: GoalReplaySamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         positive, negative = self.classifier_terms(batch)

@@ -1,7 +1,7 @@
 """Stitching evaluation: success on the train and on the test split of a task, and the gap.
 
-All episodes of a split run at once in one batched core (one row per episode, no auto-reset), so 500
-evaluation episodes cost about as much as 100 batched policy calls.
+All episodes of a split run at once in one batched core (:func:`analysis.rollouts.rollout`: one row
+per episode, no auto-reset), so 500 evaluation episodes cost about as much as 100 batched policy calls.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from analysis.rollouts import rollout
+from envs.codes import HAS_BOX
 from envs.config import EnvConfig
 from envs.tasks import SPLITS, Task
 
@@ -43,31 +45,21 @@ class SplitResult:
 
 def rollout_split(model: Predictor, config: EnvConfig, n_episodes: int, seed: int,
                   deterministic: bool = False) -> SplitResult:
-    """Play ``n_episodes`` episodes of ``config`` (without the training filter) to the horizon."""
-    if n_episodes < 1:
-        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
-    config = config.for_evaluation()
-    core = config.make_core(n_episodes, seed)
-    core.reset()
-    first_success = np.full(n_episodes, -1, dtype=np.int64)
-    success = np.zeros(n_episodes, dtype=bool)
+    """Play ``n_episodes`` episodes of ``config`` (without the training filter) to the horizon.
+
+    The policy's own sampling is seeded too (in a forked torch RNG, so training is not disturbed).
+    """
     with th.random.fork_rng():
         th.manual_seed(seed)
-        for step in range(config.episode_length):
-            obs = core.observation()
-            actions, _ = model.predict({"observation": obs, "achieved_goal": obs, "desired_goal": core.goal},
-                                       deterministic=deterministic)
-            success = core.step(np.asarray(actions).reshape(n_episodes)).success
-            first_success[(first_success < 0) & success] = step + 1
-    solved = first_success > 0
-    if config.terminate_on_success:
-        success = solved
-    boxes_on_target = (core.box & core.target).sum(axis=1)
+        episodes = rollout(model, config, n_episodes, seed, deterministic)
+    solved = episodes.first_success > 0
+    final = episodes.states[np.arange(n_episodes), episodes.lengths]
+    boxes_on_target = (HAS_BOX[final] & HAS_BOX[episodes.goals]).sum(axis=1)
     return SplitResult(
-        success=float(success.mean()),
+        success=float(episodes.success.mean()),
         success_any=float(solved.mean()),
         boxes_on_target=float(boxes_on_target.mean()),
-        first_success_step=float(first_success[solved].mean()) if solved.any() else float("nan"),
+        first_success_step=float(episodes.first_success[solved].mean()) if solved.any() else float("nan"),
         n_episodes=n_episodes,
     )
 

@@ -1,9 +1,12 @@
 """Torch building blocks for critics: grid-cell encodings and ensemble-native networks.
 
-The critics of this project are ensembles (twin Q-functions, bootstrapped heads). Evaluating E small
-networks one after another costs E times the Python and kernel-launch overhead, which dominates on the
-2-core CPU machines the experiments run on. The layers below instead hold every member's parameters in
-one stacked tensor, so a whole ensemble is evaluated with one batched matrix multiply per layer.
+The critics of this project are ensembles (twin Q-functions, bootstrapped heads). The layers below hold
+every member's parameters in stacked tensors, so a whole ensemble is evaluated with one batched matrix
+multiply per layer instead of one module call per member: that removes E-fold Python and dispatch
+overhead (which dominates at acting batch sizes), lets the batched multiply spread members over CPU
+threads, and leaves the optimizer E times fewer parameter tensors to loop over. At update batches of a
+few hundred the layers are bound by their FLOPs, which batching does not reduce, so the gain there is
+smaller.
 
 Every network takes inputs of shape ``(E, B, in)`` (one batch per member, e.g. bootstrapped samples) or
 ``(B, in)`` (one batch shared by all members) and returns ``(E, B, out)``.
@@ -304,7 +307,9 @@ ARCHITECTURES: Mapping[str, tuple[type[nn.Module], Mapping[str, Any]]] = Mapping
 )
 
 
-def make_ensemble_network(arch: str, n_members: int, in_dim: int, out_dim: int, **arch_kwargs: Any) -> nn.Module:
+def make_ensemble_network(
+    arch: str, n_members: int, in_dim: int, out_dim: int, **arch_kwargs: Any
+) -> nn.Module:
     """Build an ensemble critic body by name, so configs can pick the architecture as a string.
 
     Parameters

@@ -167,7 +167,10 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
-        self._update_learning_rate([self.policy.optimizer, self.policy.temperature_optimizer])
+        scheduled = [self.policy.optimizer]
+        if self.policy.temperature_lr is None:
+            scheduled.append(self.policy.temperature_optimizer)
+        self._update_learning_rate(scheduled)
         sums: dict[str, th.Tensor] = {}
         for _ in range(gradient_steps):
             batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)

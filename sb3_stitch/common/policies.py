@@ -61,6 +61,9 @@ class GoalConditionedPolicy(BasePolicy):
         Target entropy of the Boltzmann policy in nats (1.1 ~ ln(|A| / 2)).
     init_alpha : float
         Initial temperature.
+    temperature_lr : float, optional
+        Fixed learning rate of log_alpha; None follows the critic's learning-rate schedule. Short
+        CPU-scale runs need a faster temperature than the paper's million updates do.
     """
 
     def __init__(
@@ -73,6 +76,7 @@ class GoalConditionedPolicy(BasePolicy):
         n_critics: int = 2,
         target_entropy: float = 1.1,
         init_alpha: float = 1.0,
+        temperature_lr: float | None = None,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -90,6 +94,9 @@ class GoalConditionedPolicy(BasePolicy):
         self.n_cells = int(np.prod(observation_space["observation"].shape))
         self.target_entropy = target_entropy
         self.init_alpha = init_alpha
+        if temperature_lr is not None and temperature_lr <= 0:
+            raise ValueError(f"temperature_lr must be positive or None, got {temperature_lr}")
+        self.temperature_lr = temperature_lr
         self.grid_encoding = GridEncoding(encoding)
         self.temperature = BoltzmannTemperature(init_alpha=init_alpha, target_entropy=target_entropy)
         self._build(lr_schedule)
@@ -100,7 +107,8 @@ class GoalConditionedPolicy(BasePolicy):
         critic_params = [p for name, p in self.named_parameters()
                          if not name.startswith(("temperature.", "critic_target."))]
         self.optimizer = self.optimizer_class(critic_params, lr=lr_schedule(1), **self.optimizer_kwargs)
-        self.temperature_optimizer = self.optimizer_class(self.temperature.parameters(), lr=lr_schedule(1))
+        temperature_lr = lr_schedule(1) if self.temperature_lr is None else self.temperature_lr
+        self.temperature_optimizer = self.optimizer_class(self.temperature.parameters(), lr=temperature_lr)
 
     @abstractmethod
     def _build_critic(self) -> None:
@@ -144,7 +152,8 @@ class GoalConditionedPolicy(BasePolicy):
         data = super()._get_constructor_parameters()
         data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,
                     optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding, n_critics=self.n_critics,
-                    target_entropy=self.target_entropy, init_alpha=self.init_alpha)
+                    target_entropy=self.target_entropy, init_alpha=self.init_alpha,
+                    temperature_lr=self.temperature_lr)
         return data
 
 

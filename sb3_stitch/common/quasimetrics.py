@@ -57,8 +57,8 @@ def mrn_distance(x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor
         raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
     width = x.shape[-1]
     if width % (2 * n_components) or y.shape[-1] != width:
-        raise ValueError(f"embedding widths must be equal multiples of 2 * n_components = {2 * n_components}, "
-                         f"got {width} and {y.shape[-1]}")
+        raise ValueError(f"embedding widths must be equal multiples of 2 * n_components = "
+                         f"{2 * n_components}, got {width} and {y.shape[-1]}")
     half = width // n_components // 2
     # (..., K, P, d / K): each component becomes a batch dimension of the pairwise computations.
     x_parts = x.unflatten(-1, (n_components, 2 * half)).movedim(-2, -3)

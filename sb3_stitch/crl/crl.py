@@ -15,7 +15,8 @@ from sb3_stitch.crl.policies import ContrastivePolicy, MultiInputPolicy
 LOSSES = ("sigmoid_bce", "infonce")
 
 
-def contrastive_loss(logits: th.Tensor, loss: str = "sigmoid_bce", logsumexp_penalty: float = 0.0) -> th.Tensor:
+def contrastive_loss(logits: th.Tensor, loss: str = "sigmoid_bce",
+                     logsumexp_penalty: float = 0.0) -> th.Tensor:
     """Contrastive loss of ``(E, B, B)`` logits pairing (s_i, a_i) with goal g_j, positives on the diagonal.
 
     Parameters

@@ -17,7 +17,7 @@ ENERGIES = ("dot", "l2", "cosine", "mrn")
 
 
 def pairwise_energy(energy: str, x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor:
-    """Energies ``(..., P, R)`` of every embedding of ``x`` ``(..., P, d)`` with every one of ``y`` ``(..., R, d)``.
+    """Energies ``(..., P, R)`` of every row of ``x`` ``(..., P, d)`` with every row of ``y`` ``(..., R, d)``.
 
     Parameters
     ----------
@@ -76,8 +76,8 @@ class ContrastivePolicy(GoalConditionedPolicy):
         if energy not in ENERGIES:
             raise ValueError(f"energy must be one of {ENERGIES}, got {energy!r}")
         if energy == "mrn" and repr_dim % (2 * n_components):
-            raise ValueError(f"repr_dim must be a multiple of 2 * n_components = {2 * n_components} for the MRN "
-                             f"energy, got repr_dim={repr_dim}")
+            raise ValueError(f"repr_dim must be a multiple of 2 * n_components = {2 * n_components} for the "
+                             f"MRN energy, got repr_dim={repr_dim}")
         self.repr_dim = repr_dim
         self.energy = energy
         self.n_components = n_components
@@ -94,7 +94,7 @@ class ContrastivePolicy(GoalConditionedPolicy):
         return self.phi(th.cat([features, one_hot], dim=-1))
 
     def embed_state_actions(self, observation: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)`` or ``(B, 1)``."""
+        """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)``/``(B, 1)``."""
         return self._embed_encoded(self.encode(observation), actions)
 
     def embed_goals(self, goal: th.Tensor) -> th.Tensor:
@@ -103,9 +103,9 @@ class ContrastivePolicy(GoalConditionedPolicy):
 
     # ------------------------------------------------------------------------------ energies
     def energy_matrix(self, observation: th.Tensor, actions: th.Tensor, goal: th.Tensor) -> th.Tensor:
-        """Energies ``(E, B, B)`` of every (s_i, a_i) of the batch with every goal g_j (positives on the diagonal)."""
-        return pairwise_energy(self.energy, self.embed_state_actions(observation, actions), self.embed_goals(goal),
-                               self.n_components)
+        """Energies ``(E, B, B)`` of every (s_i, a_i) with every goal g_j; positives on the diagonal."""
+        phi, psi = self.embed_state_actions(observation, actions), self.embed_goals(goal)
+        return pairwise_energy(self.energy, phi, psi, self.n_components)
 
     def action_energies(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
         """Energies ``(E, B, n_actions)`` of every action at each row's (s, g)."""

@@ -24,18 +24,18 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
-from rl_zoo3.enjoy import enjoy
 from rl_zoo3.exp_manager import ExperimentManager
-from rl_zoo3.train import train
 
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.zoo import is_box_moving, make_box_moving_vec_env, register
 from sb3_stitch.zoo.config import ConfigError, check_section, config_path, load_config_file, select_section
 
-COMMANDS = {"train": train, "enjoy": enjoy}
+# rl-zoo's entry points, imported on use: ``rl_zoo3.enjoy`` needs packages (requests) that training does not.
+COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy"}
 USAGE = f"usage: python -m sb3_stitch.zoo {{{','.join(COMMANDS)}}} [rl-zoo options]  (--help for rl-zoo's help)"
 
 
@@ -63,7 +63,8 @@ def prepare(command: str, args: Sequence[str]) -> list[str]:
     peek = _peek(args)
     box_moving = is_box_moving(peek.env)
     if box_moving:
-        ExperimentManager.default_vec_env_cls = make_box_moving_vec_env
+        # A class attribute read through instances: staticmethod keeps the factory unbound.
+        ExperimentManager.default_vec_env_cls = staticmethod(make_box_moving_vec_env)
     if command == "train" and peek.algo in ALGORITHMS:
         conf = peek.conf_file
         if conf is None:
@@ -75,6 +76,15 @@ def prepare(command: str, args: Sequence[str]) -> list[str]:
     return args
 
 
+def entry_point(command: str) -> Callable[[], None]:
+    """rl-zoo's ``train`` / ``enjoy`` function."""
+    try:
+        module = importlib.import_module(COMMANDS[command])
+    except ImportError as error:
+        raise ConfigError(f"rl-zoo's {command} cannot be imported: {error}") from error
+    return getattr(module, command)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in COMMANDS:
@@ -82,12 +92,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     command = argv[0]
     try:
+        run = entry_point(command)
         args = prepare(command, argv[1:])
     except ConfigError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     sys.argv = [f"python -m sb3_stitch.zoo {command}", *args]
-    COMMANDS[command]()
+    run()
     return 0
 
 

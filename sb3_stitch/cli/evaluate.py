@@ -1,0 +1,106 @@
+"""``sb3-stitch eval`` and ``sb3-stitch record``: a trained run's success table, and one episode as a GIF.
+
+Both read only the run directory (``config.yml`` names the algorithm class and the task), so they work
+on any run, whichever algorithm produced it.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from rich.console import Console
+
+from envs import SPLITS, save_gif
+from envs.config import EnvConfig
+from sb3_stitch.cli import runs
+from sb3_stitch.cli.options import positive_int, report_error
+from sb3_stitch.cli.tables import print_results
+from sb3_stitch.common.evaluation import evaluate_stitching, rollout_split
+
+BOTH = "both"
+
+
+def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (holding config.yml, model.zip)")
+    parser.add_argument("--split", choices=(*SPLITS, BOTH), default=BOTH,
+                        help="split(s) to evaluate; both also reports the generalization gap")
+    parser.add_argument("--episodes", type=positive_int, default=500, help="episodes per split")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episodes (test split: seed + 1)")
+    parser.add_argument("--deterministic", action="store_true",
+                        help="greedy actions instead of sampling the Boltzmann policy (the paper samples)")
+    parser.add_argument("--device", default="auto", help="torch device")
+    return parser
+
+
+def add_record_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (holding config.yml, model.zip)")
+    parser.add_argument("--split", choices=SPLITS, default="test", help="split the episode is drawn from")
+    parser.add_argument("--out", type=Path, default=None, help="GIF path; None means RUN_DIR/episode_<split>.gif")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episode layout and of the actions")
+    parser.add_argument("--fps", type=positive_int, default=4, help="frames per second")
+    parser.add_argument("--full-episode", action="store_true",
+                        help="play to the horizon instead of stopping at the first success")
+    parser.add_argument("--deterministic", action="store_true",
+                        help="greedy actions instead of sampling the Boltzmann policy")
+    parser.add_argument("--device", default="auto", help="torch device")
+    return parser
+
+
+def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
+    console = console or Console()
+    try:
+        config, task, model = runs.load_run(args.run_dir, args.device)
+    except (FileNotFoundError, ValueError) as error:
+        return report_error("eval", error)
+    if args.split == BOTH:
+        results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic)
+    else:
+        # The same seed per split as evaluate_stitching, so both commands draw the same episodes.
+        seed = args.seed + SPLITS.index(args.split)
+        results = {args.split: rollout_split(model, task.config(args.split), args.episodes, seed, args.deterministic)}
+    print_results(results, f"{config['algo']} on {config['task_id']} (seed {config['seed']}): "
+                           f"{args.episodes} episodes per split", console)
+    return 0
+
+
+def record_episode(model: Any, config: EnvConfig, seed: int, deterministic: bool = False,
+                   stop_at_success: bool = True) -> tuple[list[np.ndarray], int | None]:
+    """Play one evaluation episode of ``config``; returns its grids (start included) and first success step."""
+    config = config.for_evaluation()
+    core = config.make_core(1, seed)
+    core.reset()
+    grids = [core.grids()[0]]
+    first_success = None
+    with th.random.fork_rng():
+        th.manual_seed(seed)
+        for step in range(1, config.episode_length + 1):
+            obs = core.observation()
+            actions, _ = model.predict({"observation": obs, "achieved_goal": obs, "desired_goal": core.goal},
+                                       deterministic=deterministic)
+            success = bool(core.step(np.asarray(actions).reshape(1)).success[0])
+            grids.append(core.grids()[0])
+            if success and first_success is None:
+                first_success = step
+                if stop_at_success:
+                    break
+    return grids, first_success
+
+
+def run_record(args: argparse.Namespace, console: Console | None = None) -> int:
+    console = console or Console()
+    try:
+        config, task, model = runs.load_run(args.run_dir, args.device)
+    except (FileNotFoundError, ValueError) as error:
+        return report_error("record", error)
+    grids, first_success = record_episode(model, task.config(args.split), args.seed, args.deterministic,
+                                          stop_at_success=not args.full_episode)
+    out = args.out if args.out is not None else Path(args.run_dir) / f"episode_{args.split}.gif"
+    path = save_gif(grids, out, fps=args.fps)
+    outcome = f"solved at step {first_success}" if first_success is not None else "not solved"
+    console.print(f"{config['algo']} on {config['task_id']} ({args.split} split, seed {args.seed}): {outcome}; "
+                  f"{len(grids)} frames written to {path}", markup=False, highlight=False)
+    return 0

@@ -1,0 +1,23 @@
+"""What the subcommands share: argparse value types and the error line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1; argparse reports a failure as ``argument --option: must be a positive integer ...``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def report_error(command: str, error: Exception | str) -> int:
+    """Print ``sb3-stitch COMMAND: error: ...`` to stderr (argparse's style) and return exit status 2."""
+    print(f"sb3-stitch {command}: error: {error}", file=sys.stderr)
+    return 2

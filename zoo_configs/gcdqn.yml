@@ -1,0 +1,36 @@
+# GCDQN (the paper's DQN-TD / DQN-MC) at the paper's full scale (appendix, hyperparameter table).
+# TD or MC is the `target` hyperparameter: `target: td` here; MC with `sb3-stitch train --target mc`
+# or rl-zoo's `-params "target:'mc'"`.
+#
+# Collection/update ratio: a rollout is train_freq = 100 steps of each of the 1024 envs (one full
+# episode, 102,400 transitions), then gradient_steps = 205 updates: 499.5 transitions per update, so
+# 500M env steps give ~1.0M updates, the paper's 500M / 1M.
+# Replay: 10,000 transitions per env (buffer_size = 1024 * 10,000), training starts after 1,000 per env.
+# Big critic (residual, width 1024, 2 blocks): zoo_configs/big/gcdqn.yml.
+
+default: &paper
+  n_envs: 1024
+  n_timesteps: 500_000_000
+  policy: MultiInputPolicy
+  target: td
+  buffer_size: 10_240_000
+  learning_starts: 1_024_000
+  batch_size: 256
+  learning_rate: 0.0003
+  gamma: 0.99
+  tau: 0.005
+  train_freq: 100
+  gradient_steps: 205
+  goal_mixture: {future: 0.5, random: 0.5}   # hindsight relabeling: 50% future, 50% random states
+  policy_kwargs: {net_arch: small, target_entropy: 1.1}   # MLP (256, 256) with post-activation LayerNorm
+  monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
+
+# Exact stitching (Quarters): 4x4 with 1 box (the README's main job at CPU scale), 6x6 with 1-4 boxes.
+BoxMoving-quarters-g4-b1-train-v0: *paper
+BoxMoving-quarters-g6-b1-train-v0: *paper
+BoxMoving-quarters-g6-b2-train-v0: *paper
+BoxMoving-quarters-g6-b3-train-v0: *paper
+BoxMoving-quarters-g6-b4-train-v0: *paper
+# Generalized stitching (Few-to-Many, 3 boxes of which 1 starts on target): MC vs TD on 5x5, and 4x4.
+BoxMoving-few_to_many-g5-b3-m1-train-v0: *paper
+BoxMoving-few_to_many-g4-b3-m1-train-v0: *paper
