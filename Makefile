@@ -14,7 +14,7 @@ $(STAMP): setup.cfg pyproject.toml requirements-cpu.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python -m sb3_stitch.quickstart
+	$(BIN)/sb3-stitch train
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q

@@ -86,15 +86,19 @@ def numpy_terms(model: CLearning, batch: GoalReplaySamples) -> tuple[np.ndarray,
     if model.target == "mc":
         return log_sigmoid(positive_logits), negative
     next_actions = numpy_logits(model.policy.critic, next_obs, negatives).mean(axis=0).argmax(axis=1)
-    target_logits = np.clip(numpy_logits(model.policy.critic_target, next_obs, negatives)[:, rows, next_actions],
-                            -10, 20)
+    target_logits = numpy_logits(model.policy.critic_target, next_obs, negatives)[:, rows, next_actions]
+    target_logits = np.clip(target_logits, -10, 20)
     odds = np.exp(target_logits.min(axis=0))
-    weights = odds / odds.mean() if model.weighting == "self_normalized" else np.minimum(odds, 1 / (1 - GAMMA))
+    if model.weighting == "self_normalized":
+        weights = odds / odds.mean()
+    else:
+        weights = np.minimum(odds, 1 / (1 - GAMMA))
     positive = (1 - GAMMA) * log_sigmoid(positive_logits) + GAMMA * weights * log_sigmoid(negative_logits)
     return positive, negative
 
 
-@pytest.mark.parametrize("target, weighting", [("td", "self_normalized"), ("td", "ratio"), ("mc", "self_normalized")])
+@pytest.mark.parametrize("target, weighting",
+                         [("td", "self_normalized"), ("td", "ratio"), ("mc", "self_normalized")])
 def test_loss_matches_numpy(env, target, weighting):
     model = make_model(env, target, weighting)
     batch = hand_built_batch()
@@ -151,7 +155,8 @@ def test_defaults_follow_the_issue_and_paper(env, target, mixture):
     assert override.goal_mixture == {"future": 0.5, "random": 0.5}
 
 
-@pytest.mark.parametrize("kwargs, name", [({"target": "q"}, "target"), ({"weighting": "clipped"}, "weighting")])
+@pytest.mark.parametrize("kwargs, name",
+                         [({"target": "q"}, "target"), ({"weighting": "clipped"}, "weighting")])
 def test_bad_parameters_raise_value_errors_naming_them(env, kwargs, name):
     with pytest.raises(ValueError, match=name):
         CLearning("MultiInputPolicy", env, **kwargs, **SMALL)
@@ -159,32 +164,36 @@ def test_bad_parameters_raise_value_errors_naming_them(env, kwargs, name):
 
 @pytest.mark.parametrize("target", ["td", "mc"])
 def test_save_load_round_trip_and_target_updates(env, tmp_path, target):
-    model = CLearning("MultiInputPolicy", env, target=target, weighting="ratio", batch_size=16, learning_starts=40,
-                      train_freq=10, gradient_steps=5, buffer_size=400, seed=0)
+    model = CLearning("MultiInputPolicy", env, target=target, weighting="ratio", batch_size=16,
+                      learning_starts=40, train_freq=10, gradient_steps=5, buffer_size=400, seed=0)
     initial_target = [p.clone() for p in model.policy.critic_target.parameters()]
     model.learn(100)
-    moved = any(not torch.equal(a, b) for a, b in zip(initial_target, model.policy.critic_target.parameters()))
+    final_target = model.policy.critic_target.parameters()
+    moved = any(not torch.equal(a, b) for a, b in zip(initial_target, final_target))
     assert moved == (target == "td")  # MC does not bootstrap, so it skips the Polyak update
     model.save(tmp_path / "clearning")
     loaded = CLearning.load(tmp_path / "clearning", env=env)
     assert (loaded.target, loaded.weighting, loaded.goal_mixture) == (target, "ratio", model.goal_mixture)
     assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
     obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
-    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
+                                  model.predict(obs, deterministic=True)[0])
 
 
 # A budget of seconds: a short horizon (the 3x3 task takes about ten steps) bootstraps and separates
 # positives from negatives faster than gamma = 0.99, and one-hot cells make "same content" an easy feature.
-SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800, "train_freq": 25,
-                "gradient_steps": 25, "buffer_size": 32_000, "seed": 0, "policy_kwargs": {"encoding": "onehot"}}
+SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800,
+                "train_freq": 25, "gradient_steps": 25, "buffer_size": 32_000, "seed": 0,
+                "policy_kwargs": {"encoding": "onehot"}}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("target, timesteps", [("td", 32_000), ("mc", 24_000)])
-def test_learns_the_tiny_task(target, timesteps):
+@pytest.mark.parametrize("target", ["td", "mc"])
+def test_learns_the_tiny_task(target):
     """A uniform policy ends about 5% of these episodes solved."""
     task = make_task("no_stitching", grid_size=3, n_boxes=1)
     model = CLearning("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), target=target,
                       **SMOKE_KWARGS)
-    model.learn(timesteps)
-    assert evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success >= 0.3
+    model.learn(32_000)
+    success = evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success
+    assert success >= 0.3, success

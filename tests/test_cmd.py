@@ -83,14 +83,15 @@ def env():
 def test_cmd_is_crl_with_the_mrn_energy_and_its_loss(env):
     """CMD trains with CRL's loss on e = -d(phi(s, a), psi(g)); checked against numpy with linear encoders."""
     model = CMD("MultiInputPolicy", env, loss="infonce", logsumexp_penalty=0.1, buffer_size=1000, seed=0,
-                policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": ()}, "repr_dim": 8, "n_components": 2})
-    assert isinstance(model, CRL) and model.policy.energy == "mrn"
+                policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": ()}, "repr_dim": 8,
+                               "n_components": 2})
+    assert CMD.critic_loss is CRL.critic_loss and model.policy.energy == "mrn"
     rng = np.random.default_rng(1)
     obs, goals = rng.integers(0, 12, size=(2, 5, 9), dtype=np.uint8)
     actions = rng.integers(0, 6, size=5)
     phi_layer, psi_layer = model.policy.phi.layers[0], model.policy.psi.layers[0]
     with torch.no_grad():
-        logits = model.policy.energy_matrix(torch.as_tensor(obs), torch.as_tensor(actions), torch.as_tensor(goals))
+        logits = model.policy.energy_matrix(*map(torch.as_tensor, (obs, actions, goals)))
         loss = contrastive_loss(logits, "infonce", 0.1)
     phi_inputs = np.concatenate([obs, np.eye(6)[actions]], axis=1)
     phi = phi_inputs @ phi_layer.weight.detach().numpy() + phi_layer.bias.detach().numpy()
@@ -119,13 +120,15 @@ def test_cmd_save_load_round_trip(env, tmp_path):
     assert (loaded.policy.repr_dim, loaded.policy.n_components) == (16, 4)
     assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
     obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
-    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
+                                  model.predict(obs, deterministic=True)[0])
 
 
 # A budget of seconds: a short horizon (the 3x3 task takes about ten steps) separates positives from
 # negatives faster than gamma = 0.99, and one-hot cells make "same content" an easy feature.
-SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800, "train_freq": 25,
-                "gradient_steps": 25, "buffer_size": 16_000, "seed": 0, "policy_kwargs": {"encoding": "onehot"}}
+SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800,
+                "train_freq": 25, "gradient_steps": 25, "buffer_size": 32_000, "seed": 0,
+                "policy_kwargs": {"encoding": "onehot"}}
 
 
 @pytest.mark.slow
@@ -134,4 +137,5 @@ def test_cmd_learns_the_tiny_task():
     task = make_task("no_stitching", grid_size=3, n_boxes=1)
     model = CMD("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), **SMOKE_KWARGS)
     model.learn(12_000)
-    assert evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success >= 0.3
+    success = evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success
+    assert success >= 0.3, success

@@ -86,11 +86,13 @@ def test_critic_loss_matches_numpy(env, energy, loss, penalty):
     expected_logits = np.stack([NUMPY_ENERGIES[energy](phi[e], psi[e]) for e in range(2)])
     value, logs = model.critic_loss(batch)
     assert value.item() == pytest.approx(numpy_loss(expected_logits, loss, penalty), rel=1e-5)
-    assert logs["logits_pos"].item() == pytest.approx(np.diagonal(expected_logits, axis1=1, axis2=2).mean(), abs=1e-5)
+    expected_positive = np.diagonal(expected_logits, axis1=1, axis2=2).mean()
+    assert logs["logits_pos"].item() == pytest.approx(expected_positive, abs=1e-5)
 
 
 def test_gradients_reach_both_encoders_and_not_the_temperature(env):
-    model = CRL("MultiInputPolicy", env, policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": (8,)}}, **SMALL)
+    model = CRL("MultiInputPolicy", env, policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": (8,)}},
+                **SMALL)
     assert not hasattr(model.policy, "critic_target") and not model.uses_target_network
     value, _ = model.critic_loss(hand_built_batch())
     value.backward()
@@ -153,4 +155,23 @@ def test_save_load_round_trip(env, tmp_path):
     assert (loaded.loss, loaded.policy.energy, loaded.policy.repr_dim) == ("infonce", "l2", 16)
     assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
     obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
-    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
+                                  model.predict(obs, deterministic=True)[0])
+
+
+# A budget of seconds: a short horizon (the 3x3 task takes about ten steps) separates positives from
+# negatives faster than gamma = 0.99, and one-hot cells make "same content" an easy feature. The L2
+# energy is used because on this task the dot energy needs several times more updates to leave chance.
+SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800,
+                "train_freq": 25, "gradient_steps": 25, "buffer_size": 32_000, "seed": 0,
+                "policy_kwargs": {"encoding": "onehot", "energy": "l2"}}
+
+
+@pytest.mark.slow
+def test_learns_the_tiny_task():
+    """A uniform policy ends about 5% of these episodes solved."""
+    task = make_task("no_stitching", grid_size=3, n_boxes=1)
+    model = CRL("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), **SMOKE_KWARGS)
+    model.learn(16_000)
+    success = evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success
+    assert success >= 0.3, success

@@ -37,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
         ("analyze", "write the analysis report of runs", add_analyze_arguments, run_analyze),
     ]
     for name, summary, add_arguments, run in subcommands:
-        subparser = commands.add_parser(name, help=summary, description=summary, formatter_class=HelpFormatter)
+        subparser = commands.add_parser(name, help=summary, description=summary,
+                                        formatter_class=HelpFormatter)
         add_arguments(subparser)
         subparser.set_defaults(run=run)
     # play forwards its whole command line (--help included) to box-moving-play.

@@ -22,10 +22,11 @@ from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.evaluation import evaluate_stitching, rollout_split
 
 BOTH = "both"
+RUN_DIR_HELP = "a run directory (holding config.yml and model.zip)"
 
 
 def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (holding config.yml, model.zip)")
+    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help=RUN_DIR_HELP)
     parser.add_argument("--split", choices=(*SPLITS, BOTH), default=BOTH,
                         help="split(s) to evaluate; both also reports the generalization gap")
     parser.add_argument("--episodes", type=positive_int, default=500, help="episodes per split")
@@ -37,9 +38,10 @@ def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
 
 
 def add_record_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (holding config.yml, model.zip)")
+    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help=RUN_DIR_HELP)
     parser.add_argument("--split", choices=SPLITS, default="test", help="split the episode is drawn from")
-    parser.add_argument("--out", type=Path, default=None, help="GIF path; None means RUN_DIR/episode_<split>.gif")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="GIF path; None means RUN_DIR/episode_<split>.gif")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episode layout and of the actions")
     parser.add_argument("--fps", type=positive_int, default=4, help="frames per second")
     parser.add_argument("--full-episode", action="store_true",
@@ -61,7 +63,8 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
     else:
         # The same seed per split as evaluate_stitching, so both commands draw the same episodes.
         seed = args.seed + SPLITS.index(args.split)
-        results = {args.split: rollout_split(model, task.config(args.split), args.episodes, seed, args.deterministic)}
+        result = rollout_split(model, task.config(args.split), args.episodes, seed, args.deterministic)
+        results = {args.split: result}
     print_results(results, f"{config['algo']} on {config['task_id']} (seed {config['seed']}): "
                            f"{args.episodes} episodes per split", console)
     return 0
@@ -69,7 +72,11 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
 
 def record_episode(model: Any, config: EnvConfig, seed: int, deterministic: bool = False,
                    stop_at_success: bool = True) -> tuple[list[np.ndarray], int | None]:
-    """Play one evaluation episode of ``config``; returns its grids (start included) and first success step."""
+    """Play one evaluation episode of ``config``.
+
+    Returns the grids of the episode (the start included) and the step of its first success (None
+    when unsolved); the episode stops there unless ``stop_at_success`` is False.
+    """
     config = config.for_evaluation()
     core = config.make_core(1, seed)
     core.reset()
@@ -101,6 +108,7 @@ def run_record(args: argparse.Namespace, console: Console | None = None) -> int:
     out = args.out if args.out is not None else Path(args.run_dir) / f"episode_{args.split}.gif"
     path = save_gif(grids, out, fps=args.fps)
     outcome = f"solved at step {first_success}" if first_success is not None else "not solved"
-    console.print(f"{config['algo']} on {config['task_id']} ({args.split} split, seed {args.seed}): {outcome}; "
-                  f"{len(grids)} frames written to {path}", markup=False, highlight=False)
+    console.print(f"{config['algo']} on {config['task_id']} ({args.split} split, seed {args.seed}): "
+                  f"{outcome}; {len(grids)} frames written to {path}", markup=False, highlight=False,
+                  soft_wrap=True)
     return 0

@@ -7,7 +7,7 @@ import sys
 
 
 def positive_int(text: str) -> int:
-    """An integer >= 1; argparse reports a failure as ``argument --option: must be a positive integer ...``."""
+    """An integer >= 1 (argparse reports ``argument --option: must be a positive integer, got ...``)."""
     try:
         value = int(text)
     except ValueError:

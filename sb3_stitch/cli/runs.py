@@ -52,7 +52,11 @@ def critic_label(net_arch: Any) -> str | dict[str, Any]:
 
 
 def yaml_safe(value: Any) -> Any:
-    """``value`` in plain YAML types: tuples (SB3's ``TrainFreq`` too) as lists, enums by value, classes by path."""
+    """``value`` in plain YAML types.
+
+    Tuples (SB3's ``TrainFreq`` too) become lists, enums their value and classes their import path, so
+    that ``yaml.safe_dump`` writes (and ``safe_load`` reads) every config.
+    """
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, enum.Enum):
@@ -89,7 +93,8 @@ def resolved_hyperparams(model: Any, given: Mapping[str, Any]) -> dict[str, Any]
         else:
             resolved[name] = getattr(model, name, parameter.default)
     policy_defaults = {name: p.default for name, p in constructor_parameters(type(model.policy)).items()
-                       if name not in POLICY_LAUNCHER_KEYS and p.default is not p.empty and _is_plain(p.default)}
+                       if name not in POLICY_LAUNCHER_KEYS and p.default is not p.empty
+                       and _is_plain(p.default)}
     resolved["policy_kwargs"] = {**policy_defaults, **dict(given.get("policy_kwargs") or {})}
     return yaml_safe(resolved)
 

@@ -27,8 +27,8 @@ def results_table(results: dict[str, Any], title: str) -> Table:
         if not isinstance(result, SplitResult):
             continue
         steps = "-" if math.isnan(result.first_success_step) else f"{result.first_success_step:.1f}"
-        table.add_row(split, f"{result.success:.3f}", f"{result.success_any:.3f}", f"{result.boxes_on_target:.2f}",
-                      steps, str(result.n_episodes))
+        table.add_row(split, f"{result.success:.3f}", f"{result.success_any:.3f}",
+                      f"{result.boxes_on_target:.2f}", steps, str(result.n_episodes))
     if "gap" in results:
         table.caption = f"generalization gap (train - test success): {results['gap']:+.3f}"
     return table

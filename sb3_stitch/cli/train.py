@@ -10,13 +10,16 @@ from __future__ import annotations
 import argparse
 import shutil
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch as th
 from rich.console import Console
 from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.logger import Logger, make_output_format
+from tqdm import TqdmExperimentalWarning
 
 from analysis.tracker import SupportTracker
 from envs import REGIMES, Task, env_id, make_task
@@ -57,22 +60,28 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--scale", choices=sorted(SCALES), default="cpu",
                         help="which shipped configs --conf defaults to: cpu (minutes) or full (the paper's)")
     parser.add_argument("--conf", type=Path, default=None,
-                        help="rl-zoo style YAML config; its section is the task's train env id, else 'default'; "
+                        help="rl-zoo style YAML config; its section is the task's train env id, else "
+                             "'default'; "
                              "None means zoo_configs/[cpu/][big/]<algo>.yml per --scale and --critic")
     parser.add_argument("--seed", type=int, default=0, help="seed of the model and of the training envs")
     parser.add_argument("--timesteps", type=positive_int, default=None,
                         help="env steps, all envs together; None keeps the config's n_timesteps")
     parser.add_argument("--n-envs", type=positive_int, default=None,
-                        help="parallel envs, keeping the replay capacity per env; None keeps the config's n_envs")
+                        help="parallel envs, keeping the replay capacity per env; None keeps the config's "
+                             "n_envs")
     parser.add_argument("--run-dir", type=Path, default=Path("runs"),
                         help="root of the run directories <run-dir>/<algo>/<task-id>/seed_<seed>/")
     parser.add_argument("--eval-freq", type=positive_int, default=None,
                         help=f"env steps (all envs together) between stitching evaluations; "
                              f"None means {N_EVALUATIONS} evaluations per run")
-    parser.add_argument("--eval-episodes", type=positive_int, default=200, help="evaluation episodes per split")
+    parser.add_argument("--eval-episodes", type=positive_int, default=200,
+                        help="evaluation episodes per split")
     parser.add_argument("--track-pairs", action="store_true",
                         help="also record (state, goal) pairs in train_support.npz")
     parser.add_argument("--device", default="auto", help="torch device")
+    parser.add_argument("--num-threads", type=int, default=1,
+                        help="torch CPU threads; small critics train fastest on one (idle OpenMP threads spin "
+                             "and steal shared cores), 0 keeps torch's default")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     return parser
 
@@ -115,8 +124,8 @@ def resolve(args: argparse.Namespace) -> TrainRequest:
     if "n_timesteps" not in section:
         raise ConfigError(f"{conf} [{name}]: n_timesteps is missing (set it there or pass --timesteps)")
     hyperparams = {"policy": section.get("policy", "MultiInputPolicy"), **model_kwargs(section)}
-    return TrainRequest(args.algo, algo_class, task, Path(conf), name, hyperparams, int(section.get("n_envs", 1)),
-                        int(section["n_timesteps"]), args.seed)
+    return TrainRequest(args.algo, algo_class, task, Path(conf), name, hyperparams,
+                        int(section.get("n_envs", 1)), int(section["n_timesteps"]), args.seed)
 
 
 def build_model(request: TrainRequest, device: str) -> Any:
@@ -158,7 +167,8 @@ def make_logger(run_dir: Path, console: Console) -> Logger:
     """SB3 logger writing ``progress.csv`` and, where tensorboard is installed, events under ``tb/``."""
     formats = [make_output_format("csv", str(run_dir))]
     if sb3_logger.SummaryWriter is None:
-        console.print("tensorboard is not installed: no tensorboard events (pip install tensorboard)")
+        console.print("tensorboard is not installed: no tensorboard events (pip install tensorboard)",
+                      soft_wrap=True)
     else:
         formats.append(make_output_format("tensorboard", str(run_dir / runs.TENSORBOARD_DIR)))
     return Logger(str(run_dir), formats)
@@ -167,6 +177,8 @@ def make_logger(run_dir: Path, console: Console) -> Logger:
 def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
     """Resolve, build, train, save and print the final evaluation; returns the exit status."""
     console = console or Console()
+    if args.num_threads > 0:
+        th.set_num_threads(args.num_threads)
     try:
         request = resolve(args)
         model = build_model(request, args.device)
@@ -179,19 +191,24 @@ def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
     runs.write_config(run_dir, config)
     model.set_logger(make_logger(run_dir, console))
     evaluation = StitchingEvalCallback(request.task, eval_freq=max(eval_freq // request.n_envs, 1),
-                                       n_eval_episodes=args.eval_episodes, seed=request.seed + EVAL_SEED_OFFSET,
+                                       n_eval_episodes=args.eval_episodes,
+                                       seed=request.seed + EVAL_SEED_OFFSET,
                                        log_path=run_dir / runs.EVALUATIONS_FILE)
     title = f"{config['algo']} on {request.task.task_id}"
     console.print(f"Training {title} for {request.n_timesteps:,} env steps ({request.n_envs} envs; config "
-                  f"{request.conf} [{request.section}]) into {run_dir}", markup=False, highlight=False)
+                  f"{request.conf} [{request.section}]) into {run_dir}", markup=False, highlight=False,
+                  soft_wrap=True)
     start = time.perf_counter()
-    model.learn(request.n_timesteps, callback=[evaluation, SupportTracker(run_dir, track_pairs=args.track_pairs)],
-                progress_bar=True)
+    support = SupportTracker(run_dir, track_pairs=args.track_pairs)
+    with warnings.catch_warnings():  # SB3's progress bar uses tqdm.rich, which warns that it is experimental
+        warnings.simplefilter("ignore", TqdmExperimentalWarning)
+        model.learn(request.n_timesteps, callback=[evaluation, support], progress_bar=True)
     seconds = time.perf_counter() - start
     if model.logger.name_to_value:  # the final evaluation, recorded after the last periodic dump
         model.logger.dump(model.num_timesteps)
     model.logger.close()
     model.save(run_dir / runs.MODEL_FILE)
-    print_results(evaluation.last_results, f"{title}: {model.num_timesteps:,} env steps in {seconds:.0f} s", console)
-    console.print(f"Run directory: {run_dir}", markup=False, highlight=False)
+    print_results(evaluation.last_results, f"{title}: {model.num_timesteps:,} env steps in {seconds:.0f} s",
+                  console)
+    console.print(f"Run directory: {run_dir}", markup=False, highlight=False, soft_wrap=True)
     return 0

@@ -31,7 +31,7 @@ def contrastive_loss(logits: th.Tensor, loss: str = "sigmoid_bce",
         Coefficient of ``mean_i (logsumexp_j logits_ij) ** 2``, which pins the free per-row offset that
         InfoNCE leaves undetermined (so that exp(logits) stays on a comparable scale across states).
     """
-    n_members, batch_size = logits.shape[0], logits.shape[1]
+    n_members, batch_size = logits.shape[:2]
     if loss == "sigmoid_bce":
         eye = th.eye(batch_size, dtype=logits.dtype, device=logits.device)
         value = F.binary_cross_entropy_with_logits(logits, eye.expand_as(logits))

@@ -21,7 +21,8 @@ from sb3_stitch.zoo.vec_env import EpisodeMonitor, make_box_moving_vec_env
 
 # Names made visible where rl-zoo evaluates config strings (policy_kwargs, replay_buffer_class and
 # replay_buffer_kwargs in exp_manager, -params values in utils), as rl-zoo does for HerReplayBuffer.
-EVAL_NAMESPACE = {"sb3_stitch": sb3_stitch, "envs": envs, "GoalRelabelingReplayBuffer": GoalRelabelingReplayBuffer}
+EVAL_NAMESPACE = {"sb3_stitch": sb3_stitch, "envs": envs,
+                  "GoalRelabelingReplayBuffer": GoalRelabelingReplayBuffer}
 
 
 def register() -> None:
@@ -39,8 +40,8 @@ def register() -> None:
     for name, algo_class in ALGORITHMS.items():
         existing = rl_zoo3.utils.ALGOS.get(name)
         if existing is not None and existing is not algo_class:
-            raise RuntimeError(f"rl_zoo3 already registers an algorithm named {name!r} ({existing.__name__}); "
-                               f"cannot register {algo_class.__name__} under it")
+            raise RuntimeError(f"rl_zoo3 already registers an algorithm named {name!r} "
+                               f"({existing.__name__}); cannot register {algo_class.__name__} under it")
         rl_zoo3.utils.ALGOS[name] = algo_class
         HYPERPARAMS_SAMPLER[name] = sample_goal_conditioned_params
         HYPERPARAMS_CONVERTER[name] = convert_goal_conditioned_params

@@ -17,7 +17,8 @@ Examples::
     python -m sb3_stitch.zoo train --algo crl --env BoxMoving-few_to_many-g5-b3-m1-train-v0 \\
         -conf zoo_configs/crl.yml -params "target_entropy:1.0" --seed 1
     python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -params "target:'mc'"
-    python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -optimize --n-trials 20
+    python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 \\
+        -optimize --n-trials 20
     python -m sb3_stitch.zoo enjoy --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -f logs
 """
 
@@ -36,7 +37,8 @@ from sb3_stitch.zoo.config import ConfigError, check_section, config_path, load_
 
 # rl-zoo's entry points, imported on use: ``rl_zoo3.enjoy`` needs packages (requests) that training does not.
 COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy"}
-USAGE = f"usage: python -m sb3_stitch.zoo {{{','.join(COMMANDS)}}} [rl-zoo options]  (--help for rl-zoo's help)"
+USAGE = (f"usage: python -m sb3_stitch.zoo {{{','.join(COMMANDS)}}} [rl-zoo options]  "
+         f"(--help for rl-zoo's help)")
 
 
 def _peek(args: Sequence[str]) -> argparse.Namespace:
@@ -53,7 +55,7 @@ def _check_config(algo: str, env_id: str, path: str) -> None:
     if not path.endswith((".yml", ".yaml")):
         return
     name, section = select_section(load_config_file(path), env_id, path)
-    check_section(ALGORITHMS[algo], section, f"{path} [{name}]")
+    check_section(ALGORITHMS[algo], section, f"{path} [{name}]", zoo=True)
 
 
 def prepare(command: str, args: Sequence[str]) -> list[str]:

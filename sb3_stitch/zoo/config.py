@@ -35,6 +35,8 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "monitor_kwargs")
 # Constructor arguments that the launchers set, so a config must not.
 LAUNCHER_KEYS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"})
 POLICY_LAUNCHER_KEYS = frozenset({"observation_space", "action_space", "lr_schedule"})
+# Keys whose string values rl-zoo evaluates as Python (the CLI takes plain YAML values only).
+ZOO_EVALUATED = frozenset({"policy_kwargs", "replay_buffer_kwargs", "monitor_kwargs", "learning_rate"})
 
 
 class ConfigError(ValueError):
@@ -123,65 +125,82 @@ def _number(key: str, value: Any, low: float, strict: bool = True, integer: bool
         raise ConfigError(f"{key} must be {what} {bound}, got {value!r}")
 
 
-def check_values(section: Mapping[str, Any], where: str = "config") -> None:
+def check_values(section: Mapping[str, Any]) -> None:
     """Range checks of the keys whose bad values SB3 would only notice during training (or never)."""
-    try:
-        for key in ("n_envs", "n_timesteps", "batch_size"):
-            if key in section:
-                _number(key, section[key], 0, integer=True)
-        if "learning_starts" in section:
-            _number("learning_starts", section["learning_starts"], 0, strict=False, integer=True)
-        if "learning_rate" in section:
-            _number("learning_rate", section["learning_rate"], 0)
-        if "gradient_steps" in section and section["gradient_steps"] != -1:
-            _number("gradient_steps (or -1: one per collected step)", section["gradient_steps"], 0, integer=True)
-        if "train_freq" in section:
-            freq = section["train_freq"]
-            pair = isinstance(freq, (list, tuple)) and len(freq) == 2
-            frequency, unit = (freq[0], freq[1]) if pair else (freq, "step")
-            _number("train_freq", frequency, 0, integer=True)
-            if unit not in ("step", "episode"):
-                raise ConfigError(f"train_freq must be an integer or [n, 'step' | 'episode'], got {freq!r}")
-        if "buffer_size" in section:
-            n_envs = section.get("n_envs", 1)
-            _number("buffer_size", section["buffer_size"], 0, integer=True)
-            if section["buffer_size"] < 2 * n_envs:
-                raise ConfigError(f"buffer_size must give at least 2 slots per env (>= 2 * n_envs = {2 * n_envs}), "
-                                  f"got {section['buffer_size']}")
-    except ConfigError as error:
-        raise ConfigError(f"{where}: {error}") from None
+    for key in ("n_envs", "n_timesteps", "batch_size"):
+        if key in section:
+            _number(key, section[key], 0, integer=True)
+    if "learning_starts" in section:
+        _number("learning_starts", section["learning_starts"], 0, strict=False, integer=True)
+    if "learning_rate" in section:
+        _number("learning_rate", section["learning_rate"], 0)
+    if "gradient_steps" in section and section["gradient_steps"] != -1:
+        _number("gradient_steps (or -1: one per collected step)", section["gradient_steps"], 0, integer=True)
+    if "train_freq" in section:
+        freq = section["train_freq"]
+        pair = isinstance(freq, (list, tuple)) and len(freq) == 2
+        frequency, unit = (freq[0], freq[1]) if pair else (freq, "step")
+        _number("train_freq", frequency, 0, integer=True)
+        if unit not in ("step", "episode"):
+            raise ConfigError(f"train_freq must be an integer or [n, 'step' | 'episode'], got {freq!r}")
+    if "buffer_size" in section:
+        n_envs = section.get("n_envs", 1)
+        _number("buffer_size", section["buffer_size"], 0, integer=True)
+        if section["buffer_size"] < 2 * n_envs:
+            raise ConfigError(f"buffer_size must give at least 2 slots per env "
+                              f"(>= 2 * n_envs = {2 * n_envs}), got {section['buffer_size']}")
 
 
-def check_section(algo_class: type, section: Mapping[str, Any], where: str = "config") -> None:
+def _check_policy_kwargs(algo_class: type, section: Mapping[str, Any]) -> None:
+    policy = policy_class(algo_class, section.get("policy", "MultiInputPolicy"))
+    policy_kwargs = section.get("policy_kwargs") or {}
+    if not isinstance(policy_kwargs, Mapping):
+        raise ConfigError(f"policy_kwargs must be a mapping, got {policy_kwargs!r}")
+    valid = sorted(set(constructor_parameters(policy)) - POLICY_LAUNCHER_KEYS)
+    unknown = sorted(set(policy_kwargs) - set(valid))
+    if unknown:
+        raise ConfigError(f"unknown policy_kwargs {unknown} for {policy.__name__}; valid: {valid}")
+    if "net_arch" in policy_kwargs:
+        try:
+            resolve_critic(policy_kwargs["net_arch"])
+        except ValueError as error:
+            raise ConfigError(f"policy_kwargs.{error}") from None
+
+
+def check_section(algo_class: type, section: Mapping[str, Any], where: str = "config",
+                  zoo: bool = False) -> None:
     """Check a section's keys (and ``policy_kwargs`` keys) against the algorithm and policy constructors.
+
+    Parameters
+    ----------
+    algo_class : type
+    section : mapping
+    where : str
+        Prefix of the error messages, e.g. ``"zoo_configs/cpu/crl.yml [default]"``.
+    zoo : bool
+        The section is read by rl-zoo, which evaluates string values of :data:`ZOO_EVALUATED` keys as
+        Python (and ``learning_rate: lin_<value>`` as a schedule): those are left to it.
 
     Raises
     ------
     ConfigError
         Naming the first unknown or launcher-owned key with the valid keys, or an out-of-range value.
     """
-    accepted = set(constructor_parameters(algo_class)) - LAUNCHER_KEYS
-    valid = sorted(accepted | set(ZOO_KEYS))
-    unknown = sorted(set(section) - set(valid))
-    if unknown:
+    if zoo:
+        section = {key: value for key, value in section.items()
+                   if not (key in ZOO_EVALUATED and isinstance(value, str))}
+    try:
+        valid = sorted((set(constructor_parameters(algo_class)) - LAUNCHER_KEYS) | set(ZOO_KEYS))
+        unknown = sorted(set(section) - set(valid))
         owned = sorted(set(unknown) & LAUNCHER_KEYS)
         if owned:
-            raise ConfigError(f"{where}: {owned} are set by the launcher (command-line options), not by configs")
-        raise ConfigError(f"{where}: unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
-    check_values(section, where)
-    policy = policy_class(algo_class, section.get("policy", "MultiInputPolicy"))
-    policy_kwargs = section.get("policy_kwargs") or {}
-    if not isinstance(policy_kwargs, Mapping):
-        raise ConfigError(f"{where}: policy_kwargs must be a mapping, got {policy_kwargs!r}")
-    policy_valid = sorted(set(constructor_parameters(policy)) - POLICY_LAUNCHER_KEYS)
-    unknown = sorted(set(policy_kwargs) - set(policy_valid))
-    if unknown:
-        raise ConfigError(f"{where}: unknown policy_kwargs {unknown} for {policy.__name__}; valid: {policy_valid}")
-    if "net_arch" in policy_kwargs:
-        try:
-            resolve_critic(policy_kwargs["net_arch"])
-        except ValueError as error:
-            raise ConfigError(f"{where}: policy_kwargs.{error}") from None
+            raise ConfigError(f"{owned} are set by the launcher (command-line options), not by configs")
+        if unknown:
+            raise ConfigError(f"unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
+        check_values(section)
+        _check_policy_kwargs(algo_class, section)
+    except ConfigError as error:
+        raise ConfigError(f"{where}: {error}") from None
 
 
 def model_kwargs(section: Mapping[str, Any]) -> dict[str, Any]:

@@ -40,7 +40,8 @@ class EpisodeMonitor(VecMonitor):
         Info keys written next to the episode statistics, e.g. ``("is_success",)``.
     """
 
-    def __init__(self, venv: VecEnv, filename: str | None = None, info_keywords: tuple[str, ...] = ()) -> None:
+    def __init__(self, venv: VecEnv, filename: str | None = None,
+                 info_keywords: tuple[str, ...] = ()) -> None:
         super().__init__(venv, filename, tuple(info_keywords))
 
     def reset(self) -> VecEnvObs:
@@ -53,7 +54,8 @@ class EpisodeMonitor(VecMonitor):
         if self.results_writer is not None:
             for index in ended:
                 info = infos[index]
-                self.results_writer.write_row({**info["episode"], **{key: info[key] for key in self.info_keywords}})
+                extra = {key: info[key] for key in self.info_keywords}
+                self.results_writer.write_row({**info["episode"], **extra})
         return obs, rewards, dones, infos
 
 
