@@ -5,6 +5,34 @@ per core would oversubscribe the machine, and its spinning OpenMP workers then s
 an order of magnitude, so every test process uses one torch thread.
 """
 
+from collections.abc import Iterator
+
+import pytest
 import torch
+from stable_baselines3.common.vec_env import VecEnv
 
 torch.set_num_threads(1)
+
+# Plain asserts in the shared algorithm helpers should explain their failures as the tests' own do; the
+# hook must be registered before the module is first imported.
+pytest.register_assert_rewrite("algo_fixtures")
+
+
+@pytest.fixture
+def one_torch_thread() -> Iterator[None]:
+    """Re-pin one torch thread for a test (the CLI's ``--num-threads`` may have changed it in this worker).
+
+    The algorithm tests' tensors are tiny, so more threads would only oversubscribe the cores.
+    """
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+@pytest.fixture(scope="module")
+def env() -> VecEnv:
+    """Two training envs of the tiny 3x3 task, shared by the algorithm tests of one module."""
+    from algo_fixtures import tiny_task  # here, not at the top, so that the rewrite hook above applies
+
+    return tiny_task().make_vec_env("train", n_envs=2, seed=0)

@@ -6,42 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from envs import make_task
-from sb3_stitch import CLearning, evaluate_stitching
+from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip,
+                           grid_batch, log_sigmoid)
+from sb3_stitch import CLearning
 from sb3_stitch.common.buffers import GoalReplaySamples
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 GAMMA = 0.9
-# Linear critics on the raw cell codes, so that numpy can recompute the logits from the weights.
-LINEAR = {"net_arch": {"arch": "mlp", "hidden_sizes": ()}}
-SMALL = {"buffer_size": 1000, "seed": 0}
-
-
-@pytest.fixture(autouse=True)
-def _one_intra_op_thread():
-    """One torch thread: the tensors are tiny and parallel test workers would oversubscribe the cores."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
-
-
-@pytest.fixture(scope="module")
-def env():
-    return make_task("no_stitching", grid_size=3, n_boxes=1).make_vec_env("train", n_envs=2, seed=0)
-
-
-def hand_built_batch(batch_size: int = 6, seed: int = 0) -> GoalReplaySamples:
-    """Random 3x3 grids: states, next states (whose roll gives the negatives) and relabeled goals."""
-    rng = np.random.default_rng(seed)
-    obs, next_obs, goals = (torch.as_tensor(rng.integers(0, 12, size=(batch_size, 9), dtype=np.uint8))
-                            for _ in range(3))
-    zeros = torch.zeros(batch_size, 1)
-    return GoalReplaySamples(
-        observations={"observation": obs, "achieved_goal": obs, "desired_goal": goals},
-        actions=torch.as_tensor(rng.integers(0, 6, size=(batch_size, 1))),
-        next_observations={"observation": next_obs, "achieved_goal": next_obs, "desired_goal": goals},
-        dones=zeros, rewards=zeros, mc_returns=None, goal_sources=torch.zeros(batch_size, dtype=torch.int8),
-    )
+BATCH_SIZE = 6  # of the hand-built batches, unless a test needs more rows
 
 
 def make_model(env, target: str, weighting: str = "self_normalized") -> CLearning:
@@ -67,10 +40,6 @@ def numpy_logits(network, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
     layer = network.layers[0]
     inputs = np.concatenate([obs, goals], axis=1).astype(np.float64)
     return inputs @ layer.weight.detach().numpy().astype(np.float64) + layer.bias.detach().numpy()
-
-
-def log_sigmoid(x: np.ndarray) -> np.ndarray:
-    return -np.logaddexp(0.0, -x)
 
 
 def numpy_terms(model: CLearning, batch: GoalReplaySamples) -> tuple[np.ndarray, np.ndarray]:
@@ -101,7 +70,7 @@ def numpy_terms(model: CLearning, batch: GoalReplaySamples) -> tuple[np.ndarray,
                          [("td", "self_normalized"), ("td", "ratio"), ("mc", "self_normalized")])
 def test_loss_matches_numpy(env, target, weighting):
     model = make_model(env, target, weighting)
-    batch = hand_built_batch()
+    batch = grid_batch(BATCH_SIZE)
     positive, negative = numpy_terms(model, batch)
     actual_positive, actual_negative = model.classifier_terms(batch)
     np.testing.assert_allclose(actual_positive.detach().numpy(), positive, rtol=1e-5, atol=1e-6)
@@ -111,7 +80,7 @@ def test_loss_matches_numpy(env, target, weighting):
 
 
 def test_ratio_weights_are_clipped_and_self_normalized_weights_average_one(env):
-    batch = hand_built_batch(batch_size=32)
+    batch = grid_batch(32)
     negatives = torch.roll(batch.next_observations["achieved_goal"], 1, 0)
     next_obs = batch.next_observations["observation"]
     ratio = make_model(env, "td", "ratio").negative_weights(next_obs, negatives)
@@ -121,7 +90,7 @@ def test_ratio_weights_are_clipped_and_self_normalized_weights_average_one(env):
 
 
 def test_td_mc_switch_changes_exactly_the_positive_term(env):
-    batch = hand_built_batch()
+    batch = grid_batch(BATCH_SIZE)
     td_positive, td_negative = make_model(env, "td").classifier_terms(batch)
     mc_positive, mc_negative = make_model(env, "mc").classifier_terms(batch)
     torch.testing.assert_close(td_negative, mc_negative)
@@ -130,7 +99,7 @@ def test_td_mc_switch_changes_exactly_the_positive_term(env):
 
 def test_gradients_reach_only_the_online_critic(env):
     model = make_model(env, "td")
-    batch = hand_built_batch()
+    batch = grid_batch(BATCH_SIZE)
     weights = model.negative_weights(batch.next_observations["observation"],
                                      torch.roll(batch.next_observations["achieved_goal"], 1, 0))
     assert not weights.requires_grad
@@ -164,36 +133,18 @@ def test_bad_parameters_raise_value_errors_naming_them(env, kwargs, name):
 
 @pytest.mark.parametrize("target", ["td", "mc"])
 def test_save_load_round_trip_and_target_updates(env, tmp_path, target):
-    model = CLearning("MultiInputPolicy", env, target=target, weighting="ratio", batch_size=16,
-                      learning_starts=40, train_freq=10, gradient_steps=5, buffer_size=400, seed=0)
+    model = CLearning("MultiInputPolicy", env, target=target, weighting="ratio", **BRIEF_TRAINING)
     initial_target = [p.clone() for p in model.policy.critic_target.parameters()]
     model.learn(100)
     final_target = model.policy.critic_target.parameters()
     moved = any(not torch.equal(a, b) for a, b in zip(initial_target, final_target))
     assert moved == (target == "td")  # MC does not bootstrap, so it skips the Polyak update
-    model.save(tmp_path / "clearning")
-    loaded = CLearning.load(tmp_path / "clearning", env=env)
+    loaded = assert_round_trip(model, env, tmp_path / "clearning")
     assert (loaded.target, loaded.weighting, loaded.goal_mixture) == (target, "ratio", model.goal_mixture)
-    assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
-    obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
-    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
-                                  model.predict(obs, deterministic=True)[0])
-
-
-# A budget of seconds: a short horizon (the 3x3 task takes about ten steps) bootstraps and separates
-# positives from negatives faster than gamma = 0.99, and one-hot cells make "same content" an easy feature.
-SMOKE_KWARGS = {"batch_size": 64, "learning_rate": 1e-3, "gamma": 0.9, "learning_starts": 800,
-                "train_freq": 25, "gradient_steps": 25, "buffer_size": 32_000, "seed": 0,
-                "policy_kwargs": {"encoding": "onehot"}}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("target", ["td", "mc"])
 def test_learns_the_tiny_task(target):
-    """A uniform policy ends about 5% of these episodes solved."""
-    task = make_task("no_stitching", grid_size=3, n_boxes=1)
-    model = CLearning("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), target=target,
-                      **SMOKE_KWARGS)
-    model.learn(32_000)
-    success = evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success
-    assert success >= 0.3, success
+    """Both targets learn the tiny task within the same budget."""
+    assert_learns_tiny_task(CLearning, 32_000, target=target)

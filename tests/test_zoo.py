@@ -196,24 +196,32 @@ def test_configs_cover_the_papers_experiments_at_both_scales(folder, algo):
         assert PAPER_EXPERIMENTS[folder, algo] <= tasks
 
 
+SCALE_FOLDERS = {(): "full", ("big",): "full", ("cpu",): "cpu", ("cpu", "big"): "cpu"}
+
+
 def check_paper_values(path: Path, section: dict) -> None:
     """The values of the paper's table (full scale) or of the CPU scale, per the file's folder."""
+    folder = path.parent.relative_to(CONFIG_DIR).parts
     n_envs = section["n_envs"]
+    policy_kwargs = section["policy_kwargs"]
     transitions_per_update = section["train_freq"] * n_envs / section["gradient_steps"]
-    assert (section["batch_size"], section["learning_rate"], section["gamma"]) == (256, 3e-4, 0.99)
-    assert section["train_freq"] == 100  # one full episode per env per rollout
-    assert section["policy_kwargs"]["target_entropy"] == 1.1
-    assert section["policy_kwargs"]["net_arch"] == ("big" if "big" in path.parts else "small")
-    if "cpu" in path.relative_to(CONFIG_DIR).parts:
+    assert (section["batch_size"], section["gamma"], section["train_freq"]) == (256, 0.99, 100)
+    assert policy_kwargs["target_entropy"] == 1.1
+    assert policy_kwargs["net_arch"] == ("big" if "big" in folder else "small")
+    if SCALE_FOLDERS[folder] == "cpu":
         assert n_envs == 64 and section["buffer_size"] == 1000 * n_envs and transitions_per_update == 64
-        assert section["n_timesteps"] == (40_000 if "big" in path.parts else 400_000)
+        assert section["n_timesteps"] == (25_600 if "big" in folder else 400_000)
+        # The CPU tuning of the files' header (the paper's values learn nothing in this budget).
+        assert section["learning_rate"] == 1e-3 and section.get("tau", 0.05) == 0.05
+        assert (policy_kwargs["encoding"], policy_kwargs["temperature_lr"]) == ("onehot", 0.003)
     else:
-        assert n_envs == 1024 and section["n_timesteps"] == 500_000_000
+        assert n_envs == 1024 and section["n_timesteps"] == 500_000_000 and section["learning_rate"] == 3e-4
         assert section["buffer_size"] == 10_000 * n_envs and section["learning_starts"] == 1000 * n_envs
         assert section["n_timesteps"] / transitions_per_update == pytest.approx(1e6, rel=0.01)
+        assert section.get("tau", 0.005) == 0.005 and policy_kwargs.get("encoding", "raw") == "raw"
     if path.stem in ("crl", "cmd"):
-        assert section["loss"] == "sigmoid_bce" and section["policy_kwargs"]["repr_dim"] == 64
-        assert section["policy_kwargs"].get("energy", "dot") == ("mrn" if path.stem == "cmd" else "dot")
+        assert section["loss"] == "sigmoid_bce" and policy_kwargs["repr_dim"] == 64
+        assert policy_kwargs.get("energy", "dot") == ("mrn" if path.stem == "cmd" else "dot")
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[str(p.relative_to(CONFIG_DIR)) for p in CONFIGS])
@@ -221,7 +229,8 @@ def test_every_config_section_is_valid_and_builds_its_model(path):
     algo_class = ALGORITHMS[path.stem]
     for name, section in load_config_file(path).items():
         check_section(algo_class, section, f"{path} [{name}]")
-        check_paper_values(path, section)
+        if path.parent.relative_to(CONFIG_DIR).parts in SCALE_FOLDERS:
+            check_paper_values(path, section)
         task_id = "quarters-g4-b1" if name == "default" else SECTION_ENV.fullmatch(name)["task"]
         task = PAPER_TASKS[task_id]
         assert name == "default" or name == env_id(task, "train")

@@ -19,7 +19,12 @@ default: &paper
   gamma: 0.99
   train_freq: 100
   gradient_steps: 205
-  policy_kwargs: {net_arch: small, repr_dim: 64, energy: mrn, n_components: 8, target_entropy: 1.1}
+  policy_kwargs:
+    net_arch: small
+    repr_dim: 64
+    energy: mrn
+    n_components: 8
+    target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
 # CMD vs CRL: Few-to-Many with 3 boxes (1 on target) on 5x5 and 6x6.

@@ -20,7 +20,11 @@ default: &paper
   gamma: 0.99
   train_freq: 100
   gradient_steps: 205
-  policy_kwargs: {net_arch: small, repr_dim: 64, energy: dot, target_entropy: 1.1}
+  policy_kwargs:
+    net_arch: small
+    repr_dim: 64
+    energy: dot
+    target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
 # Exact stitching (Quarters): 4x4 with 1 box, 6x6 with 1-4 boxes.

@@ -22,7 +22,9 @@ default: &paper
   train_freq: 100
   gradient_steps: 205
   goal_mixture: {future: 0.5, random: 0.5}   # hindsight relabeling: 50% future, 50% random states
-  policy_kwargs: {net_arch: small, target_entropy: 1.1}   # MLP (256, 256) with post-activation LayerNorm
+  policy_kwargs:   # MLP (256, 256) with post-activation LayerNorm
+    net_arch: small
+    target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
 # Exact stitching (Quarters): 4x4 with 1 box (the README's main job at CPU scale), 6x6 with 1-4 boxes.

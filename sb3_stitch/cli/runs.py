@@ -24,8 +24,6 @@ from sb3_stitch.zoo.config import LAUNCHER_KEYS, POLICY_LAUNCHER_KEYS, construct
 CONFIG_FILE = "config.yml"
 MODEL_FILE = "model.zip"
 EVALUATIONS_FILE = "evaluations.csv"
-PROGRESS_FILE = "progress.csv"
-SUPPORT_FILE = "train_support.npz"
 TENSORBOARD_DIR = "tb"
 REQUIRED_KEYS = ("algo", "algo_class", "task", "task_id", "n_envs", "seed")
 

@@ -11,6 +11,7 @@ import argparse
 import shutil
 import time
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,8 +119,9 @@ def resolve(args: argparse.Namespace) -> TrainRequest:
             raise ConfigError(f"--target applies to algorithms with a TD/MC target "
                               f"({', '.join(algorithms_with('target'))}); {args.algo} has none")
         section["target"] = args.target
-    if args.critic is not None:
-        section["policy_kwargs"] = {**(section.get("policy_kwargs") or {}), "net_arch": args.critic}
+    policy_kwargs = section.get("policy_kwargs") or {}
+    if args.critic is not None and isinstance(policy_kwargs, Mapping):  # check_section names a non-mapping
+        section["policy_kwargs"] = {**policy_kwargs, "net_arch": args.critic}
     check_section(algo_class, section, f"{conf} [{name}]")
     if "n_timesteps" not in section:
         raise ConfigError(f"{conf} [{name}]: n_timesteps is missing (set it there or pass --timesteps)")

@@ -18,7 +18,9 @@ default: &paper_big
   tau: 0.005
   train_freq: 100
   gradient_steps: 205
-  policy_kwargs: {net_arch: big, target_entropy: 1.1}   # residual: width 1024, 2 blocks of 4 layers
+  policy_kwargs:   # residual: width 1024, 2 blocks of 4 layers
+    net_arch: big
+    target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
 # Generalized stitching (Few-to-Many, 3 boxes of which 1 starts on target) on 4x4 and 5x5.

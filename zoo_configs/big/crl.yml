@@ -16,7 +16,11 @@ default: &paper_big
   gamma: 0.99
   train_freq: 100
   gradient_steps: 205
-  policy_kwargs: {net_arch: big, repr_dim: 64, energy: dot, target_entropy: 1.1}
+  policy_kwargs:
+    net_arch: big
+    repr_dim: 64
+    energy: dot
+    target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
 # Generalized stitching (Few-to-Many, 3 boxes of which 1 starts on target) on 4x4 and 5x5.

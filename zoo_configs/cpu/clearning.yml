@@ -1,7 +1,8 @@
 # C-learning (TD / MC) at CPU scale.
-# CPU scale: each experiment of zoo_configs/clearning.yml (same sections, same algorithm settings) on a
-# budget that runs in about 10 minutes on 2 CPU cores; it exercises the pipeline and shows the
-# early trends, not the paper's final numbers.
+# CPU scale: each experiment of zoo_configs/clearning.yml (same sections) on 400k env steps, ~3 minutes
+# per run on one CPU thread (`sb3-stitch train --num-threads 1`, its default); it exercises the
+# pipeline and shows early trends, not the paper's final numbers. Every algorithm gets the same
+# budget, so that CPU-scale runs compare at equal env steps.
 #
 # Collection/update ratio: a rollout is train_freq = 100 steps of each of the 64 envs (one full
 # episode, 6,400 transitions), then gradient_steps = 100 updates: 64 transitions per update, in every
@@ -10,6 +11,12 @@
 # rollout of one full episode per env but performs ~7.8x more updates per transition than the full
 # scale's 499.5, because 16x fewer envs collect far less data per second.
 # Replay: 1,000 transitions per env (buffer_size = 64 * 1,000); training starts after 1,000 transitions.
+#
+# CPU tuning (as in zoo_configs/compare/): learning_rate 1e-3 (paper 3e-4), one-hot grid encoding (paper:
+# raw codes), a fixed temperature learning rate 3e-3 and, for critics with a target network, tau 0.05
+# (paper 0.005). With the paper's values nothing learns within this budget (GCDQN-TD on Quarters 4x4:
+# 3% train success after 400k steps); with these, GCDQN-TD reaches 1.00 train and 1.00 test success
+# there in ~2.5 minutes. The full-scale files keep the paper's values.
 
 default: &cpu
   n_envs: 64
@@ -20,12 +27,16 @@ default: &cpu
   buffer_size: 64_000
   learning_starts: 1_000
   batch_size: 256
-  learning_rate: 0.0003
+  learning_rate: 0.001
   gamma: 0.99
-  tau: 0.005
+  tau: 0.05
   train_freq: 100
   gradient_steps: 100
-  policy_kwargs: {net_arch: small, target_entropy: 1.1}   # MLP (256, 256) with post-activation LayerNorm
+  policy_kwargs:   # MLP (256, 256) with post-activation LayerNorm
+    net_arch: small
+    encoding: onehot
+    temperature_lr: 0.003
+    target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
 # Exact stitching (Quarters): 4x4 with 1 box, 6x6 with 1-4 boxes.

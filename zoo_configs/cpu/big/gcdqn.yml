@@ -1,25 +1,34 @@
 # GCDQN (DQN-TD / DQN-MC) with the big critic at CPU scale.
 # CPU scale of zoo_configs/big/gcdqn.yml: the big critic (residual, width 1024, 2 blocks of 4 layers)
 # with the CPU-scale settings of zoo_configs/cpu/gcdqn.yml (64 transitions per update, see there), on
-# 40k env steps (~700 updates): a big-critic update costs about 10 small-critic ones on a CPU, so this
-# runs in about the time of the small critic's 400k steps. It is a smoke-scale run: the scaling effect
-# needs the full-scale budget.
+# 25,600 env steps: 4 rollouts, ~400 updates, ~4 minutes on one CPU thread (a big-critic update costs
+# 30-60 small-critic ones on a CPU). It is a smoke-scale run: the scaling effect needs the full scale.
+#
+# CPU tuning (as in zoo_configs/compare/): learning_rate 1e-3 (paper 3e-4), one-hot grid encoding (paper:
+# raw codes), a fixed temperature learning rate 3e-3 and, for critics with a target network, tau 0.05
+# (paper 0.005). With the paper's values nothing learns within this budget (GCDQN-TD on Quarters 4x4:
+# 3% train success after 400k steps); with these, GCDQN-TD reaches 1.00 train and 1.00 test success
+# there in ~2.5 minutes. The full-scale files keep the paper's values.
 
 default: &cpu_big
   n_envs: 64
-  n_timesteps: 40_000
+  n_timesteps: 25_600
   policy: MultiInputPolicy
   target: td
   buffer_size: 64_000
   learning_starts: 1_000
   batch_size: 256
-  learning_rate: 0.0003
+  learning_rate: 0.001
   gamma: 0.99
-  tau: 0.005
+  tau: 0.05
   train_freq: 100
   gradient_steps: 100
   goal_mixture: {future: 0.5, random: 0.5}   # hindsight relabeling: 50% future, 50% random states
-  policy_kwargs: {net_arch: big, target_entropy: 1.1}   # residual: width 1024, 2 blocks of 4 layers
+  policy_kwargs:   # residual: width 1024, 2 blocks of 4 layers
+    net_arch: big
+    encoding: onehot
+    temperature_lr: 0.003
+    target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
 # Generalized stitching (Few-to-Many, 3 boxes of which 1 starts on target) on 4x4 and 5x5.
