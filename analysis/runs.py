@@ -138,24 +138,32 @@ def final_values(df: pd.DataFrame) -> pd.DataFrame:
     return df.loc[last.sort_values().to_numpy()].reset_index(drop=True)
 
 
+def algo_class_of(config: dict[str, Any]) -> type:
+    """The model class a run config names in ``algo_class`` (a dotted path, e.g. ``"sb3_stitch.GCDQN"``)."""
+    dotted = config.get("algo_class")
+    if not isinstance(dotted, str) or "." not in dotted:
+        raise ValueError(f"config.yml must name the model class as algo_class: "
+                         f"'<module>.<Class>', e.g. 'sb3_stitch.GCDQN', got {dotted!r}")
+    module_name, class_name = dotted.rsplit(".", 1)
+    algo_class = getattr(importlib.import_module(module_name), class_name, None)
+    if algo_class is None:
+        raise ValueError(f"algo_class {dotted!r}: module {module_name!r} has no {class_name!r}")
+    return algo_class
+
+
 def load_model(run_dir: str | Path, device: str = "cpu") -> Any:
     """Load the run's ``model.zip`` with the class its config names in ``algo_class``.
 
     ``algo_class`` is a dotted path such as ``"sb3_stitch.GCDQN"``; resolving it from the config keeps
     analysis independent of which algorithms exist (any SB3-style class with ``.load(path)`` works).
+    The model gets a replay buffer of two slots per env: evaluating needs none, and the configured
+    one can hold millions of transitions.
     """
     run_dir = check_run_dir(run_dir)
     config = read_config(run_dir)
     path = run_dir / MODEL_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} holds no trained model: missing {path}")
-    dotted = config.get("algo_class")
-    if not isinstance(dotted, str) or "." not in dotted:
-        raise ValueError(f"{run_dir / CONFIG_FILE} must name the model class as algo_class: "
-                         f"'<module>.<Class>', e.g. 'sb3_stitch.GCDQN', got {dotted!r}")
-    module_name, class_name = dotted.rsplit(".", 1)
-    algo_class = getattr(importlib.import_module(module_name), class_name, None)
-    if algo_class is None:
-        raise ValueError(f"algo_class {dotted!r} of {run_dir / CONFIG_FILE}: module {module_name!r} has no "
-                         f"{class_name!r}")
-    return algo_class.load(path, device=device)
+    algo_class = algo_class_of(config)
+    overrides = {"buffer_size": 2 * int(config["n_envs"])} if "n_envs" in config else {}
+    return algo_class.load(path, device=device, **overrides)

@@ -78,7 +78,8 @@ def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="box-moving-play", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="box-moving-play", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--grid-size", type=int, default=4)
     parser.add_argument("--n-boxes", type=int, default=1)
     parser.add_argument("--generator", choices=["default", "quarters"], default="default")

@@ -21,7 +21,7 @@ from envs import SPLITS, make_task
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli import main
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments
-from sb3_stitch.cli.runs import import_class
+from analysis.runs import algo_class_of
 from sb3_stitch.cli.train import add_train_arguments, resolve
 from sb3_stitch.common.evaluation import METRICS
 from sb3_stitch.zoo.config import CONFIG_DIR
@@ -83,7 +83,7 @@ def test_config_is_fully_resolved_and_rebuilds_the_model(trained):
     assert hyperparams["target"] == "td" and hyperparams["gamma"] == 0.99
     assert hyperparams["goal_mixture"] == {"future": 0.5, "random": 0.5}
     assert hyperparams["policy_kwargs"]["target_entropy"] == 1.1
-    algo_class = import_class(config["algo_class"])
+    algo_class = algo_class_of(config)
     assert algo_class is ALGORITHMS["gcdqn"]
     env = make_task(**config["task"]).make_vec_env("train", n_envs=config["n_envs"])
     rebuilt = algo_class(env=env, **hyperparams)

@@ -8,7 +8,6 @@ and so that analysis never has to know an algorithm's defaults.
 from __future__ import annotations
 
 import enum
-import importlib
 import numbers
 from collections.abc import Mapping
 from pathlib import Path
@@ -117,24 +116,9 @@ def read_config(run_dir: str | Path) -> dict[str, Any]:
     return config
 
 
-def import_class(dotted: str) -> type:
-    module_name, _, name = dotted.rpartition(".")
-    try:
-        return getattr(importlib.import_module(module_name), name)
-    except (ImportError, AttributeError, ValueError) as error:
-        raise ValueError(f"algo_class {dotted!r} cannot be imported: {error}") from error
-
-
 def load_run(run_dir: str | Path, device: str = "auto") -> tuple[dict[str, Any], Task, Any]:
-    """The config, task and trained model of a run.
+    """The config, task and trained model (:func:`analysis.runs.load_model`) of a run."""
+    from analysis.runs import load_model
 
-    The model is loaded with a replay buffer of two slots per env: evaluating needs none, and the
-    configured one can hold millions of transitions.
-    """
     config = read_config(run_dir)
-    path = Path(run_dir) / MODEL_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir} holds no trained model: missing {path}")
-    algo_class = import_class(config["algo_class"])
-    model = algo_class.load(path, device=device, buffer_size=2 * int(config["n_envs"]))
-    return config, make_task(**config["task"]), model
+    return config, make_task(**config["task"]), load_model(run_dir, device=device)

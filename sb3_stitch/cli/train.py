@@ -81,8 +81,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="also record (state, goal) pairs in train_support.npz")
     parser.add_argument("--device", default="auto", help="torch device")
     parser.add_argument("--num-threads", type=int, default=1,
-                        help="torch CPU threads; small critics train fastest on one (idle OpenMP threads spin "
-                             "and steal shared cores), 0 keeps torch's default")
+                        help="torch CPU threads; small critics train fastest on one (idle OpenMP threads "
+                             "spin and steal shared cores), 0 keeps torch's default")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     return parser
 
