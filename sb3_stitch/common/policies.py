@@ -80,6 +80,9 @@ class GoalConditionedPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
+        if optimizer_kwargs is None and optimizer_class is th.optim.Adam:
+            # The fused kernel updates the few large ensemble tensors in one pass (~10% of an update).
+            optimizer_kwargs = {"fused": True}
         super().__init__(observation_space, action_space, optimizer_class=optimizer_class,
                          optimizer_kwargs=optimizer_kwargs)
         if not isinstance(n_critics, int) or n_critics < 1:
@@ -108,7 +111,8 @@ class GoalConditionedPolicy(BasePolicy):
                          if not name.startswith(("temperature.", "critic_target."))]
         self.optimizer = self.optimizer_class(critic_params, lr=lr_schedule(1), **self.optimizer_kwargs)
         temperature_lr = lr_schedule(1) if self.temperature_lr is None else self.temperature_lr
-        self.temperature_optimizer = self.optimizer_class(self.temperature.parameters(), lr=temperature_lr)
+        self.temperature_optimizer = self.optimizer_class(self.temperature.parameters(), lr=temperature_lr,
+                                                          **self.optimizer_kwargs)
 
     @abstractmethod
     def _build_critic(self) -> None:
