@@ -9,7 +9,7 @@ rather than a walk over folders. The folder layout is the contract of ``docs/run
 from __future__ import annotations
 
 import importlib
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -72,16 +72,16 @@ def find_run_dirs(paths: str | Path | Iterable[str | Path]) -> list[Path]:
     return sorted(found)
 
 
-def read_config(run_dir: str | Path) -> dict[str, Any]:
-    """The run's ``config.yml`` as a dict, checked for the keys that identify the run."""
+def read_config(run_dir: str | Path, required: Sequence[str] = CONFIG_KEYS) -> dict[str, Any]:
+    """The run's ``config.yml`` as a dict, checked for the ``required`` keys (those identifying the run)."""
     path = check_run_dir(run_dir) / CONFIG_FILE
     with open(path) as f:
         config = yaml.safe_load(f)
     if not isinstance(config, dict):
         raise ValueError(f"{path} must hold a mapping, got {type(config).__name__}")
-    missing = [key for key in CONFIG_KEYS if key not in config]
+    missing = [key for key in required if key not in config]
     if missing:
-        raise ValueError(f"{path} lacks the keys {missing} (it needs {list(CONFIG_KEYS)})")
+        raise ValueError(f"{path} lacks the keys {missing} (it needs {list(required)})")
     return config
 
 

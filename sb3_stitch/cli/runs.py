@@ -105,15 +105,9 @@ def write_config(run_dir: Path, config: Mapping[str, Any]) -> Path:
 
 def read_config(run_dir: str | Path) -> dict[str, Any]:
     """A run's ``config.yml``, checked for the keys the CLI needs (FileNotFoundError / ValueError)."""
-    path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir} is not a run directory: missing {path} (see docs/run_layout.md)")
-    with path.open() as handle:
-        config = yaml.safe_load(handle)
-    missing = [key for key in REQUIRED_KEYS if not isinstance(config, dict) or key not in config]
-    if missing:
-        raise ValueError(f"{path} lacks the keys {missing}")
-    return config
+    from analysis.runs import read_config as read_run_config
+
+    return read_run_config(run_dir, required=REQUIRED_KEYS)
 
 
 def load_run(run_dir: str | Path, device: str = "auto") -> tuple[dict[str, Any], Task, Any]:
