@@ -115,3 +115,17 @@ def assert_learns_tiny_task(algorithm: type[GoalConditionedAlgorithm], total_tim
     model.learn(total_timesteps)
     success = evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success
     assert success >= 0.3, success
+
+
+# A run config small enough for end-to-end CLI and rl-zoo tests (seconds, not minutes).
+TINY_CONFIG = {
+    "n_envs": 4,
+    "n_timesteps": 400,
+    "policy": "MultiInputPolicy",
+    "buffer_size": 800,
+    "learning_starts": 100,
+    "batch_size": 16,
+    "train_freq": 50,
+    "gradient_steps": 2,
+    "policy_kwargs": {"net_arch": {"arch": "mlp", "hidden_sizes": [16]}},
+}

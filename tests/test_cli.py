@@ -26,17 +26,9 @@ from sb3_stitch.cli.train import add_train_arguments, resolve
 from sb3_stitch.common.evaluation import METRICS
 from sb3_stitch.zoo.config import CONFIG_DIR
 
-TINY = {
-    "n_envs": 4,
-    "n_timesteps": 400,
-    "policy": "MultiInputPolicy",
-    "buffer_size": 800,
-    "learning_starts": 100,
-    "batch_size": 16,
-    "train_freq": 50,
-    "gradient_steps": 2,
-    "policy_kwargs": {"net_arch": {"arch": "mlp", "hidden_sizes": [16]}},
-}
+from algo_fixtures import TINY_CONFIG
+
+
 SEED = 3
 EVAL_EPISODES = 4
 
@@ -50,7 +42,7 @@ def write_config(path: Path, section: dict, name: str = "default") -> Path:
 def trained(tmp_path_factory) -> tuple[Path, str]:
     """A GCDQN-TD run trained through ``sb3-stitch train`` (with its printed output)."""
     root = tmp_path_factory.mktemp("cli")
-    conf = write_config(root / "tiny.yml", TINY)
+    conf = write_config(root / "tiny.yml", TINY_CONFIG)
     argv = ["train", "--conf", str(conf), "--run-dir", str(root / "runs"), "--seed", str(SEED),
             "--eval-freq", "200", "--eval-episodes", str(EVAL_EPISODES)]
     assert main(argv) == 0
@@ -226,7 +218,7 @@ BAD_REQUESTS = [
 
 @pytest.mark.parametrize("change, argv, message", BAD_REQUESTS)
 def test_bad_requests_fail_before_training(change, argv, message, tmp_path, capsys):
-    conf = write_config(tmp_path / "conf.yml", {**TINY, **change})
+    conf = write_config(tmp_path / "conf.yml", {**TINY_CONFIG, **change})
     assert main(["train", "--conf", str(conf), "--run-dir", str(tmp_path / "runs"), *argv]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
@@ -236,7 +228,7 @@ def test_missing_config_or_section_is_named(tmp_path, capsys):
     runs = str(tmp_path / "runs")
     assert main(["train", "--conf", str(tmp_path / "none.yml"), "--run-dir", runs]) == 2
     assert "none.yml does not exist" in capsys.readouterr().err
-    conf = write_config(tmp_path / "conf.yml", TINY, name="BoxMoving-quarters-g6-b1-train-v0")
+    conf = write_config(tmp_path / "conf.yml", TINY_CONFIG, name="BoxMoving-quarters-g6-b1-train-v0")
     assert main(["train", "--conf", str(conf), "--run-dir", runs]) == 2
     assert ("has no section 'BoxMoving-quarters-g4-b1-train-v0' and no 'default' section; its sections: "
             "['BoxMoving-quarters-g6-b1-train-v0']") in capsys.readouterr().err

@@ -28,17 +28,11 @@ from sb3_stitch import ALGORITHMS, GoalRelabelingReplayBuffer
 from sb3_stitch.zoo import EpisodeMonitor, make_box_moving_vec_env, register
 from sb3_stitch.zoo.config import CONFIG_DIR, check_section, load_config_file, model_kwargs
 
+from algo_fixtures import TINY_CONFIG
+
 ENV = "BoxMoving-quarters-g4-b1-train-v0"
 TINY = {
-    "n_envs": 4,
-    "n_timesteps": 400,
-    "policy": "MultiInputPolicy",
-    "buffer_size": 800,
-    "learning_starts": 100,
-    "batch_size": 16,
-    "train_freq": 50,
-    "gradient_steps": 2,
-    "policy_kwargs": {"net_arch": {"arch": "mlp", "hidden_sizes": [16]}},
+    **TINY_CONFIG,
     "monitor_kwargs": "dict(info_keywords=('is_success',))",
 }
 CONFIGS = sorted(CONFIG_DIR.rglob("*.yml"))
