@@ -28,7 +28,6 @@ from sb3_stitch.zoo.config import CONFIG_DIR
 
 from algo_fixtures import TINY_CONFIG
 
-
 SEED = 3
 EVAL_EPISODES = 4
 
