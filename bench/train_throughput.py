@@ -3,7 +3,7 @@
 Same task for every row (5x5 grid, 3 boxes, batch 256, hidden (256, 256)); stock SB3 DQN + HER over
 DummyVecEnv is measured in the same run, so the ratios are on one machine state. Prints a table.
 
-    python bench/train_throughput.py [--n-envs 256] [--rollouts 3] [--quick]
+    python bench/train_throughput.py [--n-envs 256] [--rollouts 3] [--quick] [--threads 1]
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ import torch as th
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3 import DQN, HerReplayBuffer
+from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 import envs
 from sb3_stitch import ALGORITHMS
@@ -76,7 +78,7 @@ def ours(name: str, n_envs: int, rollouts: int, policy_kwargs: dict[str, Any], *
     batch = model.replay_buffer.sample(model.batch_size)
 
     def update() -> None:
-        loss, _ = model.critic_loss(batch)
+        loss = model.critic_loss(batch).loss
         model.policy.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         model.policy.optimizer.step()
@@ -92,12 +94,34 @@ def ours(name: str, n_envs: int, rollouts: int, policy_kwargs: dict[str, Any], *
     return figures
 
 
-def stock_sb3(n_envs: int, rollouts: int) -> dict[str, float]:
+class PaperCriticExtractor(BaseFeaturesExtractor):
+    """The hidden layers of our single critic (raw codes of observation and goal, 2 x [Linear(256) ->
+    GELU -> LayerNorm]) for stock DQN, whose ``net_arch=[]`` then adds the same linear output layer:
+    "the same single critic" in stock SB3."""
+
+    def __init__(self, observation_space: spaces.Dict) -> None:
+        super().__init__(observation_space, features_dim=256)
+        in_dim = 2 * int(np.prod(observation_space["observation"].shape))
+        self.body = th.nn.Sequential(th.nn.Linear(in_dim, 256), th.nn.GELU(), th.nn.LayerNorm(256),
+                                     th.nn.Linear(256, 256), th.nn.GELU(), th.nn.LayerNorm(256))
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        return self.body(th.cat([observations["observation"], observations["desired_goal"]], dim=1))
+
+
+# Stock DQN's own default critic (ReLU MLP over all three dict keys), and our critic inside stock DQN.
+STOCK_CRITICS = {
+    "SB3 DQN + HER": {"net_arch": [256, 256]},
+    "SB3 DQN + HER, our critic": {"net_arch": [], "features_extractor_class": PaperCriticExtractor},
+}
+
+
+def stock_sb3(n_envs: int, rollouts: int, policy_kwargs: dict[str, Any]) -> dict[str, float]:
     env = make_vec_env(envs.BoxMovingEnv, n_envs=n_envs, env_kwargs=TASK.env_kwargs("train"), seed=0)
     model = DQN("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0, train_freq=100,
                 gradient_steps=50, batch_size=256, replay_buffer_class=HerReplayBuffer,
                 replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
-                policy_kwargs={"net_arch": [256, 256]}, seed=0)
+                policy_kwargs=policy_kwargs, seed=0)
     figures = measure_learn(model, n_envs, rollouts, 100, 50)
     start = time.perf_counter()
     for _ in range(50):
@@ -112,7 +136,10 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, default=256)
     parser.add_argument("--rollouts", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="GCDQN rows and stock SB3 only")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads (more than one per core makes small updates spin, not speed up)")
     args = parser.parse_args()
+    th.set_num_threads(args.threads)
     small = {"net_arch": "small"}
     rows: list[tuple[str, dict[str, float]]] = [
         ("GCDQN-TD (ensemble 2)", ours("gcdqn", args.n_envs, args.rollouts, small, target="td")),
@@ -128,7 +155,8 @@ def main() -> None:
         if "crl" in ALGORITHMS:
             rows.append(("crl (big: residual 1024 x 2)", ours("crl", args.n_envs, 1, {"net_arch": "big"})))
     stock_envs = min(args.n_envs, 64)
-    rows.append((f"SB3 DQN + HER, DummyVecEnv x{stock_envs}", stock_sb3(stock_envs, args.rollouts)))
+    for label, policy_kwargs in STOCK_CRITICS.items():
+        rows.append((f"{label} (DummyVecEnv x{stock_envs})", stock_sb3(stock_envs, args.rollouts, policy_kwargs)))
 
     table = Table(title=f"Training throughput, {TASK.task_id}, batch 256, torch threads {th.get_num_threads()}")
     for column in ("agent", "collect transitions/s", "updates/s (end to end)", "bare updates/s", "% of bare",
@@ -140,9 +168,12 @@ def main() -> None:
                       f"{f['bare_updates_per_s']:,.0f}", f"{share:.0f}%", f"{f['sample_ms']:.2f}")
     Console().print(table)
     ours_1 = dict(rows)["GCDQN-TD (ensemble 1)"]
-    stock = rows[-1][1]
-    Console().print(f"ensemble-1 GCDQN vs stock DQN+HER updates/s: {ours_1['updates_per_s'] / stock['updates_per_s']:.1f}x; "
-                    f"collection: {rows[0][1]['collect_tps'] / stock['collect_tps']:.1f}x")
+    stock, stock_same_critic = rows[-2][1], rows[-1][1]
+    Console().print(
+        f"ensemble-1 GCDQN updates/s vs stock DQN+HER: {ours_1['updates_per_s'] / stock['updates_per_s']:.1f}x "
+        f"(its own ReLU critic), {ours_1['updates_per_s'] / stock_same_critic['updates_per_s']:.1f}x (our critic); "
+        f"collection, ensemble 2 vs stock: {rows[0][1]['collect_tps'] / stock['collect_tps']:.1f}x, "
+        f"ensemble 1 vs stock with our critic: {ours_1['collect_tps'] / stock_same_critic['collect_tps']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -72,10 +72,10 @@ def test_loss_matches_numpy(env, target, weighting):
     model = make_model(env, target, weighting)
     batch = grid_batch(BATCH_SIZE)
     positive, negative = numpy_terms(model, batch)
-    actual_positive, actual_negative = model.classifier_terms(batch)
+    actual_positive, actual_negative, _ = model.classifier_terms(batch)
     np.testing.assert_allclose(actual_positive.detach().numpy(), positive, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(actual_negative.detach().numpy(), negative, rtol=1e-5, atol=1e-6)
-    loss, _ = model.critic_loss(batch)
+    loss = model.critic_loss(batch).loss
     assert loss.item() == pytest.approx(-np.mean(positive + negative), rel=1e-5)
 
 
@@ -91,8 +91,8 @@ def test_ratio_weights_are_clipped_and_self_normalized_weights_average_one(env):
 
 def test_td_mc_switch_changes_exactly_the_positive_term(env):
     batch = grid_batch(BATCH_SIZE)
-    td_positive, td_negative = make_model(env, "td").classifier_terms(batch)
-    mc_positive, mc_negative = make_model(env, "mc").classifier_terms(batch)
+    td_positive, td_negative, _ = make_model(env, "td").classifier_terms(batch)
+    mc_positive, mc_negative, _ = make_model(env, "mc").classifier_terms(batch)
     torch.testing.assert_close(td_negative, mc_negative)
     assert (td_positive - mc_positive).abs().min() > 0
 
@@ -103,7 +103,7 @@ def test_gradients_reach_only_the_online_critic(env):
     weights = model.negative_weights(batch.next_observations["observation"],
                                      torch.roll(batch.next_observations["achieved_goal"], 1, 0))
     assert not weights.requires_grad
-    loss, _ = model.critic_loss(batch)
+    loss = model.critic_loss(batch).loss
     loss.backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.policy.critic.parameters())
     assert all(p.grad is None for p in model.policy.critic_target.parameters())

@@ -34,7 +34,7 @@ def test_critic_loss_matches_numpy(env, energy, loss, penalty):
     obs, goals = batch.observations["observation"].numpy(), batch.observations["desired_goal"].numpy()
     phi, psi = linear_embeddings(model, obs, batch.actions.numpy().ravel(), goals)
     expected_logits = np.stack([NUMPY_ENERGIES[energy](phi[e], psi[e]) for e in range(2)])
-    value, logs = model.critic_loss(batch)
+    value, logs, _ = model.critic_loss(batch)
     assert value.item() == pytest.approx(numpy_contrastive_loss(expected_logits, loss, penalty), rel=1e-5)
     expected_positive = np.diagonal(expected_logits, axis1=1, axis2=2).mean()
     assert logs["logits_pos"].item() == pytest.approx(expected_positive, abs=1e-5)
@@ -44,7 +44,7 @@ def test_gradients_reach_both_encoders_and_not_the_temperature(env):
     model = CRL("MultiInputPolicy", env, policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": (8,)}},
                 **SMALL)
     assert not hasattr(model.policy, "critic_target") and not model.uses_target_network
-    value, _ = model.critic_loss(grid_batch(BATCH_SIZE))
+    value = model.critic_loss(grid_batch(BATCH_SIZE)).loss
     value.backward()
     for module in (model.policy.phi, model.policy.psi):
         assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in module.parameters())

@@ -130,16 +130,25 @@ def test_ensemble_linear_init_bound_and_zero_bias():
     assert not torch.equal(weight[0], weight[1]) and not torch.equal(weight[1], weight[2])
 
 
-def test_ensemble_layer_norm_has_per_member_affine():
+@pytest.mark.parametrize("n_members", [1, 2, 3])
+def test_ensemble_layer_norm_has_per_member_affine(n_members):
+    # One member takes the fused-affine path, several the shared-normalisation path: same maths.
     torch.manual_seed(3)
-    norm = EnsembleLayerNorm(2, 6)
+    norm = EnsembleLayerNorm(n_members, 6)
     with torch.no_grad():
         norm.weight.normal_()
         norm.bias.normal_()
-    x = torch.randn(2, 5, 6) * 3 + 1
+    x = torch.randn(n_members, 5, 6) * 3 + 1
     out = norm(x)
-    for e in range(2):
-        torch.testing.assert_close(out[e], F.layer_norm(x[e], (6,), norm.weight[e, 0], norm.bias[e, 0]))
+    upstream = torch.randn_like(out)
+    (out * upstream).sum().backward()
+    for e in range(n_members):
+        weight, bias = (p[e, 0].detach().requires_grad_() for p in (norm.weight, norm.bias))
+        reference = F.layer_norm(x[e], (6,), weight, bias)
+        torch.testing.assert_close(out[e], reference)
+        (reference * upstream[e]).sum().backward()
+        torch.testing.assert_close(norm.weight.grad[e, 0], weight.grad)
+        torch.testing.assert_close(norm.bias.grad[e, 0], bias.grad)
 
 
 # --------------------------------------------------------------------------- member independence

@@ -9,7 +9,7 @@ import torch.nn.functional as F
 
 from sb3_stitch.clearning.policies import CLearningPolicy, MultiInputPolicy
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import CriticLoss, GoalConditionedAlgorithm
 
 TARGETS = ("td", "mc")
 WEIGHTINGS = ("self_normalized", "ratio")
@@ -95,26 +95,31 @@ class CLearning(GoalConditionedAlgorithm):
             return odds / odds.mean()
         return odds.clamp(max=1.0 / (1.0 - self.gamma))
 
-    def classifier_terms(self, batch: GoalReplaySamples) -> tuple[th.Tensor, th.Tensor]:
-        """Positive and negative log-likelihood terms ``(E, B)``; the loss is minus their mean sum.
+    def classifier_terms(self, batch: GoalReplaySamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """Positive and negative log-likelihood terms ``(E, B)``, and the negatives' detached logits.
 
-        Only the positive term depends on ``target``.
+        The loss is minus the mean sum of the two terms; only the positive term depends on ``target``.
+        The third output, the ensemble-mean logits ``(B, n_actions)`` of the observations paired with
+        their negative goals (other rows' next states, i.e. random stored states), is what the
+        temperature step measures the policy's entropy on.
         """
         observations = batch.observations["observation"]
         negative_goals = th.roll(batch.next_observations["achieved_goal"], shifts=1, dims=0)
         # Positive and negative goals go through the critic in one call.
         values = self.policy.action_values(observations.repeat(2, 1),
                                            th.cat([batch.observations["desired_goal"], negative_goals]))
+        negative_goal_logits = values.detach()[:, len(observations):].mean(dim=0)
         actions = batch.actions.view(-1).repeat(2)
         positive_logits, negative_logits = taken_action_values(values, actions).chunk(2, dim=1)
         negative = F.logsigmoid(-negative_logits)
         if self.target == "mc":
-            return F.logsigmoid(positive_logits), negative
+            return F.logsigmoid(positive_logits), negative, negative_goal_logits
         weights = self.negative_weights(batch.next_observations["observation"], negative_goals)
         bootstrapped = self.gamma * weights * F.logsigmoid(negative_logits)
-        return (1.0 - self.gamma) * F.logsigmoid(positive_logits) + bootstrapped, negative
+        return (1.0 - self.gamma) * F.logsigmoid(positive_logits) + bootstrapped, negative, negative_goal_logits
 
-    def critic_loss(self, batch: GoalReplaySamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        positive, negative = self.classifier_terms(batch)
+    def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
+        positive, negative, negative_goal_logits = self.classifier_terms(batch)
         loss = -(positive + negative).mean()
-        return loss, {"positive_term": positive.detach().mean(), "negative_term": negative.detach().mean()}
+        logs = {"positive_term": positive.detach().mean(), "negative_term": negative.detach().mean()}
+        return CriticLoss(loss, logs, negative_goal_logits)

@@ -67,6 +67,12 @@ class GoalReplaySamples(NamedTuple):
     goal_sources: th.Tensor
     discounts: th.Tensor | None = None
 
+    def goal_rows(self, source: str) -> th.Tensor:
+        """Boolean mask (B,) of the rows whose goal was drawn from ``source`` (one of ``GOAL_SOURCES``)."""
+        if source not in GOAL_SOURCES:
+            raise ValueError(f"source must be one of {GOAL_SOURCES}, got {source!r}")
+        return self.goal_sources == GOAL_SOURCES.index(source)
+
 
 def truncated_geometric_offsets(u: np.ndarray, n_later: np.ndarray, gamma: float) -> np.ndarray:
     """Offsets ``k`` in ``[1, n_later]`` with ``P(k) ∝ gamma**k``, by inverting the truncated CDF.

@@ -108,6 +108,9 @@ class GridEncoding(nn.Module):
             low, high = torch.aminmax(cells)
             if low < 0 or high >= N_CODES:
                 raise ValueError(f"cells must hold codes in 0..{N_CODES - 1}, got {int(low)}..{int(high)}")
+        if self.features_per_cell == 1:
+            # "raw" and "scaled": one feature per cell, a scaled cast is cheaper than a gather.
+            return cells.to(torch.float32).mul_(self.table[1, 0]) if self.encoding == "scaled" else cells.float()
         return F.embedding(cells.long(), self.table).flatten(-2)
 
     def extra_repr(self) -> str:
@@ -190,6 +193,10 @@ class EnsembleLayerNorm(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Normalise ``x`` of shape ``(E, B, dim)`` and apply member ``e``'s affine map to ``x[e]``."""
+        if self.n_members == 1:
+            # One member's affine map fits the fused kernel, whose backward also reduces the affine
+            # gradients itself: about twice as fast as normalising and applying the map separately.
+            return F.layer_norm(x, (self.dim,), self.weight.view(-1), self.bias.view(-1), self.eps)
         # Normalisation is member-agnostic, so the fused kernel runs once over all members.
         return torch.addcmul(self.bias, F.layer_norm(x, (self.dim,), eps=self.eps), self.weight)
 

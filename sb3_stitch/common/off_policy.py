@@ -9,11 +9,12 @@ update, Polyak target update), logging and the save parameters. An algorithm add
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.vec_env import VecEnv
@@ -22,7 +23,27 @@ from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, GoalReplaySamp
 from sb3_stitch.common.policies import GoalConditionedPolicy
 
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
-TEMPERATURE_GOALS = ("random", "batch")
+TEMPERATURE_GOALS = ("random", "fresh_random", "batch")
+
+
+class CriticLoss(NamedTuple):
+    """What an algorithm's :meth:`~GoalConditionedAlgorithm.critic_loss` returns.
+
+    Attributes
+    ----------
+    loss : th.Tensor
+        The scalar to minimise.
+    logs : dict
+        Detached scalars to log (averaged over the gradient steps of a ``train`` call).
+    random_goal_logits : th.Tensor, optional
+        Detached Boltzmann logits (N, n_actions) of batch observations paired with random stored
+        goals, when the loss's own forward pass computed them anyway (GCDQN's random relabeled rows,
+        C-learning's negatives). The temperature step reuses them rather than paying a forward pass.
+    """
+
+    loss: th.Tensor
+    logs: dict[str, th.Tensor]
+    random_goal_logits: th.Tensor | None = None
 
 
 def check_goal_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
@@ -54,9 +75,12 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
     goal_mixture : dict, optional
         Fractions of relabeled goal sources ("future", "random", "next", "env"); the algorithm's
         default (``default_goal_mixture``) when None.
-    temperature_goals : {"random", "batch"}
-        Goals paired with the batch observations for the temperature loss: fresh random stored goals
-        (the paper's choice) or the batch's own relabeled goals (one forward pass cheaper).
+    temperature_goals : {"random", "fresh_random", "batch"}
+        Goals paired with the batch observations for the temperature loss. "random" (the paper's
+        choice): random stored goals, reusing the loss's own rows with random goals where it has them
+        (:attr:`CriticLoss.random_goal_logits`) and drawing fresh ones otherwise; "fresh_random": always
+        fresh random goals for every batch observation (one more critic forward per update); "batch":
+        the batch's own relabeled goals.
     """
 
     default_goal_mixture: ClassVar[dict[str, float]] = {"future": 0.5, "random": 0.5}
@@ -93,6 +117,10 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             raise ValueError(f"tau must be in (0, 1], got {tau}")
         if not 0.0 < gamma < 1.0:
             raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+        if env is not None:
+            # Checked before SB3's own action-space assert, whose bare AssertionError names nothing.
+            env = maybe_make_env(env, verbose)
+            check_goal_spaces(env.observation_space, env.action_space)
         super().__init__(
             policy,
             env,
@@ -162,8 +190,8 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
 
     # ---------------------------------------------------------------------------- training
     @abstractmethod
-    def critic_loss(self, batch: GoalReplaySamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """The algorithm's loss on a relabeled batch, and detached scalars to log."""
+    def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
+        """The algorithm's loss on a relabeled batch, detached scalars to log, and reusable logits."""
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
@@ -172,17 +200,23 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             scheduled.append(self.policy.temperature_optimizer)
         self._update_learning_rate(scheduled)
         sums: dict[str, th.Tensor] = {}
+        optimizers = (self.policy.optimizer, self.policy.temperature_optimizer)
         for _ in range(gradient_steps):
             batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            loss, logs = self.critic_loss(batch)
-            self.policy.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.policy.optimizer.step()
-            logs["temperature_loss"] = self._update_temperature(batch)
+            loss, logs, random_goal_logits = self.critic_loss(batch)
+            temperature_loss = self.policy.temperature.loss(self._temperature_logits(batch, random_goal_logits))
+            # The temperature loss reads detached logits and the critic loss ignores log_alpha, so one
+            # backward pass fills the two disjoint parameter sets.
+            for optimizer in optimizers:
+                optimizer.zero_grad(set_to_none=True)
+            (loss + temperature_loss).backward()
+            for optimizer in optimizers:
+                optimizer.step()
             if self.uses_target_network:
                 with th.no_grad():
                     th._foreach_lerp_(self._target_params, self._online_params, self.tau)
             logs["loss"] = loss.detach()
+            logs["temperature_loss"] = temperature_loss.detach()
             for key, value in logs.items():
                 sums[key] = sums.get(key, 0.0) + value
         self._n_updates += gradient_steps
@@ -191,20 +225,17 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         for key, value in sums.items():
             self.logger.record(f"train/{key}", float(value) / max(gradient_steps, 1))
 
-    def _update_temperature(self, batch: GoalReplaySamples) -> th.Tensor:
-        """One step on log_alpha towards the target entropy; returns the detached loss."""
+    def _temperature_logits(self, batch: GoalReplaySamples, random_goal_logits: th.Tensor | None) -> th.Tensor:
+        """Detached logits the temperature loss measures the policy's entropy on (see ``temperature_goals``)."""
+        if self.temperature_goals == "random" and random_goal_logits is not None:
+            return random_goal_logits
         observations = batch.observations["observation"]
-        if self.temperature_goals == "random":
-            goals = self.replay_buffer.sample_goals(len(observations))
-        else:
+        if self.temperature_goals == "batch":
             goals = batch.observations["desired_goal"]
+        else:
+            goals = self.replay_buffer.sample_goals(len(observations))
         with th.no_grad():
-            logits = self.policy.action_logits(observations, goals)
-        temperature_loss = self.policy.temperature.loss(logits)
-        self.policy.temperature_optimizer.zero_grad(set_to_none=True)
-        temperature_loss.backward()
-        self.policy.temperature_optimizer.step()
-        return temperature_loss.detach()
+            return self.policy.action_logits(observations, goals)
 
     def _create_aliases(self) -> None:
         """Cache the parameter lists the Polyak update walks every gradient step."""

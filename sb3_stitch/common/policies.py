@@ -152,6 +152,15 @@ class GoalConditionedPolicy(BasePolicy):
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic)
 
+    def set_training_mode(self, mode: bool) -> None:
+        """Switch train / eval mode only when it changes.
+
+        SB3's ``predict`` calls this at every env step, and walking the module tree costs a few percent
+        of collection; the critics have no dropout or batch norm whose mode could drift behind it.
+        """
+        if self.training != mode:
+            super().set_training_mode(mode)
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,

@@ -9,7 +9,7 @@ import torch as th
 import torch.nn.functional as F
 
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import CriticLoss, GoalConditionedAlgorithm
 from sb3_stitch.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 LOSSES = ("sigmoid_bce", "infonce")
@@ -78,7 +78,7 @@ class CRL(GoalConditionedAlgorithm):
         self.logsumexp_penalty = logsumexp_penalty
         super().__init__(policy, env, **kwargs)
 
-    def critic_loss(self, batch: GoalReplaySamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
         logits = self.policy.energy_matrix(batch.observations["observation"], batch.actions,
                                            batch.observations["desired_goal"])
         loss = contrastive_loss(logits, self.loss, self.logsumexp_penalty)
@@ -91,4 +91,4 @@ class CRL(GoalConditionedAlgorithm):
                 "logits_neg": (logits.sum() - diagonal.sum()) / (n_members * batch_size * (batch_size - 1)),
                 "categorical_accuracy": (logits.mean(dim=0).argmax(dim=1) == rows).float().mean(),
             }
-        return loss, logs
+        return CriticLoss(loss, logs)

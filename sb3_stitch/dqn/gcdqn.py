@@ -8,7 +8,7 @@ import torch as th
 import torch.nn.functional as F
 
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import CriticLoss, GoalConditionedAlgorithm
 from sb3_stitch.dqn.policies import GCDQNPolicy, MultiInputPolicy
 
 TARGETS = ("td", "mc")
@@ -56,10 +56,14 @@ class GCDQN(GoalConditionedAlgorithm):
                                                batch.next_observations["desired_goal"], target=True)
             return batch.rewards.view(-1) + self.gamma * next_q.mean(dim=0).max(dim=1).values
 
-    def critic_loss(self, batch: GoalReplaySamples) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
         targets = self.td_targets(batch)
         q_values = self.policy.action_values(batch.observations["observation"], batch.observations["desired_goal"])
         actions = batch.actions.view(1, -1, 1).expand(q_values.shape[0], -1, 1)
         q_taken = q_values.gather(2, actions.long()).squeeze(2)
         loss = F.mse_loss(q_taken, targets.expand_as(q_taken))
-        return loss, {"q_mean": q_taken.detach().mean(), "target_mean": targets.mean()}
+        # Rows relabeled with random goals are the temperature's (observation, random goal) pairs.
+        random_rows = batch.goal_rows("random")
+        random_goal_logits = q_values.detach().mean(dim=0)[random_rows] if bool(random_rows.any()) else None
+        return CriticLoss(loss, {"q_mean": q_taken.detach().mean(), "target_mean": targets.mean()},
+                          random_goal_logits)
