@@ -101,6 +101,9 @@ class StitchingEvalCallback(BaseCallback):
         super().__init__(verbose)
         if eval_freq < 1:
             raise ValueError(f"eval_freq must be >= 1, got {eval_freq}")
+        if n_eval_episodes < 1:
+            # Checked here rather than at the first evaluation, partway through training.
+            raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}")
         self.task = task
         self.eval_freq = eval_freq
         self.n_eval_episodes = n_eval_episodes

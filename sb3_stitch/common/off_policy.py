@@ -281,6 +281,9 @@ def reward_functions(env: VecEnv | None):
     compute_reward = getattr(env, "compute_reward", None)
     goal_key = getattr(env, "goal_key", None)
     if compute_reward is None:
+        if not env.has_attr("compute_reward"):
+            raise ValueError("env must provide a vectorised compute_reward(achieved_goal, desired_goal, info), "
+                             "as a GoalEnv does: relabeled goals need their rewards recomputed")
         compute_reward = env.get_attr("compute_reward", indices=[0])[0]
         if env.has_attr("goal_key"):
             goal_key = env.get_attr("goal_key", indices=[0])[0]

@@ -47,6 +47,11 @@ class GCDQN(GoalConditionedAlgorithm):
     def needs_mc_returns(self) -> bool:
         return self.target == "mc"
 
+    @property
+    def uses_target_network(self) -> bool:  # type: ignore[override]
+        # Monte-Carlo targets never read the target critic, so it is not Polyak-updated either.
+        return self.target == "td"
+
     def td_targets(self, batch: GoalReplaySamples) -> th.Tensor:
         """Regression targets (B,) for the batch, without gradient."""
         with th.no_grad():
