@@ -1,6 +1,6 @@
-"""Set-up shared by the tests of the goal-conditioned algorithms (C-learning, CRL, CMD).
+"""Set-up shared by the tests of the goal-conditioned algorithms (GCDQN, C-learning, CRL, CMD).
 
-The three algorithms sit on one base class, so their tests build the same tiny batches and models, make
+The algorithms sit on one base class, so their tests build the same tiny batches and models, make
 the same save/load checks and run the same learning smoke test; keeping those here leaves each test file
 with only what is specific to its algorithm. The ``env`` fixture they use lives in ``conftest.py``.
 """
@@ -57,6 +57,26 @@ def grid_batch(batch_size: int, seed: int = 0) -> GoalReplaySamples:
         next_observations={"observation": next_obs, "achieved_goal": next_obs, "desired_goal": goals},
         dones=zeros, rewards=zeros, mc_returns=None, goal_sources=torch.zeros(batch_size, dtype=torch.int8),
     )
+
+
+def set_linear_weights(model: GoalConditionedAlgorithm, online_scale: float, target_scale: float) -> None:
+    """Give the online and target critics of a :data:`LINEAR` action-value model fixed random weights.
+
+    Different scales keep the two critics apart, so that a target computed from the wrong one fails.
+    """
+    generator = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for network, scale in ((model.policy.critic, online_scale), (model.policy.critic_target, target_scale)):
+            layer = network.layers[0]
+            layer.weight.copy_(torch.randn(layer.weight.shape, generator=generator) * scale)
+            layer.bias.copy_(torch.randn(layer.bias.shape, generator=generator) * scale)
+
+
+def linear_outputs(network: torch.nn.Module, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """Outputs ``(E, B, A)`` of a linear ensemble on raw cell codes, in float64: [s, g] @ W[e] + b[e]."""
+    layer = network.layers[0]
+    inputs = np.concatenate([obs, goals], axis=1).astype(np.float64)
+    return inputs @ layer.weight.detach().numpy().astype(np.float64) + layer.bias.detach().numpy()
 
 
 def log_sigmoid(x: np.ndarray) -> np.ndarray:

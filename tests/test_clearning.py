@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip,
-                           grid_batch, log_sigmoid)
+                           grid_batch, linear_outputs, log_sigmoid, set_linear_weights)
 from sb3_stitch import CLearning
 from sb3_stitch.common.buffers import GoalReplaySamples
 
@@ -25,21 +25,10 @@ def make_model(env, target: str, weighting: str = "self_normalized") -> CLearnin
     """
     model = CLearning("MultiInputPolicy", env, target=target, weighting=weighting, gamma=GAMMA,
                       policy_kwargs=LINEAR, **SMALL)
-    generator = torch.Generator().manual_seed(0)
+    set_linear_weights(model, online_scale=0.05, target_scale=1.0)
     with torch.no_grad():
-        for network, scale in ((model.policy.critic, 0.05), (model.policy.critic_target, 1.0)):
-            layer = network.layers[0]
-            layer.weight.copy_(torch.randn(layer.weight.shape, generator=generator) * scale)
-            layer.bias.copy_(torch.randn(layer.bias.shape, generator=generator) * scale)
         model.policy.temperature.log_alpha.fill_(-30.0)
     return model
-
-
-def numpy_logits(network, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """f(s, g, .) ``(E, B, A)`` of a linear ensemble: [s, g] @ W[e] + b[e]."""
-    layer = network.layers[0]
-    inputs = np.concatenate([obs, goals], axis=1).astype(np.float64)
-    return inputs @ layer.weight.detach().numpy().astype(np.float64) + layer.bias.detach().numpy()
 
 
 def numpy_terms(model: CLearning, batch: GoalReplaySamples) -> tuple[np.ndarray, np.ndarray]:
@@ -49,13 +38,13 @@ def numpy_terms(model: CLearning, batch: GoalReplaySamples) -> tuple[np.ndarray,
     goals = batch.observations["desired_goal"].numpy()
     negatives = np.roll(batch.next_observations["achieved_goal"].numpy(), 1, axis=0)
     rows, actions = np.arange(len(obs)), batch.actions.numpy().ravel()
-    positive_logits = numpy_logits(model.policy.critic, obs, goals)[:, rows, actions]
-    negative_logits = numpy_logits(model.policy.critic, obs, negatives)[:, rows, actions]
+    positive_logits = linear_outputs(model.policy.critic, obs, goals)[:, rows, actions]
+    negative_logits = linear_outputs(model.policy.critic, obs, negatives)[:, rows, actions]
     negative = log_sigmoid(-negative_logits)
     if model.target == "mc":
         return log_sigmoid(positive_logits), negative
-    next_actions = numpy_logits(model.policy.critic, next_obs, negatives).mean(axis=0).argmax(axis=1)
-    target_logits = numpy_logits(model.policy.critic_target, next_obs, negatives)[:, rows, next_actions]
+    next_actions = linear_outputs(model.policy.critic, next_obs, negatives).mean(axis=0).argmax(axis=1)
+    target_logits = linear_outputs(model.policy.critic_target, next_obs, negatives)[:, rows, next_actions]
     target_logits = np.clip(target_logits, -10, 20)
     odds = np.exp(target_logits.min(axis=0))
     if model.weighting == "self_normalized":

@@ -11,7 +11,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip,
-                           grid_batch, tiny_task)
+                           grid_batch, linear_outputs, set_linear_weights, tiny_task)
 from envs import BoxMovingEnv, BoxMovingVecEnv
 from sb3_stitch import GCDQN
 from sb3_stitch.common.buffers import GOAL_SOURCES, GoalReplaySamples
@@ -29,20 +29,8 @@ def make_model(env, target: str) -> GCDQN:
     Distinct target weights make a TD target computed from the online critic by mistake fail.
     """
     model = GCDQN("MultiInputPolicy", env, target=target, gamma=GAMMA, policy_kwargs=LINEAR, **SMALL)
-    generator = torch.Generator().manual_seed(0)
-    with torch.no_grad():
-        for network, scale in ((model.policy.critic, 0.05), (model.policy.critic_target, 0.2)):
-            layer = network.layers[0]
-            layer.weight.copy_(torch.randn(layer.weight.shape, generator=generator) * scale)
-            layer.bias.copy_(torch.randn(layer.bias.shape, generator=generator) * scale)
+    set_linear_weights(model, online_scale=0.05, target_scale=0.2)
     return model
-
-
-def numpy_q(network, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """Q(s, g, .) ``(E, B, A)`` of a linear ensemble on raw cell codes: [s, g] @ W[e] + b[e]."""
-    layer = network.layers[0]
-    inputs = np.concatenate([obs, goals], axis=1).astype(np.float64)
-    return inputs @ layer.weight.detach().numpy().astype(np.float64) + layer.bias.detach().numpy()
 
 
 def with_returns(batch: GoalReplaySamples, seed: int = 1) -> GoalReplaySamples:
@@ -57,7 +45,7 @@ def with_returns(batch: GoalReplaySamples, seed: int = 1) -> GoalReplaySamples:
 def numpy_targets(model: GCDQN, batch: GoalReplaySamples) -> np.ndarray:
     if model.target == "mc":
         return batch.mc_returns.numpy().ravel()
-    next_q = numpy_q(model.policy.critic_target, batch.next_observations["observation"].numpy(),
+    next_q = linear_outputs(model.policy.critic_target, batch.next_observations["observation"].numpy(),
                      batch.next_observations["desired_goal"].numpy())
     return batch.rewards.numpy().ravel() + GAMMA * next_q.mean(axis=0).max(axis=1)
 
@@ -71,7 +59,7 @@ def test_targets_and_loss_match_numpy(env, target):
     assert targets.shape == (BATCH_SIZE,) and not targets.requires_grad
     np.testing.assert_allclose(targets.numpy(), expected_targets, rtol=1e-5, atol=1e-6)
 
-    q = numpy_q(model.policy.critic, batch.observations["observation"].numpy(),
+    q = linear_outputs(model.policy.critic, batch.observations["observation"].numpy(),
                 batch.observations["desired_goal"].numpy())
     q_taken = q[:, np.arange(BATCH_SIZE), batch.actions.numpy().ravel()]  # (E, B)
     result = model.critic_loss(batch)
@@ -85,7 +73,7 @@ def test_td_target_bootstraps_from_the_ensemble_mean_not_each_member(env):
     """max_a' mean_e Q differs from mean_e max_a' Q once the members disagree on the best action."""
     model = make_model(env, "td")
     batch = with_returns(grid_batch(32))
-    next_q = numpy_q(model.policy.critic_target, batch.next_observations["observation"].numpy(),
+    next_q = linear_outputs(model.policy.critic_target, batch.next_observations["observation"].numpy(),
                      batch.next_observations["desired_goal"].numpy())
     assert (next_q.argmax(axis=2)[0] != next_q.argmax(axis=2)[1]).any()
     wrong = batch.rewards.numpy().ravel() + GAMMA * next_q.max(axis=2).mean(axis=0)
