@@ -204,6 +204,9 @@ def make_generator(
         if n_boxes is not None:
             if n_boxes_min is not None or n_boxes_max is not None:
                 raise ValueError("give either n_boxes or n_boxes_min/n_boxes_max, not both")
+            # Checked under the name the caller used, before it becomes n_boxes_min = n_boxes_max.
+            _check_int("grid_size", grid_size, 2)
+            _check_int("n_boxes", n_boxes, 1, grid_size**2)
             n_boxes_min = n_boxes_max = n_boxes
         n_boxes_min = 1 if n_boxes_min is None else n_boxes_min
         n_boxes_max = n_boxes_min if n_boxes_max is None else n_boxes_max

@@ -435,7 +435,7 @@ def test_save_gif(tmp_path) -> None:
 
 # ----------------------------------------------------------------------------------- bad inputs
 @pytest.mark.parametrize(("kwargs", "match"), [
-    ({"grid_size": 4, "n_boxes": 17}, r"n_boxes\w* must be in \[1, 16\]"),
+    ({"grid_size": 4, "n_boxes": 17}, r"n_boxes must be in \[1, 16\]"),
     ({"grid_size": 4, "n_boxes_max": 17}, r"n_boxes_max must be in \[1, 16\]"),
     ({"grid_size": 4, "n_boxes": 9}, r"n_boxes_max=9 .* needs 18 distinct cells"),
     ({"grid_size": 4, "n_boxes_min": 3, "n_boxes_max": 2}, r"n_boxes_max must be in \[3, 16\]"),
