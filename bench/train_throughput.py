@@ -3,7 +3,7 @@
 Same task for every row (5x5 grid, 3 boxes, batch 256, hidden (256, 256)); stock SB3 DQN + HER over
 DummyVecEnv is measured in the same run, so the ratios are on one machine state. Prints a table.
 
-    python bench/train_throughput.py [--n-envs 256] [--rollouts 3] [--quick] [--threads 1]
+    python bench/train_throughput.py [--n-envs 256] [--rollouts 5] [--quick] [--threads 1]
 """
 
 from __future__ import annotations
@@ -29,11 +29,10 @@ TASK = envs.make_task("no_stitching", grid_size=5, n_boxes=3)
 
 
 class Timer:
-    """Accumulates the wall time of calls to a wrapped bound method."""
+    """Records the wall time of every call to a wrapped bound method."""
 
     def __init__(self, obj: Any, name: str) -> None:
-        self.seconds = 0.0
-        self.calls = 0
+        self.durations: list[float] = []
         method = getattr(obj, name)
 
         def timed(*args, **kwargs):
@@ -41,32 +40,35 @@ class Timer:
             try:
                 return method(*args, **kwargs)
             finally:
-                self.seconds += time.perf_counter() - start
-                self.calls += 1
+                self.durations.append(time.perf_counter() - start)
 
         setattr(obj, name, timed)
 
+    @property
+    def median(self) -> float:
+        """Median call duration: one call slowed by a neighbour on a shared machine does not move it."""
+        return float(np.median(self.durations)) if self.durations else float("nan")
+
 
 def measure_learn(model, n_envs: int, rollouts: int, steps_per_rollout: int, gradient_steps: int) -> dict[str, float]:
-    """Run ``learn`` and split its time into collection and training."""
+    """Run ``learn`` and time its collection and training phases, per rollout (median over rollouts)."""
     collect = Timer(model, "collect_rollouts")
     train = Timer(model, "train")
     model.learn(n_envs * steps_per_rollout * rollouts)
-    updates = gradient_steps * max(train.calls, 1)
-    return {
-        "collect_tps": n_envs * steps_per_rollout * rollouts / collect.seconds,
-        "updates_per_s": updates / train.seconds if train.seconds else float("nan"),
-    }
+    return {"collect_tps": n_envs * steps_per_rollout / collect.median, "updates_per_s": gradient_steps / train.median}
 
 
-def bare_update_rate(update: Callable[[], None], n: int = 100) -> float:
-    """Updates/s of one optimizer step on a fixed batch (no sampling, no relabeling)."""
+def bare_update_rate(update: Callable[[], None], n: int = 50, repeats: int = 5) -> float:
+    """Updates/s of one optimizer step on a fixed batch (no sampling, no relabeling), median of repeats."""
     for _ in range(5):
         update()
-    start = time.perf_counter()
-    for _ in range(n):
-        update()
-    return n / (time.perf_counter() - start)
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(n):
+            update()
+        rates.append(n / (time.perf_counter() - start))
+    return float(np.median(rates))
 
 
 def ours(name: str, n_envs: int, rollouts: int, policy_kwargs: dict[str, Any], **kwargs: Any) -> dict[str, float]:
@@ -134,7 +136,7 @@ def stock_sb3(n_envs: int, rollouts: int, policy_kwargs: dict[str, Any]) -> dict
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--n-envs", type=int, default=256)
-    parser.add_argument("--rollouts", type=int, default=3)
+    parser.add_argument("--rollouts", type=int, default=5, help="rollouts per row; rates are medians over them")
     parser.add_argument("--quick", action="store_true", help="GCDQN rows and stock SB3 only")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads (more than one per core makes small updates spin, not speed up)")
@@ -152,8 +154,9 @@ def main() -> None:
             for extra in variants:
                 label = f"{name}{'-' + extra['target'].upper() if extra else ''}"
                 rows.append((label, ours(name, args.n_envs, args.rollouts, small, **extra)))
-        if "crl" in ALGORITHMS:
-            rows.append(("crl (big: residual 1024 x 2)", ours("crl", args.n_envs, 1, {"net_arch": "big"})))
+        rows.append(("crl, temperature_batch_size 64 (CPU configs)",
+                     ours("crl", args.n_envs, args.rollouts, small, temperature_batch_size=64)))
+        rows.append(("crl (big: residual 1024 x 2)", ours("crl", args.n_envs, 1, {"net_arch": "big"})))
     stock_envs = min(args.n_envs, 64)
     for label, policy_kwargs in STOCK_CRITICS.items():
         rows.append((f"{label} (DummyVecEnv x{stock_envs})", stock_sb3(stock_envs, args.rollouts, policy_kwargs)))

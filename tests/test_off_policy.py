@@ -79,15 +79,18 @@ def test_fresh_random_goals_are_drawn_only_when_needed(env, monkeypatch, algorit
     assert all(goals.shape == (BATCH, 9) for goals in calls)
 
 
+@pytest.mark.parametrize("temperature_batch_size", [None, 5])
 @pytest.mark.parametrize("temperature_goals, kwargs", [
     ("random", {}),
     ("random", {"goal_mixture": {"future": 1.0}}),
     ("fresh_random", {}),
     ("batch", {}),
 ])
-def test_temperature_loss_measures_the_documented_logits(env, monkeypatch, temperature_goals, kwargs):
+def test_temperature_loss_measures_the_documented_logits(env, monkeypatch, temperature_goals, kwargs,
+                                                         temperature_batch_size):
     """The logits the temperature loss receives, recomputed from the batch and goals of the same step."""
-    model = trained(GCDQN, env, temperature_goals=temperature_goals, **kwargs)
+    model = trained(GCDQN, env, temperature_goals=temperature_goals, temperature_batch_size=temperature_batch_size,
+                    **kwargs)
     batches = count_calls(monkeypatch, model.replay_buffer, "sample")
     losses = count_calls(monkeypatch, model, "critic_loss")
     goals = count_calls(monkeypatch, model.replay_buffer, "sample_goals")
@@ -98,13 +101,15 @@ def test_temperature_loss_measures_the_documented_logits(env, monkeypatch, tempe
         batch = batches[-1]
         obs = batch.observations["observation"]
         if temperature_goals == "random" and losses[-1].random_goal_logits is not None:
-            assert logits is losses[-1].random_goal_logits
             rows = batch.goal_rows("random")
             obs, goal = obs[rows], batch.observations["desired_goal"][rows]
         elif temperature_goals == "batch":
             goal = batch.observations["desired_goal"]
         else:
             goal = goals[-1]
+            assert len(goal) == (temperature_batch_size or BATCH)
+        # A sub-batch is the first rows of whichever pairs the temperature measures.
+        obs, goal = obs[:temperature_batch_size], goal[:temperature_batch_size]
         with torch.no_grad():  # before this step's optimizer update, as the loop computes them
             seen.append((logits, model.policy.action_logits(obs, goal)))
         return temperature_loss(logits)
@@ -114,7 +119,21 @@ def test_temperature_loss_measures_the_documented_logits(env, monkeypatch, tempe
     assert len(seen) == 2
     for logits, expected in seen:
         assert not logits.requires_grad
+        if temperature_batch_size is not None:
+            assert len(logits) == temperature_batch_size
         torch.testing.assert_close(logits, expected)
+
+
+@pytest.mark.parametrize("value", [0, -1, BRIEF_TRAINING["batch_size"] + 1, 2.5, True])
+def test_bad_temperature_batch_size_raises_naming_it(env, value):
+    with pytest.raises(ValueError, match="temperature_batch_size"):
+        GCDQN("MultiInputPolicy", env, temperature_batch_size=value, **BRIEF_TRAINING)
+
+
+def test_temperature_batch_size_survives_save_load(env, tmp_path):
+    model = GCDQN("MultiInputPolicy", env, temperature_batch_size=8, **BRIEF_TRAINING)
+    model.save(tmp_path / "model")
+    assert GCDQN.load(tmp_path / "model", env=env).temperature_batch_size == 8
 
 
 def perturbed_target(model) -> list[torch.Tensor]:

@@ -190,6 +190,9 @@ class EnsembleLayerNorm(nn.Module):
         self.eps = eps
         self.weight = nn.Parameter(torch.ones(n_members, 1, dim))
         self.bias = nn.Parameter(torch.zeros(n_members, 1, dim))
+        # Not state: torch's CPU kernel normalises about twice as fast with an affine weight as without,
+        # so the shared normalisation runs with a unit weight before the per-member map.
+        self.register_buffer("unit_weight", torch.ones(dim), persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Normalise ``x`` of shape ``(E, B, dim)`` and apply member ``e``'s affine map to ``x[e]``."""
@@ -198,7 +201,8 @@ class EnsembleLayerNorm(nn.Module):
             # gradients itself: about twice as fast as normalising and applying the map separately.
             return F.layer_norm(x, (self.dim,), self.weight.view(-1), self.bias.view(-1), self.eps)
         # Normalisation is member-agnostic, so the fused kernel runs once over all members.
-        return torch.addcmul(self.bias, F.layer_norm(x, (self.dim,), eps=self.eps), self.weight)
+        normalised = F.layer_norm(x, (self.dim,), self.unit_weight, None, self.eps)
+        return torch.addcmul(self.bias, normalised, self.weight)
 
     def extra_repr(self) -> str:
         return f"n_members={self.n_members}, dim={self.dim}, eps={self.eps}"

@@ -81,6 +81,11 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         (:attr:`CriticLoss.random_goal_logits`) and drawing fresh ones otherwise; "fresh_random": always
         fresh random goals for every batch observation (one more critic forward per update); "batch":
         the batch's own relabeled goals.
+    temperature_batch_size : int, optional
+        Observations the entropy is measured on per update: the first rows of the batch (whose rows
+        are in random order). None uses the whole batch, as the paper does. CRL and CMD evaluate their
+        state-action encoder once per action for it, so on a CPU a sub-batch of 64 nearly doubles
+        their update rate; the temperature's Adam step averages the noisier estimate over updates.
     """
 
     default_goal_mixture: ClassVar[dict[str, float]] = {"future": 0.5, "random": 0.5}
@@ -102,6 +107,7 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         gradient_steps: int = 100,
         goal_mixture: dict[str, float] | None = None,
         temperature_goals: str = "random",
+        temperature_batch_size: int | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
@@ -113,6 +119,12 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
     ) -> None:
         if temperature_goals not in TEMPERATURE_GOALS:
             raise ValueError(f"temperature_goals must be one of {TEMPERATURE_GOALS}, got {temperature_goals!r}")
+        if temperature_batch_size is not None and (
+            isinstance(temperature_batch_size, bool) or not isinstance(temperature_batch_size, int)
+            or not 1 <= temperature_batch_size <= batch_size
+        ):
+            raise ValueError(f"temperature_batch_size must be None or an integer in [1, batch_size={batch_size}], "
+                             f"got {temperature_batch_size!r}")
         if not 0.0 < tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {tau}")
         if not 0.0 < gamma < 1.0:
@@ -146,6 +158,7 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         )
         self.goal_mixture = dict(self.default_goal_mixture if goal_mixture is None else goal_mixture)
         self.temperature_goals = temperature_goals
+        self.temperature_batch_size = temperature_batch_size
         if _init_setup_model:
             self._setup_model()
 
@@ -226,12 +239,16 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             self.logger.record(f"train/{key}", float(value) / max(gradient_steps, 1))
 
     def _temperature_logits(self, batch: GoalReplaySamples, random_goal_logits: th.Tensor | None) -> th.Tensor:
-        """Detached logits the temperature loss measures the policy's entropy on (see ``temperature_goals``)."""
+        """Detached logits the temperature loss measures the policy's entropy on.
+
+        See ``temperature_goals`` and ``temperature_batch_size``.
+        """
+        rows = slice(self.temperature_batch_size)  # slice(None): every row
         if self.temperature_goals == "random" and random_goal_logits is not None:
-            return random_goal_logits
-        observations = batch.observations["observation"]
+            return random_goal_logits[rows]
+        observations = batch.observations["observation"][rows]
         if self.temperature_goals == "batch":
-            goals = batch.observations["desired_goal"]
+            goals = batch.observations["desired_goal"][rows]
         else:
             goals = self.replay_buffer.sample_goals(len(observations))
         with th.no_grad():

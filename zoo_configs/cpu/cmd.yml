@@ -17,6 +17,9 @@
 # (paper 0.005). With the paper's values nothing learns within this budget (GCDQN-TD on Quarters 4x4:
 # 3% train success after 400k steps); with these, GCDQN-TD reaches 1.00 train and 1.00 test success
 # there in ~2.5 minutes. The full-scale files keep the paper's values.
+# Contrastive critics also measure the temperature's entropy on 64 of the batch's 256 observations
+# (temperature_batch_size; the paper: all of them): that step evaluates the state-action encoder once per
+# action, and on a CPU it cost more than the loss (36 -> 65 CRL updates/s).
 
 default: &cpu
   n_envs: 64
@@ -30,6 +33,7 @@ default: &cpu
   gamma: 0.99
   train_freq: 100
   gradient_steps: 100
+  temperature_batch_size: 64   # entropy on 64 of the 256 observations (paper: all); see the header
   policy_kwargs:
     net_arch: small
     encoding: onehot
