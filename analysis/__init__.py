@@ -1,9 +1,9 @@
 """Support and optimality diagnostics of stitching experiments.
 
-- :mod:`analysis.keys`: exact integer keys of states, goals and (state, goal) pairs;
-- :mod:`analysis.support`: the training support (distinct states with visit counts), saved per run;
-- :mod:`analysis.tracker`: the SB3 callback that records it during ``learn()``;
-- :mod:`analysis.rollouts`: recorded test rollouts;
+- :mod:`envs.keys`: exact integer keys of states, goals and (state, goal) pairs;
+- :mod:`sb3_stitch.common.support`: the training support (distinct states with visit counts), saved per run;
+- :mod:`sb3_stitch.common.tracker`: the SB3 callback that records it during ``learn()``;
+- :mod:`sb3_stitch.common.rollouts`: recorded test rollouts;
 - :mod:`analysis.planner`: exact optimal plans, and the breadth-first search that certifies them;
 - :mod:`analysis.measures`: coverage, off-support statistics, closed vs open, optimality;
 - :mod:`analysis.runs`, :mod:`analysis.stats`: run directories as one tidy table, IQM with bootstrap CIs;
@@ -11,18 +11,18 @@
   they load matplotlib and seaborn, which training processes do not need).
 """
 
-from analysis.keys import decode_keys, goal_keys, key_layout, pair_keys, state_keys
+from envs.keys import decode_keys, goal_keys, key_layout, pair_keys, state_keys
 from analysis.measures import (CLOSED_THRESHOLD, ClosedOpen, Coverage, OffSupport, PairNovelty,
                                closed_vs_open, coverage, critic_rank_correlation, off_support,
                                optimality_ratio, pair_novelty, reachable_state_count, reachable_states,
                                state_count, state_distances)
 from analysis.planner import (Plans, bfs_lengths, optimal_lengths, optimal_lengths_from, optimal_plans,
                               optimal_plans_from)
-from analysis.rollouts import Rollouts, rollout
+from sb3_stitch.common.rollouts import Rollouts, rollout
 from analysis.runs import final_values, find_run_dirs, load_model, load_runs
 from analysis.stats import final_summary, iqm, iqm_ci, learning_curves, print_summary, save_table, summarize
-from analysis.support import KeyCounts, SupportIndex
-from analysis.tracker import SupportTracker
+from sb3_stitch.common.support import KeyCounts, SupportIndex
+from sb3_stitch.common.tracker import SupportTracker
 
 __all__ = [
     "CLOSED_THRESHOLD", "ClosedOpen", "Coverage", "KeyCounts", "OffSupport", "PairNovelty", "Plans",

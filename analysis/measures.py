@@ -19,10 +19,10 @@ from typing import NamedTuple
 import numpy as np
 from scipy.stats import spearmanr
 
-from analysis.keys import box_counts, sorted_contains, state_keys, tagged_keys
+from envs.keys import box_counts, sorted_contains, state_keys, tagged_keys
 from analysis.planner import Problem, optimal_lengths, optimal_lengths_from, optimal_path_within, successors
-from analysis.rollouts import Rollouts
-from analysis.support import SupportIndex
+from sb3_stitch.common.rollouts import Rollouts
+from sb3_stitch.common.support import SupportIndex
 from envs.codes import N_ACTIONS
 from envs.config import EnvConfig
 from envs.generators import QUARTER_PAIRS, DefaultGenerator, QuartersGenerator

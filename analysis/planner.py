@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from analysis.keys import sorted_contains, state_keys, tagged_keys
+from envs.keys import sorted_contains, state_keys, tagged_keys
 from envs.codes import N_ACTIONS, Action, decode
 from envs.core import BoxMovingCore
 from envs.generators import DefaultGenerator, Layout

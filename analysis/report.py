@@ -24,7 +24,8 @@ from rich.markup import escape
 from tqdm import tqdm
 
 from analysis import plots
-from analysis.runs import MODEL_FILE, SUPPORT_FILE, find_run_dirs, load_model, load_runs, read_config
+from analysis.runs import SUPPORT_FILE, find_run_dirs, load_model, load_runs, read_config
+from sb3_stitch.common.checkpoints import MODEL_FILE
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             print_table, save_table, success_overview)
 from envs.tasks import task_from_id
@@ -45,8 +46,8 @@ class RolloutAPI:
     Gathered in one place so the report reaches those modules through these five functions only (and
     tests can stand in for them):
 
-    - ``load_support(path)``: :meth:`analysis.support.SupportIndex.load`;
-    - ``rollout(policy, env_config, n_episodes, seed)``: :func:`analysis.rollouts.rollout`, whose
+    - ``load_support(path)``: :meth:`sb3_stitch.common.support.SupportIndex.load`;
+    - ``rollout(policy, env_config, n_episodes, seed)``: :func:`sb3_stitch.common.rollouts.rollout`, whose
       ``Rollouts`` give ``states`` (E, T + 1, C), ``goals`` (E, C), ``success`` (E,), ``init_grids``
       and ``step_mask()``;
     - ``off_support(rollouts, support)``: :func:`analysis.measures.off_support` (``off_fraction`` (E,));
@@ -66,8 +67,8 @@ def rollout_api() -> RolloutAPI:
     """Import the modules the model-based sections need; raises ImportError or AttributeError."""
     from analysis.measures import closed_vs_open, off_support
     from analysis.planner import optimal_lengths_from
-    from analysis.rollouts import rollout
-    from analysis.support import SupportIndex
+    from sb3_stitch.common.rollouts import rollout
+    from sb3_stitch.common.support import SupportIndex
 
     return RolloutAPI(SupportIndex.load, rollout, off_support, closed_vs_open, optimal_lengths_from)
 

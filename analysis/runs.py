@@ -8,18 +8,15 @@ rather than a walk over folders. The folder layout is the contract of ``docs/run
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import yaml
 
-CONFIG_FILE = "config.yml"
-EVALUATIONS_FILE = "evaluations.csv"
-MODEL_FILE = "model.zip"
-SUPPORT_FILE = "train_support.npz"
+from sb3_stitch.runs import CONFIG_FILE, EVALUATIONS_FILE, SUPPORT_FILE, load_model
+from sb3_stitch.runs import read_config as read_run_config
+
 RUN_FILES = (CONFIG_FILE, EVALUATIONS_FILE)
 
 # Columns of evaluations.csv, and of the loaded table (the run's identity first, its folder last).
@@ -74,15 +71,7 @@ def find_run_dirs(paths: str | Path | Iterable[str | Path]) -> list[Path]:
 
 def read_config(run_dir: str | Path, required: Sequence[str] = CONFIG_KEYS) -> dict[str, Any]:
     """The run's ``config.yml`` as a dict, checked for the ``required`` keys (those identifying the run)."""
-    path = check_run_dir(run_dir) / CONFIG_FILE
-    with open(path) as f:
-        config = yaml.safe_load(f)
-    if not isinstance(config, dict):
-        raise ValueError(f"{path} must hold a mapping, got {type(config).__name__}")
-    missing = [key for key in required if key not in config]
-    if missing:
-        raise ValueError(f"{path} lacks the keys {missing} (it needs {list(required)})")
-    return config
+    return read_run_config(check_run_dir(run_dir), required=tuple(required))
 
 
 def critic_label(critic: Any) -> str:
@@ -136,34 +125,3 @@ def final_values(df: pd.DataFrame) -> pd.DataFrame:
     df = df.reset_index(drop=True)  # idxmax returns labels: they must be unique
     last = df.groupby([*run, "split", "metric"], sort=False)["timesteps"].idxmax()
     return df.loc[last.sort_values().to_numpy()].reset_index(drop=True)
-
-
-def algo_class_of(config: dict[str, Any]) -> type:
-    """The model class a run config names in ``algo_class`` (a dotted path, e.g. ``"sb3_stitch.GCDQN"``)."""
-    dotted = config.get("algo_class")
-    if not isinstance(dotted, str) or "." not in dotted:
-        raise ValueError(f"config.yml must name the model class as algo_class: "
-                         f"'<module>.<Class>', e.g. 'sb3_stitch.GCDQN', got {dotted!r}")
-    module_name, class_name = dotted.rsplit(".", 1)
-    algo_class = getattr(importlib.import_module(module_name), class_name, None)
-    if algo_class is None:
-        raise ValueError(f"algo_class {dotted!r}: module {module_name!r} has no {class_name!r}")
-    return algo_class
-
-
-def load_model(run_dir: str | Path, device: str = "cpu") -> Any:
-    """Load the run's ``model.zip`` with the class its config names in ``algo_class``.
-
-    ``algo_class`` is a dotted path such as ``"sb3_stitch.GCDQN"``; resolving it from the config keeps
-    analysis independent of which algorithms exist (any SB3-style class with ``.load(path)`` works).
-    The model gets a replay buffer of two slots per env: evaluating needs none, and the configured
-    one can hold millions of transitions.
-    """
-    run_dir = check_run_dir(run_dir)
-    config = read_config(run_dir)
-    path = run_dir / MODEL_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir} holds no trained model: missing {path}")
-    algo_class = algo_class_of(config)
-    overrides = {"buffer_size": 2 * int(config["n_envs"])} if "n_envs" in config else {}
-    return algo_class.load(path, device=device, **overrides)

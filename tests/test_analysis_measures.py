@@ -10,13 +10,13 @@ from itertools import product
 import numpy as np
 import pytest
 
-from analysis.keys import state_keys
+from envs.keys import state_keys
 from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
                                off_support, optimality_ratio, pair_novelty, reachable_state_count,
                                reachable_states, state_count, state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
-from analysis.rollouts import Rollouts, rollout
-from analysis.support import SupportIndex
+from sb3_stitch.common.rollouts import Rollouts, rollout
+from sb3_stitch.common.support import SupportIndex
 from envs import EnvConfig, make_task
 
 OBSERVATION_CODES = (0, 1, 3, 4, 5, 11)

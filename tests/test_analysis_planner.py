@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis.keys import state_keys
+from envs.keys import state_keys
 from analysis.planner import (MAX_MOVING_BOXES, bfs_lengths, optimal_lengths, optimal_lengths_from,
                               optimal_path_within, optimal_plans, optimal_plans_from)
 from envs.codes import encode, remove_targets

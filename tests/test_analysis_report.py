@@ -365,8 +365,8 @@ def test_model_sections_are_skipped_with_the_reason_when_modules_are_missing(run
     (run_dir / "train_support.npz").write_bytes(b"")
 
     def missing():
-        raise ImportError("No module named 'analysis.rollouts'")
+        raise ImportError("No module named 'sb3_stitch.common.rollouts'")
 
     monkeypatch.setattr(report, "rollout_api", missing)
     path = report.write_report(runs, tmp_path / "report", reps=50)
-    assert "No module named 'analysis.rollouts'" in path.read_text()
+    assert "No module named 'sb3_stitch.common.rollouts'" in path.read_text()

@@ -14,10 +14,10 @@ import pytest
 from stable_baselines3 import DQN
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from analysis.keys import (box_counts, decode_keys, goal_keys, key_layout, pair_keys, sorted_contains,
+from envs.keys import (box_counts, decode_keys, goal_keys, key_layout, pair_keys, sorted_contains,
                            state_keys, tagged_keys)
-from analysis.support import FILE_NAME, KeyCounts, SupportIndex
-from analysis.tracker import SupportTracker
+from sb3_stitch.common.support import FILE_NAME, KeyCounts, SupportIndex
+from sb3_stitch.common.tracker import SupportTracker
 from envs import BoxMovingVecEnv, EnvConfig, make_task
 from envs.codes import box_key
 

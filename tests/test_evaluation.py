@@ -16,7 +16,7 @@ from stable_baselines3.common.logger import Logger
 
 from algo_fixtures import BRIEF_TRAINING, SMALL, tiny_task
 from analysis.planner import optimal_lengths, optimal_plans_from
-from analysis.rollouts import rollout
+from sb3_stitch.common.rollouts import rollout
 from envs import make_task
 from envs.codes import HAS_BOX, Action
 from sb3_stitch import GCDQN, StitchingEvalCallback, evaluate_stitching
@@ -208,12 +208,17 @@ def read_rows(path) -> list[dict[str, str]]:
 
 
 @pytest.mark.parametrize("eval_freq, timesteps", [
-    (25, [50, 100]),  # the last step is an evaluation step: no second evaluation at the end
-    (30, [60, 100]),  # the end of training is evaluated too
+    (25, [60, 100]),  # due at 50 env steps: evaluated at the next rollout boundary, 60
+    (20, [40, 80, 100]),  # the end of training is evaluated too
+    (10, [20, 60, 80, 100]),  # no update between 20 and 40 (learning starts after 40): 40 is skipped
     (1000, [100]),
 ])
 def test_callback_logs_writes_rows_and_saves_the_best_model(env, tmp_path, eval_freq, timesteps):
-    """``learn(100)`` on two envs is 50 callback steps; eval_freq counts steps, rows count env steps."""
+    """``learn(100)`` on two envs is 5 rollouts of 20 env steps; eval_freq counts steps per env.
+
+    Evaluations come at rollout boundaries (the weights change only between rollouts), the first one
+    at or after every ``eval_freq`` steps per env, and only if an update happened since the last one.
+    """
     task = tiny_task()
     model = GCDQN("MultiInputPolicy", env, **BRIEF_TRAINING)
     logger = RecordingLogger()

@@ -16,7 +16,7 @@ from rich.console import Console
 
 from envs import SPLITS, save_gif
 from envs.config import EnvConfig
-from sb3_stitch.cli import runs
+from sb3_stitch import runs
 from sb3_stitch.cli.options import positive_int, report_error
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.evaluation import evaluate_stitching, rollout_split

@@ -21,3 +21,14 @@ def report_error(command: str, error: Exception | str) -> int:
     """Print ``sb3-stitch COMMAND: error: ...`` to stderr (argparse's style) and return exit status 2."""
     print(f"sb3-stitch {command}: error: {error}", file=sys.stderr)
     return 2
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (argparse reports ``argument --option: must be a non-negative integer, got ...``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value

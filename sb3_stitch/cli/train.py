@@ -18,18 +18,21 @@ from typing import Any
 
 import torch as th
 from rich.console import Console
-from stable_baselines3.common import logger as sb3_logger
-from stable_baselines3.common.logger import Logger, make_output_format
 from tqdm import TqdmExperimentalWarning
 
-from analysis.tracker import SupportTracker
+from sb3_stitch.common.tracker import SupportTracker
 from envs import REGIMES, Task, env_id, make_task
 from sb3_stitch import ALGORITHMS, StitchingEvalCallback
-from sb3_stitch.cli import runs
-from sb3_stitch.cli.options import positive_int, report_error
+from sb3_stitch import runs
+from sb3_stitch.cli.options import non_negative_int, positive_int, report_error
+from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
+from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
+from sb3_stitch.common.off_policy import check_device
 from sb3_stitch.common.policies import CRITIC_SIZES
-from sb3_stitch.zoo.config import (
+from sb3_stitch.common.run_logger import PROGRESS_FILE, RunLogState
+from sb3_stitch.common.run_state import COMPLETE, FAILED, INTERRUPTED, RUNNING, read_run_state, write_run_state
+from sb3_stitch.config import (
     SCALES, ConfigError, check_section, config_path, constructor_parameters, load_config_file, model_kwargs,
     select_section,
 )
@@ -37,6 +40,8 @@ from sb3_stitch.zoo.config import (
 TARGETS = ("td", "mc")
 N_EVALUATIONS = 10  # evaluations during training when --eval-freq is not given (the last at the end)
 EVAL_SEED_OFFSET = 10_000  # evaluation layouts are drawn from a stream the training envs never use
+CHECKPOINT_INTERVAL_S = 600  # a checkpoint at least this often (wall time) unless --checkpoint-freq 0
+CHECKPOINT_DIR = "checkpoint"
 
 
 def algorithms_with(parameter: str) -> list[str]:
@@ -64,9 +69,11 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="rl-zoo style YAML config; its section is the task's train env id, else "
                              "'default'; "
                              "None means zoo_configs/[cpu/][big/]<algo>.yml per --scale and --critic")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the model and of the training envs")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the model and of the training envs")
     parser.add_argument("--timesteps", type=positive_int, default=None,
-                        help="env steps, all envs together; None keeps the config's n_timesteps")
+                        help="env steps, all envs together, rounded up to whole rollouts (with a notice); "
+                             "None keeps the config's n_timesteps. With --resume: the new total")
     parser.add_argument("--n-envs", type=positive_int, default=None,
                         help="parallel envs, keeping the replay capacity per env; None keeps the config's "
                              "n_envs")
@@ -77,12 +84,20 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                              f"None means {N_EVALUATIONS} evaluations per run")
     parser.add_argument("--eval-episodes", type=positive_int, default=200,
                         help="evaluation episodes per split")
+    parser.add_argument("--checkpoint-freq", type=non_negative_int, default=None,
+                        help=f"env steps (all envs together, rounded up to whole rollouts) between "
+                             f"checkpoints; None means at every evaluation and at least every "
+                             f"{CHECKPOINT_INTERVAL_S // 60} minutes; 0 disables them")
+    parser.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                        help="continue an interrupted run (or extend a finished one with --timesteps) from "
+                             "its checkpoint, with the config stored in the run")
     parser.add_argument("--track-pairs", action="store_true",
                         help="also record (state, goal) pairs in train_support.npz")
-    parser.add_argument("--device", default="auto", help="torch device")
-    parser.add_argument("--num-threads", type=int, default=1,
+    parser.add_argument("--device", default="auto",
+                        help="torch device; auto takes a CUDA GPU where there is one, else the CPU")
+    parser.add_argument("--num-threads", type=positive_int, default=1,
                         help="torch CPU threads; small critics train fastest on one (idle OpenMP threads "
-                             "spin and steal shared cores), 0 keeps torch's default")
+                             "spin and steal shared cores)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     return parser
 
@@ -130,12 +145,56 @@ def resolve(args: argparse.Namespace) -> TrainRequest:
                         int(section.get("n_envs", 1)), int(section["n_timesteps"]), args.seed)
 
 
+def request_from_config(config: Mapping[str, Any]) -> TrainRequest:
+    """The request a run's ``config.yml`` records, to continue it with ``--resume``."""
+    algo = config.get("algo_name")
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"config.yml names algo_name {algo!r}, not one of {sorted(ALGORITHMS)}")
+    return TrainRequest(algo, ALGORITHMS[algo], make_task(**config["task"]), Path(config["conf"]["file"]),
+                        config["conf"]["section"], dict(config["hyperparams"]), int(config["n_envs"]),
+                        int(config["n_timesteps"]), int(config["seed"]))
+
+
 def build_model(request: TrainRequest, device: str) -> Any:
     env = request.task.make_vec_env("train", n_envs=request.n_envs, seed=request.seed)
     return request.algo_class(env=env, seed=request.seed, device=device, verbose=0, **request.hyperparams)
 
 
-def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes: int) -> dict[str, Any]:
+def resolve_device(device: str, console: Console) -> str:
+    """``device``, checked: a CUDA device needs a GPU; ``auto`` says once when it falls back to the CPU."""
+    if device == "auto":
+        if th.cuda.is_available():
+            return device
+        console.print("--device auto: no CUDA GPU on this machine, training on the CPU", soft_wrap=True)
+        return "cpu"
+    try:
+        check_device(device)
+    except (ValueError, RuntimeError) as error:
+        raise ConfigError(f"--device {device}: {error}") from None
+    return device
+
+
+def whole_rollouts(steps: int, rollout: int, option: str, console: Console) -> int:
+    """``steps`` rounded up to whole rollouts, with a notice when that changes it.
+
+    SB3 collects a whole rollout (``train_freq`` steps of every env) before it checks the total, so a
+    total that is not a multiple would silently become the next one.
+    """
+    rounded = -(-steps // rollout) * rollout
+    if rounded != steps:
+        console.print(f"{option} {steps:,} is rounded up to {rounded:,} env steps (whole rollouts of "
+                      f"{rollout:,} = train_freq x n_envs steps)",
+                      soft_wrap=True, markup=False, highlight=False)
+    return rounded
+
+
+def rollout_size(model: Any) -> int:
+    """Env steps (all envs together) of one rollout: ``train_freq`` steps of every env."""
+    return int(model.train_freq.frequency) * int(model.n_envs)
+
+
+def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes: int, checkpoint_freq: int,
+               track_pairs: bool) -> dict[str, Any]:
     """The ``config.yml`` of the run (the keys of docs/run_layout.md first), from the built model."""
     hyperparams = runs.resolved_hyperparams(model, request.hyperparams)
     return {
@@ -152,6 +211,8 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
         "algo_name": request.algo,
         "conf": {"file": str(request.conf), "section": request.section},
         "eval": {"freq": eval_freq, "episodes": eval_episodes, "seed": request.seed + EVAL_SEED_OFFSET},
+        "checkpoint": {"freq": checkpoint_freq, "max_interval_s": CHECKPOINT_INTERVAL_S if checkpoint_freq else None},
+        "support": {"track_pairs": bool(track_pairs)},
         "device": str(model.device),
     }
 
@@ -159,58 +220,196 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
 def _prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
     if run_dir.exists() and any(run_dir.iterdir()):
         if not overwrite:
+            state = read_run_state(run_dir)
+            if state is not None and not state.is_complete:
+                raise ConfigError(f"run directory {run_dir} holds a run that is {state.describe()}; continue it "
+                                  f"with `sb3-stitch train --resume {run_dir}`, or pass --overwrite to replace it")
             raise ConfigError(f"run directory {run_dir} already holds a run; pass --overwrite to replace it "
                               f"or choose another --seed / --run-dir")
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
 
 
-def make_logger(run_dir: Path, console: Console) -> Logger:
-    """SB3 logger writing ``progress.csv`` and, where tensorboard is installed, events under ``tb/``."""
-    formats = [make_output_format("csv", str(run_dir))]
-    if sb3_logger.SummaryWriter is None:
-        console.print("tensorboard is not installed: no tensorboard events (pip install tensorboard)",
-                      soft_wrap=True)
-    else:
-        formats.append(make_output_format("tensorboard", str(run_dir / runs.TENSORBOARD_DIR)))
-    return Logger(str(run_dir), formats)
+@dataclass
+class TrainingSession:
+    """A model ready to train into its run directory, with the callbacks that make up the run."""
+
+    model: Any
+    request: TrainRequest
+    config: dict[str, Any]
+    run_dir: Path
+    evaluation: StitchingEvalCallback
+    support: SupportTracker
+    checkpointer: CheckpointCallback
+    resumed_from: Checkpoint | None = None
+
+    @property
+    def checkpoints_enabled(self) -> bool:
+        return bool(self.config["checkpoint"]["freq"])
+
+
+def _session(request: TrainRequest, config: dict[str, Any], run_dir: Path, device: str, model: Any = None,
+             checkpoint: Checkpoint | None = None) -> TrainingSession:
+    """Build the run's callbacks and, from ``checkpoint`` when resuming, the model and their states."""
+    n_envs = request.n_envs
+    evaluation = StitchingEvalCallback(request.task, eval_freq=max(config["eval"]["freq"] // n_envs, 1),
+                                       n_eval_episodes=config["eval"]["episodes"], seed=config["eval"]["seed"],
+                                       log_path=run_dir / runs.EVALUATIONS_FILE)
+    support = SupportTracker(run_dir, track_pairs=config["support"]["track_pairs"])
+    log = RunLogState(run_dir)
+    parts = {"evaluation": evaluation, "support": support, "log": log}
+    if checkpoint is not None:
+        model = checkpoint.load_model(request.algo_class, device, parts)
+    log.attach(model)
+    freq = config["checkpoint"]["freq"]
+
+    def record_progress(saved: Checkpoint) -> None:
+        write_run_state(run_dir, RUNNING, saved.num_timesteps, request.n_timesteps)
+
+    checkpointer = CheckpointCallback(run_dir / CHECKPOINT_DIR, save_freq=freq or None,
+                                      max_interval=config["checkpoint"]["max_interval_s"], parts=parts,
+                                      on_save=record_progress)
+    return TrainingSession(model, request, config, run_dir, evaluation, support, checkpointer, checkpoint)
+
+
+def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
+    """A new run from the command line."""
+    device = resolve_device(args.device, console)
+    request = resolve(args)
+    model = build_model(request, device)
+    rollout = rollout_size(model)
+    option = "--timesteps" if args.timesteps is not None else "n_timesteps"
+    request.n_timesteps = whole_rollouts(request.n_timesteps, rollout, option, console)
+    eval_freq = args.eval_freq or max(request.n_timesteps // N_EVALUATIONS, 1)
+    checkpoint_freq = eval_freq if args.checkpoint_freq is None else args.checkpoint_freq
+    if checkpoint_freq:
+        checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq", console)
+    config = run_config(request, model, eval_freq, args.eval_episodes, checkpoint_freq, args.track_pairs)
+    run_dir = runs.run_dir_of(args.run_dir, config["algo"], request.task, request.seed)
+    _prepare_run_dir(run_dir, args.overwrite)
+    runs.write_config(run_dir, config)
+    return _session(request, config, run_dir, device, model=model)
+
+
+# Options that --resume accepts: they extend the run or say where it runs, not what the experiment is.
+RESUME_OPTIONS = frozenset({"resume", "timesteps", "device", "num_threads", "checkpoint_freq"})
+
+
+def _check_resume_options(args: argparse.Namespace) -> None:
+    defaults = vars(add_train_arguments(argparse.ArgumentParser()).parse_args([]))
+    for name, value in vars(args).items():
+        if name in defaults and name not in RESUME_OPTIONS and value != defaults[name]:
+            raise ConfigError(f"--resume continues the run with the config stored in it; "
+                              f"--{name.replace('_', '-')} would change the experiment (only "
+                              f"{', '.join('--' + o.replace('_', '-') for o in sorted(RESUME_OPTIONS - {'resume'}))} "
+                              f"may be given)")
+
+
+def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
+    """Continue (or extend) the run in ``args.resume`` from its latest complete checkpoint."""
+    _check_resume_options(args)
+    run_dir = args.resume
+    config = runs.read_config(run_dir)
+    state = read_run_state(run_dir)
+    if state is not None and state.state == RUNNING:
+        raise ConfigError(f"run {run_dir} is {state.describe()}: it cannot be resumed while it runs")
+    device = resolve_device(args.device, console)
+    request = request_from_config(config)
+    checkpoint = latest_checkpoint(Path(run_dir) / CHECKPOINT_DIR)
+    done = checkpoint.num_timesteps if checkpoint is not None else 0
+    if checkpoint is None and state is not None and state.num_timesteps > 0:
+        raise ConfigError(f"run {run_dir} is {state.describe()} but holds no complete checkpoint "
+                          f"(checkpoints disabled, or none written yet): it cannot continue exactly; "
+                          f"start it again with --overwrite")
+    model = None
+    if checkpoint is None:  # stopped before its first checkpoint: start it again from its config
+        model = build_model(request, device)
+        for name in (runs.EVALUATIONS_FILE, PROGRESS_FILE):
+            (Path(run_dir) / name).unlink(missing_ok=True)
+    train_freq = config["hyperparams"]["train_freq"]  # SB3 takes n or (n, "step")
+    rollout = int(train_freq if isinstance(train_freq, int) else train_freq[0]) * request.n_envs
+    if args.timesteps is not None:
+        request.n_timesteps = whole_rollouts(args.timesteps, rollout, "--timesteps", console)
+    if request.n_timesteps <= done and (state is None or state.is_complete):
+        raise ConfigError(f"run {run_dir} is complete at {done:,} env steps; pass --timesteps with a larger "
+                          f"total to extend it")
+    if request.n_timesteps < done:
+        raise ConfigError(f"--timesteps {request.n_timesteps:,} is below the {done:,} env steps the run has done")
+    if args.checkpoint_freq is not None:
+        freq = args.checkpoint_freq and whole_rollouts(args.checkpoint_freq, rollout, "--checkpoint-freq", console)
+        config["checkpoint"] = {"freq": freq, "max_interval_s": CHECKPOINT_INTERVAL_S if freq else None}
+    config["n_timesteps"] = request.n_timesteps
+    runs.write_config(run_dir, config)
+    return _session(request, config, Path(run_dir), device, model=model, checkpoint=checkpoint)
 
 
 def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
-    """Resolve, build, train, save and print the final evaluation; returns the exit status."""
+    """Resolve, build, train, save and print the final evaluation; returns the exit status.
+
+    SIGINT and SIGTERM stop training at the next safe point, write a checkpoint and the model so far,
+    and return 130 / 143 with the command that resumes the run.
+    """
     console = console or Console()
-    if args.num_threads > 0:
-        th.set_num_threads(args.num_threads)
-    try:
-        request = resolve(args)
-        model = build_model(request, args.device)
-        eval_freq = args.eval_freq or max(request.n_timesteps // N_EVALUATIONS, 1)
-        config = run_config(request, model, eval_freq, args.eval_episodes)
-        run_dir = runs.run_dir_of(args.run_dir, config["algo"], request.task, request.seed)
-        _prepare_run_dir(run_dir, args.overwrite)
-    except (ConfigError, ValueError, FileNotFoundError) as error:
-        return report_error("train", error)
-    runs.write_config(run_dir, config)
-    model.set_logger(make_logger(run_dir, console))
-    evaluation = StitchingEvalCallback(request.task, eval_freq=max(eval_freq // request.n_envs, 1),
-                                       n_eval_episodes=args.eval_episodes,
-                                       seed=request.seed + EVAL_SEED_OFFSET,
-                                       log_path=run_dir / runs.EVALUATIONS_FILE)
-    title = f"{config['algo']} on {request.task.task_id}"
-    console.print(f"Training {title} for {request.n_timesteps:,} env steps ({request.n_envs} envs; config "
-                  f"{request.conf} [{request.section}]) into {run_dir}", markup=False, highlight=False,
-                  soft_wrap=True)
-    start = time.perf_counter()
-    support = SupportTracker(run_dir, track_pairs=args.track_pairs)
-    with warnings.catch_warnings():  # SB3's progress bar uses tqdm.rich, which warns that it is experimental
-        warnings.simplefilter("ignore", TqdmExperimentalWarning)
-        model.learn(request.n_timesteps, callback=[evaluation, support], progress_bar=True)
-    seconds = time.perf_counter() - start
+    th.set_num_threads(args.num_threads)
+    with StopOnSignals() as signals:
+        try:
+            session = _resume(args, console) if args.resume is not None else _start(args, console)
+        except (ConfigError, ValueError, FileNotFoundError) as error:
+            return report_error("train", error)
+        return _train(session, signals, console)
+
+
+def _train(session: TrainingSession, signals: StopOnSignals, console: Console) -> int:
+    model, request, run_dir = session.model, session.request, session.run_dir
+    total = request.n_timesteps
+    title = f"{session.config['algo']} on {request.task.task_id}"
+    signals.bind(model)
+    seconds = 0.0
+    if signals.received is None:
+        write_run_state(run_dir, RUNNING, model.num_timesteps, total)
+        if session.resumed_from is None:
+            console.print(f"Training {title} for {total:,} env steps ({request.n_envs} envs; config "
+                          f"{request.conf} [{request.section}]) into {run_dir}", markup=False, highlight=False,
+                          soft_wrap=True)
+        else:
+            console.print(f"Resuming {title} in {run_dir} from its checkpoint at {model.num_timesteps:,} env "
+                          f"steps, to {total:,}", markup=False, highlight=False, soft_wrap=True)
+        start = time.perf_counter()
+        try:
+            with warnings.catch_warnings():  # SB3's progress bar uses tqdm.rich, which warns that it is experimental
+                warnings.simplefilter("ignore", TqdmExperimentalWarning)
+                model.learn(total - model.num_timesteps, callback=[session.evaluation, session.support,
+                                                                   session.checkpointer],
+                            progress_bar=True, reset_num_timesteps=session.resumed_from is None)
+        except Exception as error:
+            write_run_state(run_dir, FAILED, model.num_timesteps, total, error=f"{type(error).__name__}: {error}")
+            raise
+        seconds = time.perf_counter() - start
+    if signals.received is not None and model.num_timesteps < total:
+        return _stop(session, signals, console)
     if model.logger.name_to_value:  # the final evaluation, recorded after the last periodic dump
         model.logger.dump(model.num_timesteps)
+    if session.checkpoints_enabled:  # so that --resume --timesteps can extend the finished run
+        session.checkpointer.save()
     model.logger.close()
     model.save(run_dir / runs.MODEL_FILE)
-    print_results(evaluation.last_results, f"{title}: {model.num_timesteps:,} env steps in {seconds:.0f} s",
-                  console)
+    write_run_state(run_dir, COMPLETE, model.num_timesteps, total)
+    print_results(session.evaluation.last_results,
+                  f"{title}: {model.num_timesteps:,} env steps in {seconds:.0f} s", console)
     console.print(f"Run directory: {run_dir}", markup=False, highlight=False, soft_wrap=True)
     return 0
+
+
+def _stop(session: TrainingSession, signals: StopOnSignals, console: Console) -> int:
+    """After a stop request: checkpoint and model so far, the run state, and how to resume."""
+    model, run_dir = session.model, session.run_dir
+    steps = model.num_timesteps
+    if steps > 0:
+        session.checkpointer.save()
+        model.save(run_dir / runs.MODEL_FILE)
+    model.logger.close()
+    write_run_state(run_dir, INTERRUPTED, steps, session.request.n_timesteps)
+    console.print(f"Stopped by {signals.name} at {steps:,} of {session.request.n_timesteps:,} env steps. "
+                  f"Resume with: sb3-stitch train --resume {run_dir}", markup=False, highlight=False,
+                  soft_wrap=True)
+    return signals.exit_status

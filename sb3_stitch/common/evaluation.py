@@ -1,6 +1,6 @@
 """Stitching evaluation: success on the train and on the test split of a task, and the gap.
 
-All episodes of a split run at once in one batched core (:func:`analysis.rollouts.rollout`: one row
+All episodes of a split run at once in one batched core (:func:`sb3_stitch.common.rollouts.rollout`: one row
 per episode, no auto-reset), so 500 evaluation episodes cost about as much as 100 batched policy calls.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from analysis.rollouts import rollout
+from sb3_stitch.common.rollouts import rollout
 from envs.codes import HAS_BOX
 from envs.config import EnvConfig
 from envs.tasks import SPLITS, Task
@@ -90,9 +90,17 @@ def evaluation_rows(results: dict[str, Any], timesteps: int) -> list[dict[str, A
 class StitchingEvalCallback(BaseCallback):
     """Evaluate train and test success every ``eval_freq`` env steps (per env) during ``learn()``.
 
+    Evaluations happen at rollout boundaries, the first after every ``eval_freq`` steps per env, and
+    only when the weights changed since the previous one: an off-policy algorithm updates its weights
+    only between rollouts, so evaluating mid-rollout would repeat the previous figures at a later
+    step (a staircase learning curve). One more evaluation comes at the end of training, unless
+    ``learn()`` was stopped early (:meth:`GoalConditionedAlgorithm.request_stop`): the run continues
+    from a checkpoint and evaluates where the uninterrupted run would.
+
     Logs ``eval/train/<metric>``, ``eval/test/<metric>`` and ``eval/gap`` to SB3's logger (so to
     tensorboard and CSV), appends tidy rows to ``log_path`` (``evaluations.csv``) and keeps the best
-    model by test success in ``best_model_save_path``.
+    model by test success in ``best_model_save_path``. Its state (:meth:`state_dict`) goes into
+    checkpoints, and restoring it truncates ``log_path`` to the rows written by then.
     """
 
     def __init__(self, task: Task, eval_freq: int = 10_000, n_eval_episodes: int = 200, seed: int = 0,
@@ -113,20 +121,59 @@ class StitchingEvalCallback(BaseCallback):
         self.best_model_save_path = Path(best_model_save_path) if best_model_save_path is not None else None
         self.best_test_success = -np.inf
         self.last_results: dict[str, Any] | None = None
+        self._next_eval: int | None = None  # num_timesteps at or after which the next evaluation is due
+        self._evaluated_updates: int | None = None  # the model's _n_updates at the last evaluation
+        self._rows_written = 0
+
+    def _init_callback(self) -> None:
+        if self._next_eval is None:
+            self._next_eval = self._stride
+
+    @property
+    def _stride(self) -> int:
+        return self.eval_freq * self.training_env.num_envs
 
     def _on_step(self) -> bool:
-        if self.n_calls % self.eval_freq == 0:
-            self.evaluate()
         return True
 
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps < self._next_eval:
+            return
+        self._next_eval = (self.num_timesteps // self._stride + 1) * self._stride
+        if self._weights_changed():
+            self.evaluate()
+
     def _on_training_end(self) -> None:
+        if getattr(self.model, "stopped_early", False):
+            return
         if self.last_results is None or self.last_results.get("timesteps") != self.num_timesteps:
             self.evaluate()
+
+    def _weights_changed(self) -> bool:
+        updates = getattr(self.model, "_n_updates", None)
+        return updates is None or updates != self._evaluated_updates
+
+    def state_dict(self) -> dict[str, Any]:
+        """What a checkpoint needs to continue: the schedule, the best score and the rows written."""
+        return {"next_eval": self._next_eval, "evaluated_updates": self._evaluated_updates,
+                "rows_written": self._rows_written, "best_test_success": self.best_test_success,
+                "last_results": self.last_results}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`, dropping rows that ``log_path`` gained after it was taken."""
+        self._next_eval = state["next_eval"]
+        self._evaluated_updates = state["evaluated_updates"]
+        self._rows_written = state["rows_written"]
+        self.best_test_success = state["best_test_success"]
+        self.last_results = state["last_results"]
+        if self.log_path is not None and self.log_path.exists():
+            keep_csv_rows(self.log_path, self._rows_written)
 
     def evaluate(self) -> dict[str, Any]:
         results = evaluate_stitching(self.model, self.task, self.n_eval_episodes, self.seed, self.deterministic)
         results["timesteps"] = self.num_timesteps
         self.last_results = results
+        self._evaluated_updates = getattr(self.model, "_n_updates", None)
         for split in SPLITS:
             for metric, value in results[split].as_dict().items():
                 self.logger.record(f"eval/{split}/{metric}", value)
@@ -150,3 +197,16 @@ class StitchingEvalCallback(BaseCallback):
             if new_file:
                 writer.writeheader()
             writer.writerows(rows)
+        self._rows_written += len(rows)
+
+
+def keep_csv_rows(path: Path, n_rows: int) -> None:
+    """Truncate the CSV file ``path`` to its header and first ``n_rows`` data rows.
+
+    Resuming from a checkpoint drops what a crashed run logged after it, so no row is duplicated.
+    """
+    with path.open("r+b") as handle:
+        for _ in range(n_rows + 1):  # the header, then the rows
+            if not handle.readline():
+                raise ValueError(f"{path} has fewer than the {n_rows} rows its checkpoint recorded")
+        handle.truncate(handle.tell())

@@ -15,8 +15,9 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import maybe_make_env
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, GoalReplaySamples
@@ -129,6 +130,7 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             raise ValueError(f"tau must be in (0, 1], got {tau}")
         if not 0.0 < gamma < 1.0:
             raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+        check_device(device)
         if env is not None:
             # Checked before SB3's own action-space assert, whose bare AssertionError names nothing.
             env = maybe_make_env(env, verbose)
@@ -159,6 +161,7 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         self.goal_mixture = dict(self.default_goal_mixture if goal_mixture is None else goal_mixture)
         self.temperature_goals = temperature_goals
         self.temperature_batch_size = temperature_batch_size
+        self.stop_requested = False
         if _init_setup_model:
             self._setup_model()
 
@@ -260,6 +263,40 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             self._online_params = list(self.policy.critic.parameters())
             self._target_params = list(self.policy.critic_target.parameters())
 
+    # ------------------------------------------------------------------------ stopping safely
+    def request_stop(self) -> None:
+        """Ask ``learn()`` to return at the next safe point (e.g. from a signal handler).
+
+        The safe point is the start of the next rollout: the last update phase is complete and no env
+        step of the new rollout has been taken, so the model, its buffer, the env and the random
+        states form a state from which training continues exactly (see
+        :mod:`sb3_stitch.common.checkpoints`). Stopping from a callback's ``_on_step`` instead would
+        leave a step counted but not stored.
+        """
+        self.stop_requested = True
+
+    @property
+    def stopped_early(self) -> bool:
+        """Whether the last ``learn()`` returned at a requested stop, before its total was reached."""
+        return self.stop_requested and self.num_timesteps < self._total_timesteps
+
+    def learn(self, total_timesteps: int, callback: MaybeCallback = None, log_interval: int = 4,
+              tb_log_name: str = "run", reset_num_timesteps: bool = True, progress_bar: bool = False):
+        if isinstance(total_timesteps, bool) or not isinstance(total_timesteps, (int, np.integer)) \
+                or total_timesteps < 0:
+            raise ValueError(f"total_timesteps must be a non-negative integer, got {total_timesteps!r}")
+        self.stop_requested = False
+        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps,
+                             progress_bar)
+
+    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, train_freq: TrainFreq, replay_buffer,
+                         action_noise=None, learning_starts: int = 0,
+                         log_interval: int | None = None) -> RolloutReturn:
+        if self.stop_requested:  # the safe point of request_stop()
+            return RolloutReturn(0, 0, continue_training=False)
+        return super().collect_rollouts(env, callback, train_freq, replay_buffer, action_noise,
+                                        learning_starts, log_interval)
+
     # ------------------------------------------------------------------- fast collection path
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
         """Uniform warm-up actions drawn in one call (SB3 samples them one env at a time)."""
@@ -281,10 +318,20 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
 
     # -------------------------------------------------------------------------- save / load
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params()]
+        # The Polyak aliases are lists of the policy's own parameters: saved, they would store the
+        # critic twice more in model.zip (they are rebuilt by _setup_model on load).
+        return [*super()._excluded_save_params(), "stop_requested", "_online_params", "_target_params"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer", "policy.temperature_optimizer"], []
+
+
+def check_device(device: th.device | str) -> None:
+    """Refuse a CUDA device on a machine without one (SB3 would silently fall back to the CPU)."""
+    requested = th.device(device) if not (isinstance(device, str) and device == "auto") else None
+    if requested is not None and requested.type == "cuda" and not th.cuda.is_available():
+        raise ValueError(f"device={str(device)!r}: CUDA is not available on this machine "
+                         f"(use device='cpu', or 'auto' to take a GPU only where there is one)")
 
 
 def _reward_fn_missing(achieved_goal, desired_goal, info):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.keys import box_counts, goal_keys, key_layout, pair_keys, state_keys
+from envs.keys import box_counts, goal_keys, key_layout, pair_keys, state_keys
 
 FILE_NAME = "train_support.npz"
 _FORMAT = "sb3-stitch-support"
@@ -33,7 +33,7 @@ class KeyCounts:
     Parameters
     ----------
     dtype : numpy dtype
-        The key dtype (``uint64`` or a void key of :mod:`analysis.keys`).
+        The key dtype (``uint64`` or a void key of :mod:`envs.keys`).
     stage_size : int
         Keys buffered before a merge; larger means rarer merges and more memory.
     """
@@ -83,6 +83,11 @@ class KeyCounts:
             self._stage = np.zeros(self.stage_size, dtype=self.dtype)
         self._stage[self._staged: self._staged + len(keys)] = keys
         self._staged += len(keys)
+
+    def __getstate__(self) -> dict:
+        """Pickle the merged keys only: the staging buffer is scratch space (megabytes when allocated)."""
+        self.flush()
+        return {**self.__dict__, "_stage": None}
 
     def flush(self) -> None:
         """Merge the staging buffer into the sorted keys (queries do this themselves)."""

@@ -24,7 +24,7 @@ import yaml
 from sb3_stitch.common.policies import resolve_critic
 
 # The repository's config folder; the CPU-scale files, the default of both launchers, sit in cpu/.
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "zoo_configs"
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "zoo_configs"
 SCALES = {"cpu": CONFIG_DIR / "cpu", "full": CONFIG_DIR}
 BIG_CRITIC_DIR = "big"
 DEFAULT_SECTION = "default"

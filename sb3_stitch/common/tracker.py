@@ -7,7 +7,7 @@ first observation of the next episode, which is recorded too). A Quarters episod
 region filter contributes its out-of-region terminal state: it is in the training data.
 
 Cost: a step copies the ``(n_envs, C)`` observations into a preallocated buffer; observations are
-packed into keys and merged into the :class:`~analysis.support.SupportIndex` only when the buffer is
+packed into keys and merged into the :class:`~sb3_stitch.common.support.SupportIndex` only when the buffer is
 full, so the per-step work is a copy plus a loop over the (few) episodes that just ended.
 """
 
@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from analysis.keys import goal_keys, grid_size_of, state_keys
-from analysis.support import SupportIndex
+from envs.keys import goal_keys, grid_size_of, state_keys
+from sb3_stitch.common.support import SupportIndex
 
 
 class SupportTracker(BaseCallback):
@@ -51,6 +51,7 @@ class SupportTracker(BaseCallback):
         self._obs: np.ndarray | None = None
         self._goals: np.ndarray | None = None
         self._filled = 0
+        self._recorded_start = False
 
     def _init_callback(self) -> None:
         space = self.training_env.observation_space
@@ -58,16 +59,18 @@ class SupportTracker(BaseCallback):
         if self.track_pairs and not (is_dict and "desired_goal" in space.spaces):
             raise ValueError("track_pairs=True needs dict observations with a 'desired_goal' entry")
         n_cells = int(np.prod((space["observation"] if is_dict else space).shape))
-        if self.support is not None:  # a later learn() call: keep counting into the same index
+        if self.support is None:  # else a later learn() call, or a resumed run: keep counting into it
+            self.support = SupportIndex(grid_size_of(n_cells), track_pairs=self.track_pairs)
+        if self._obs is not None:
             return
-        self.support = SupportIndex(grid_size_of(n_cells), track_pairs=self.track_pairs)
         self._obs = np.zeros((self.buffer_size, n_cells), dtype=np.uint8)
         self._goals = np.zeros((self.buffer_size, n_cells), dtype=np.uint8) if self.track_pairs else None
 
     def _on_training_start(self) -> None:
         # learn() reset the env exactly when it restarted the step count: record those first states.
-        if self.model.num_timesteps == 0:
+        if self.model.num_timesteps == 0 and not self._recorded_start:
             self._record(self.model._last_obs)
+            self._recorded_start = True
 
     def _on_step(self) -> bool:
         self._record(self.locals["new_obs"])
@@ -110,6 +113,16 @@ class SupportTracker(BaseCallback):
         if self._filled:
             filled, self._filled = self._filled, 0
             self._add(self._obs[:filled], None if self._goals is None else self._goals[:filled])
+
+    def state_dict(self) -> dict[str, Any]:
+        """The index so far (the buffer is flushed into it), for a checkpoint."""
+        return {"support": self.support_index(), "recorded_start": self._recorded_start}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue counting into a checkpoint's index (call before ``learn()``)."""
+        self.support = state["support"]
+        self._recorded_start = state["recorded_start"]
+        self._filled = 0
 
     def support_index(self) -> SupportIndex:
         """The index with every observation recorded so far (flushes the buffer)."""
