@@ -27,6 +27,9 @@ def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
                         help="bootstrap replications per confidence interval")
     parser.add_argument("--value-states", type=int, default=DEFAULT_VALUE_STATES,
                         help="test states per run on which critic values are compared with optimal distances")
+    parser.add_argument("--include-incomplete", action="store_true",
+                        help="also analyse interrupted, failed and running runs (marked as such); by default "
+                             "they are listed and left out")
     return parser
 
 
@@ -34,7 +37,7 @@ def run_analyze(args: argparse.Namespace) -> int:
     """Write the report for parsed arguments; returns the exit status (2 on bad input, with a message)."""
     try:
         write_report(args.run_dirs, args.out, rollout_episodes=args.episodes, seed=args.seed, reps=args.reps,
-                     value_states=args.value_states)
+                     value_states=args.value_states, include_incomplete=args.include_incomplete)
     except (FileNotFoundError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

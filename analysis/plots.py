@@ -24,7 +24,7 @@ from matplotlib import MatplotlibDeprecationWarning
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from analysis.runs import COLUMNS
+from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves
 from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES
 
@@ -91,7 +91,7 @@ def _palette(labels: Sequence[str]) -> dict[str, tuple[float, float, float]]:
 
 def _check_runs(df: pd.DataFrame, metric: str, splits: Sequence[str]) -> None:
     """Check ``df`` is a loaded runs table holding ``metric`` on every split of ``splits``."""
-    _require(df, [column for column in COLUMNS if column != "run_dir"], "df")
+    _require(df, [*RUN_KEYS, *EVALUATION_COLUMNS], "df")
     for split in splits:
         if not ((df["metric"] == metric) & (df["split"] == split)).any():
             raise ValueError(f"df holds no {metric!r} values on the {split!r} split")

@@ -24,7 +24,7 @@ from rich.markup import escape
 from tqdm import tqdm
 
 from analysis import plots
-from analysis.runs import SUPPORT_FILE, find_run_dirs, load_model, load_runs, read_config
+from analysis.runs import SUPPORT_FILE, find_run_dirs, incomplete_runs, load_model, load_runs, read_config
 from sb3_stitch.common.checkpoints import MODEL_FILE
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             print_table, save_table, success_overview)
@@ -274,7 +274,8 @@ def _model_sections(report: Report, df: pd.DataFrame, run_dirs: list[Path], n_ep
 
 def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Path,
                  rollout_episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED, reps: int = DEFAULT_REPS,
-                 value_states: int = DEFAULT_VALUE_STATES, console: Console | None = None) -> Path:
+                 value_states: int = DEFAULT_VALUE_STATES, include_incomplete: bool = False,
+                 console: Console | None = None) -> Path:
     """Analyse the runs under ``run_dirs`` and write tables, figures and ``report.md`` to ``out_dir``.
 
     Parameters
@@ -291,6 +292,9 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
         Bootstrap replications of every confidence interval.
     value_states : int
         Test states per run on which the critic is compared with the optimal distance.
+    include_incomplete : bool
+        Analyse interrupted, failed and running runs too (listed as such); by default they are left
+        out and only listed.
     console : rich.console.Console, optional
         Where the tables are printed (stdout by default).
 
@@ -303,8 +307,9 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name} must be a positive integer, got {value!r}")
     console = console or Console()
-    paths = find_run_dirs(run_dirs)
-    df = load_runs(paths)
+    incomplete = incomplete_runs(find_run_dirs(run_dirs))
+    df = load_runs(run_dirs, include_incomplete=include_incomplete)
+    paths = [Path(d) for d in df["run_dir"].unique()]
     report = Report(Path(out_dir))
     report.out_dir.mkdir(parents=True, exist_ok=True)
     _evaluation_sections(report, df, reps, seed, console)
@@ -316,6 +321,13 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
     header = ["# sb3-stitch report", "",
               f"{len(paths)} runs: algorithms {listed('algo')}; tasks {listed('task')}; critics "
               f"{listed('critic')}; {df['seed'].nunique()} seed(s).", ""]
+    if incomplete:
+        verb = "included, marked `complete = False` in the tables" if include_incomplete else \
+            "left out (`--include-incomplete` keeps them)"
+        header += [f"**Incomplete runs** ({verb})", "", *[f"- `{d}`: {status}" for d, status in incomplete], ""]
+        for run_dir, status in incomplete:
+            console.print(f"[yellow]incomplete[/yellow] {escape(str(run_dir))}: {escape(status)}"
+                          f"{'' if include_incomplete else ' (left out)'}")
     if report.skipped:
         header += ["**Skipped sections**", "", *[f"- {reason}" for reason in report.skipped], ""]
         for reason in report.skipped:

@@ -14,6 +14,8 @@ from typing import Any
 
 import pandas as pd
 
+from sb3_stitch.common.checkpoints import MODEL_FILE
+from sb3_stitch.common.run_state import read_run_state
 from sb3_stitch.runs import CONFIG_FILE, EVALUATIONS_FILE, SUPPORT_FILE, load_model
 from sb3_stitch.runs import read_config as read_run_config
 
@@ -22,15 +24,31 @@ RUN_FILES = (CONFIG_FILE, EVALUATIONS_FILE)
 # Columns of evaluations.csv, and of the loaded table (the run's identity first, its folder last).
 EVALUATION_COLUMNS = ("timesteps", "split", "metric", "value")
 RUN_KEYS = ("algo", "task", "critic", "seed")
-COLUMNS = (*RUN_KEYS, *EVALUATION_COLUMNS, "run_dir")
+COLUMNS = (*RUN_KEYS, *EVALUATION_COLUMNS, "complete", "run_dir")
 CONFIG_KEYS = ("algo", "task_id", "critic", "seed")
 
 
+def run_status(run_dir: str | Path) -> str | None:
+    """None for a complete run, else what it is (e.g. ``"interrupted at 6,400 / 400,000 env steps"``).
+
+    A run from before run states existed counts as complete when it holds its final model.
+    """
+    run_dir = Path(run_dir)
+    state = read_run_state(run_dir)
+    if state is None:
+        return None if (run_dir / MODEL_FILE).is_file() else f"without a run state or a {MODEL_FILE}"
+    return None if state.is_complete else state.describe()
+
+
 def check_run_dir(path: str | Path) -> Path:
-    """Return ``path`` as a Path, raising FileNotFoundError naming the first run file it lacks."""
+    """Return ``path`` as a Path, raising FileNotFoundError naming the first run file it lacks.
+
+    An incomplete run (see :func:`run_status`) may lack ``evaluations.csv``: it stopped before its first
+    evaluation.
+    """
     path = Path(path)
     for name in RUN_FILES:
-        if not (path / name).is_file():
+        if not (path / name).is_file() and (name == CONFIG_FILE or run_status(path) is None):
             raise FileNotFoundError(f"{path} is not a run directory: missing {path / name} "
                                     f"(a run holds {' and '.join(RUN_FILES)}, see docs/run_layout.md)")
     return path
@@ -39,9 +57,10 @@ def check_run_dir(path: str | Path) -> Path:
 def find_run_dirs(paths: str | Path | Iterable[str | Path]) -> list[Path]:
     """Expand run directories and roots holding many runs into a sorted list of run directories.
 
-    A path with a ``config.yml`` is taken as a run and must also hold ``evaluations.csv``; any other
-    directory is searched recursively for runs. Failing loudly on a half-written run (a config but no
-    evaluations) is deliberate: silently dropping it would change the number of seeds behind a number.
+    A path with a ``config.yml`` is taken as a run and, when complete, must also hold
+    ``evaluations.csv``; any other directory is searched recursively for runs. Failing loudly on a
+    complete run without evaluations is deliberate: silently dropping it would change the number of
+    seeds behind a number. Incomplete runs are found too; :func:`load_runs` decides what to do with them.
 
     Raises
     ------
@@ -91,24 +110,77 @@ def read_evaluations(run_dir: str | Path) -> pd.DataFrame:
 
 
 def load_run(run_dir: str | Path) -> pd.DataFrame:
-    """One run's evaluations with its identity (algo, task, critic, seed) and folder as columns."""
+    """One run's evaluations with its identity (algo, task, critic, seed), completeness and folder."""
     config = read_config(run_dir)
     table = read_evaluations(run_dir)
     identity = {"algo": str(config["algo"]), "task": str(config["task_id"]),
-                "critic": critic_label(config["critic"]), "seed": int(config["seed"])}
+                "critic": critic_label(config["critic"]), "seed": int(config["seed"]),
+                "complete": run_status(run_dir) is None}
     return table.assign(**identity, run_dir=str(Path(run_dir)))[list(COLUMNS)]
 
 
-def load_runs(paths: str | Path | Iterable[str | Path]) -> pd.DataFrame:
-    """Load every run under ``paths`` (see :func:`find_run_dirs`) into one tidy DataFrame.
+def incomplete_runs(run_dirs: Iterable[str | Path]) -> list[tuple[Path, str]]:
+    """The runs among ``run_dirs`` that are not complete, with what they are (:func:`run_status`)."""
+    return [(Path(d), status) for d in run_dirs if (status := run_status(d)) is not None]
+
+
+def check_poolable(run_dirs: Sequence[str | Path]) -> None:
+    """Refuse to pool runs of one group (algorithm, task, critic) with duplicate seeds or budgets that differ.
+
+    Statistics over seeds assume one run per seed at one budget; a copied run or a run extended to
+    more env steps would silently bias them.
+    """
+    groups: dict[tuple, list[tuple[Path, int, Any]]] = {}
+    for run_dir in run_dirs:
+        config = read_config(run_dir)
+        key = (str(config["algo"]), str(config["task_id"]), critic_label(config["critic"]))
+        groups.setdefault(key, []).append((Path(run_dir), int(config["seed"]), config.get("n_timesteps")))
+    for (algo, task, critic), members in groups.items():
+        group = f"{algo} on {task} ({critic} critic)"
+        by_seed: dict[int, list[Path]] = {}
+        for run_dir, seed, _ in members:
+            by_seed.setdefault(seed, []).append(run_dir)
+        duplicates = {seed: dirs for seed, dirs in by_seed.items() if len(dirs) > 1}
+        if duplicates:
+            seed, dirs = next(iter(duplicates.items()))
+            raise ValueError(f"{group}: seed {seed} appears in {len(dirs)} runs ({', '.join(map(str, dirs))}); "
+                             f"statistics need one run per seed")
+        budgets = {budget for _, _, budget in members}
+        if len(budgets) > 1:
+            listing = "; ".join(f"{run_dir}: {budget}" for run_dir, _, budget in members)
+            raise ValueError(f"{group}: runs with different budgets (n_timesteps) cannot be pooled: {listing}")
+
+
+def load_runs(paths: str | Path | Iterable[str | Path], include_incomplete: bool = False) -> pd.DataFrame:
+    """Load every complete run under ``paths`` (see :func:`find_run_dirs`) into one tidy DataFrame.
+
+    Parameters
+    ----------
+    paths : path or iterable of paths
+        Run directories and/or roots holding them.
+    include_incomplete : bool
+        Keep interrupted, failed and running runs too (their ``complete`` column is False); by default
+        they are left out (list them with :func:`incomplete_runs`).
 
     Returns
     -------
     pandas.DataFrame
-        Columns ``algo, task, critic, seed, timesteps, split, metric, value, run_dir``.
+        Columns ``algo, task, critic, seed, timesteps, split, metric, value, complete, run_dir``.
+
+    Raises
+    ------
+    ValueError
+        No run to load, or runs of one group that cannot be pooled (:func:`check_poolable`).
     """
-    tables = [load_run(run_dir) for run_dir in find_run_dirs(paths)]
-    return pd.concat(tables, ignore_index=True)
+    run_dirs = find_run_dirs(paths)
+    left_out = {run_dir for run_dir, _ in incomplete_runs(run_dirs)}
+    chosen = [d for d in run_dirs if (include_incomplete or d not in left_out) and (d / EVALUATIONS_FILE).is_file()]
+    if not chosen:
+        raise ValueError(f"none of the {len(run_dirs)} runs found has a complete evaluation "
+                         f"({len(left_out)} incomplete; include_incomplete=True, or --include-incomplete, keeps "
+                         f"those with evaluations)")
+    check_poolable(chosen)
+    return pd.concat([load_run(run_dir) for run_dir in chosen], ignore_index=True)
 
 
 def final_values(df: pd.DataFrame) -> pd.DataFrame:

@@ -175,6 +175,8 @@ def latest_model_path(run_dir: str | Path) -> tuple[Path, str]:
 def load_model(run_dir: str | Path, device: str = "cpu") -> Any:
     """Load the run's newest model (:func:`latest_model_path`) with the class its config names.
 
+    The model's ``source`` attribute says which model it is (e.g. a checkpoint of an interrupted run).
+
     ``algo_class`` is a dotted path such as ``"sb3_stitch.GCDQN"``; resolving it from the config keeps
     readers independent of which algorithms exist (any SB3-style class with ``.load(path)`` works).
     The model gets a replay buffer of two slots per env: evaluating needs none, and the configured
@@ -182,10 +184,11 @@ def load_model(run_dir: str | Path, device: str = "cpu") -> Any:
     error naming both.
     """
     config = read_config(run_dir, required=("algo_class", "task", "n_envs"))
-    path, _ = latest_model_path(run_dir)
+    path, source = latest_model_path(run_dir)
     algo_class = algo_class_of(config)
     overrides = {"buffer_size": 2 * int(config["n_envs"])}
     model = algo_class.load(path, device=device, **overrides)
+    model.source = source
     cells = int(np.prod(model.observation_space["observation"].shape))
     grid_size = int(config["task"].get("grid_size", 0))
     if cells != grid_size * grid_size:

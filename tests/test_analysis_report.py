@@ -15,8 +15,10 @@ from matplotlib.container import ErrorbarContainer
 
 from analysis import plots, report
 from analysis.__main__ import main
-from analysis.runs import COLUMNS, final_values, find_run_dirs, load_model, load_runs, read_config
+from analysis.runs import (COLUMNS, final_values, find_run_dirs, incomplete_runs, load_model, load_runs,
+                           read_config)
 from analysis.stats import final_summary
+from sb3_stitch.common.run_state import write_run_state
 
 ALGOS = ("crl", "gcdqn_td")
 SEEDS = (0, 1, 2)
@@ -33,14 +35,16 @@ def expected_test(algo, seed, step):
     return round(expected_train(algo, seed, step) * (0.5 if algo == "crl" else 0.8), 3)
 
 
-def write_run(root, algo, seed, critic="small", task=TASK, evaluations=True, gap=True):
-    """A run directory as training writes it: config.yml and a tidy evaluations.csv."""
+def write_run(root, algo, seed, critic="small", task=TASK, evaluations=True, gap=True, state="complete",
+              n_timesteps=None):
+    """A run directory as training writes it: config.yml, a tidy evaluations.csv and its run state."""
     run_dir = root / f"{algo}_{critic}" / task / f"seed_{seed}"
     run_dir.mkdir(parents=True)
     config = {"algo": algo, "algo_class": "sb3_stitch.GCDQN", "task_id": task, "regime": "quarters",
               "task": {"grid_size": 4, "n_boxes": 1}, "critic": critic, "seed": seed, "n_envs": 4,
-              "n_timesteps": STEPS[-1], "hyperparams": {}}
+              "n_timesteps": n_timesteps or STEPS[-1], "hyperparams": {}}
     (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+    write_run_state(run_dir, state, STEPS[-1] if state == "complete" else STEPS[0], config["n_timesteps"])
     if evaluations:
         rows = []
         for step in STEPS:
@@ -65,6 +69,36 @@ def runs(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------- loading
+def test_incomplete_runs_are_left_out_and_listed_unless_included(runs, tmp_path, capsys):
+    interrupted = write_run(runs, "crl", 7, state="interrupted")
+    failed = write_run(runs, "crl", 8, state="failed", evaluations=False)
+    complete = load_runs(runs)
+    assert str(interrupted) not in set(complete["run_dir"]) and complete["complete"].all()
+    assert [d for d, _ in incomplete_runs(find_run_dirs(runs))] == [interrupted, failed]
+    included = load_runs(runs, include_incomplete=True)
+    assert set(included.loc[~included["complete"], "run_dir"]) == {str(interrupted)}  # failed has no rows
+    out = tmp_path / "report"
+    assert main([str(runs), "--out", str(out), "--reps", REPS]) == 0
+    text = (out / "report.md").read_text()
+    assert "**Incomplete runs** (left out" in text and f"`{interrupted}`: interrupted at" in text
+    assert "incomplete" in capsys.readouterr().out
+    assert main([str(runs), "--out", str(out), "--reps", REPS, "--include-incomplete"]) == 0
+    assert "(included" in (out / "report.md").read_text()
+
+
+def test_runs_with_duplicate_seeds_or_different_budgets_are_not_pooled(tmp_path):
+    root = tmp_path / "runs"
+    write_run(root, "gcdqn_td", 0)
+    write_run(root / "copy", "gcdqn_td", 0)
+    with pytest.raises(ValueError, match="seed 0 appears in 2 runs"):
+        load_runs(root)
+    other = tmp_path / "budgets"
+    write_run(other, "gcdqn_td", 0)
+    write_run(other, "gcdqn_td", 1, n_timesteps=2 * STEPS[-1])
+    with pytest.raises(ValueError, match="different budgets"):
+        load_runs(other)
+
+
 def test_loading_a_root_gives_one_tidy_table(runs):
     df = load_runs(runs)
     assert list(df.columns) == list(COLUMNS)

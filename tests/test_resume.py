@@ -176,11 +176,20 @@ def test_resume_extends_a_finished_run_and_refuses_other_options(conf, reference
     assert yaml.safe_load((run_dir / "config.yml").read_text())["n_timesteps"] == 1040
 
 
-def test_train_on_an_interrupted_run_suggests_resume(conf, tmp_path, signal_at_step, capsys):
+def test_an_interrupted_run_can_be_evaluated_and_train_suggests_resume(conf, tmp_path, signal_at_step,
+                                                                        monkeypatch, capsys):
     signal_at_step(30, signal.SIGINT)
     assert main(train_argv("gcdqn", conf, tmp_path)) == 130
+    monkeypatch.undo()
+    run_dir = run_dir_of(tmp_path, "gcdqn")
+    capsys.readouterr()
     assert main(train_argv("gcdqn", conf, tmp_path)) == 2
-    assert "sb3-stitch train --resume" in capsys.readouterr().err
+    assert f"sb3-stitch train --resume {run_dir}" in capsys.readouterr().err
+    (run_dir / "model.zip").unlink()  # as after SIGKILL: only the checkpoint holds a model
+    assert main(["eval", str(run_dir), "--episodes", "4"]) == 0
+    assert "model at 120 env steps (checkpoint) of a run that is interrupted" in capsys.readouterr().out
+    assert main(["record", str(run_dir), "--out", str(tmp_path / "episode.gif")]) == 0
+    assert (tmp_path / "episode.gif").is_file()
 
 
 def test_a_checkpoint_is_never_read_half_written(conf, reference, tmp_path):

@@ -22,7 +22,7 @@ from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.evaluation import evaluate_stitching, rollout_split
 
 BOTH = "both"
-RUN_DIR_HELP = "a run directory (holding config.yml and model.zip)"
+RUN_DIR_HELP = "a run directory (holding config.yml and model.zip, or the checkpoint of an interrupted run)"
 
 
 def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -52,12 +52,20 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     return parser
 
 
+def announce_source(model: Any, console: Console) -> None:
+    """Say so when the model is not a complete run's final one (an interrupted run's checkpoint)."""
+    source = getattr(model, "source", "final model")
+    if source != "final model":
+        console.print(f"Using the {source}", markup=False, highlight=False, soft_wrap=True)
+
+
 def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
     console = console or Console()
     try:
         config, task, model = runs.load_run(args.run_dir, args.device)
     except (FileNotFoundError, ValueError) as error:
         return report_error("eval", error)
+    announce_source(model, console)
     if args.split == BOTH:
         results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic)
     else:
@@ -103,6 +111,7 @@ def run_record(args: argparse.Namespace, console: Console | None = None) -> int:
         config, task, model = runs.load_run(args.run_dir, args.device)
     except (FileNotFoundError, ValueError) as error:
         return report_error("record", error)
+    announce_source(model, console)
     grids, first_success = record_episode(model, task.config(args.split), args.seed, args.deterministic,
                                           stop_at_success=not args.full_episode)
     out = args.out if args.out is not None else Path(args.run_dir) / f"episode_{args.split}.gif"
