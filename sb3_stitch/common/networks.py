@@ -10,11 +10,19 @@ smaller.
 
 Every network takes inputs of shape ``(E, B, in)`` (one batch per member, e.g. bootstrapped samples) or
 ``(B, in)`` (one batch shared by all members) and returns ``(E, B, out)``.
+
+A network's ``precision`` ("fp32" or "bf16") sets the dtype its layers compute in. With "bf16" the body
+runs under ``torch.autocast``: the matrix multiplies, whose FLOPs dominate the big critic, run in
+bfloat16 (4-5x the fp32 rate on a CPU with AMX), while the parameters, and therefore their gradients
+and the optimizer's state, stay float32 and the output is cast back to float32, so losses, targets and
+the temperature never see bfloat16.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import platform
 from numbers import Integral
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
@@ -26,6 +34,7 @@ from torch import nn
 from envs.codes import FACTORS_OF, N_CODES
 
 ENCODINGS = ("raw", "scaled", "onehot", "factored")
+PRECISIONS = ("fp32", "bf16")
 
 # Read-only so that a caller tweaking "its" defaults cannot silently change every later network.
 MLP_DEFAULTS: Mapping[str, Any] = MappingProxyType({"hidden_sizes": (256, 256)})
@@ -46,6 +55,50 @@ def _encoding_table(encoding: str) -> torch.Tensor:
         # Columns: box on the grid, target, agent, agent carrying a box (see envs.codes.FACTORS_OF).
         return torch.as_tensor(FACTORS_OF, dtype=torch.float32)
     raise ValueError(f"encoding must be one of {ENCODINGS}, got {encoding!r}")
+
+
+def cpu_has_native_bf16() -> bool:
+    """Whether this CPU has bfloat16 dot-product instructions (AVX512-BF16 or AMX on x86, BF16 on Arm).
+
+    Without them torch still accepts bfloat16 but emulates it, converting to float32 around float32
+    arithmetic: no faster than float32 and paying for the conversions, so bf16 there would be a silent
+    slowdown. oneDNN's own check
+    (``torch.ops.mkldnn._is_mkldnn_bf16_supported``) does not tell the two apart on x86 (it accepts any
+    AVX512 core), so x86 asks cpuinfo for the instructions themselves; on Arm oneDNN's check is
+    cpuinfo's BF16 flag.
+    """
+    if platform.machine().lower() in ("x86_64", "amd64", "i386", "i686"):
+        # Private helpers (torch >= 2.3 and 2.4); every CPU with AMX tiles has AMX-BF16.
+        checks = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+        return any(getattr(torch.cpu, name, lambda: False)() for name in checks)
+    return torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()
+
+
+@functools.cache
+def native_bf16(device_type: str) -> bool:
+    """Whether devices of ``device_type`` compute in bfloat16 natively (cached: asked at every forward)."""
+    if device_type == "cpu":
+        return cpu_has_native_bf16()
+    if device_type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported(including_emulation=False)
+    return False
+
+
+def check_precision(precision: str, device_type: str | None = None) -> None:
+    """Raise ValueError if ``precision`` is unknown or, given ``device_type``, the device cannot run it.
+
+    Raises
+    ------
+    ValueError
+        Naming the allowed values for an unknown ``precision``, and naming the option for "bf16" on a
+        device without native bfloat16 (see :func:`cpu_has_native_bf16`).
+    """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    if precision == "bf16" and device_type is not None and not native_bf16(device_type):
+        raise ValueError(f"precision='bf16' needs native bfloat16 arithmetic, which this {device_type} lacks "
+                         f"(x86 CPUs need AVX512-BF16 or AMX); emulated bf16 is no faster than fp32, "
+                         f"use precision='fp32'")
 
 
 def _check_positive(**values: int) -> None:
@@ -200,15 +253,57 @@ class EnsembleLayerNorm(nn.Module):
             # One member's affine map fits the fused kernel, whose backward also reduces the affine
             # gradients itself: about twice as fast as normalising and applying the map separately.
             return F.layer_norm(x, (self.dim,), self.weight.view(-1), self.bias.view(-1), self.eps)
-        # Normalisation is member-agnostic, so the fused kernel runs once over all members.
+        # Normalisation is member-agnostic, so the fused kernel runs once over all members. The affine
+        # parameters take the activations' dtype: float32 parameters would promote bf16 activations
+        # (under autocast) to float32 and double the memory traffic of every following elementwise op.
         normalised = F.layer_norm(x, (self.dim,), self.unit_weight, None, self.eps)
-        return torch.addcmul(self.bias, normalised, self.weight)
+        return torch.addcmul(self.bias.to(x.dtype), normalised, self.weight.to(x.dtype))
 
     def extra_repr(self) -> str:
         return f"n_members={self.n_members}, dim={self.dim}, eps={self.eps}"
 
 
-class EnsembleMLP(nn.Module):
+class EnsembleNetwork(nn.Module):
+    """Base of the critic bodies: runs :meth:`body` at the network's precision, returns float32.
+
+    The one place where precision is applied, so every critic of every algorithm gets the same
+    mechanism. Autocast is entered per forward call and only for "bf16", so the fp32 path is the plain
+    body call; the device type comes from the input, so the same network runs on CPU and CUDA. Backward
+    passes replay the dtypes autocast chose in the forward; parameter gradients arrive as float32.
+
+    Parameters
+    ----------
+    n_members : int
+        Ensemble size ``E``.
+    precision : {"fp32", "bf16"}
+        The dtype of the body's computations; "bf16" on a device without native bfloat16 raises a
+        ValueError at the first forward (see :func:`check_precision`).
+    """
+
+    def __init__(self, n_members: int, precision: str = "fp32") -> None:
+        super().__init__()
+        check_precision(precision)
+        self.n_members = n_members
+        self.precision = precision
+
+    def body(self, x: torch.Tensor) -> torch.Tensor:
+        """The network's layers applied to ``x``, in whatever dtype autocast selects."""
+        raise NotImplementedError
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Map ``(E, B, in_dim)`` or shared ``(B, in_dim)`` inputs to float32 ``(E, B, out_dim)``."""
+        if self.precision == "fp32":
+            return self.body(x)
+        check_precision(self.precision, x.device.type)
+        with torch.autocast(x.device.type, dtype=torch.bfloat16):
+            out = self.body(x)
+        return out.float()
+
+    def extra_repr(self) -> str:
+        return f"precision={self.precision!r}"
+
+
+class EnsembleMLP(EnsembleNetwork):
     """Ensemble of MLPs: per hidden layer Linear -> GELU -> LayerNorm, then a linear output layer.
 
     LayerNorm sits after the activation and not on the output, so the critic's values stay unbounded
@@ -222,6 +317,8 @@ class EnsembleMLP(nn.Module):
         Input and output sizes of every member.
     hidden_sizes : sequence of int
         Widths of the hidden layers; empty gives an ensemble of linear models.
+    precision : {"fp32", "bf16"}
+        See :class:`EnsembleNetwork`.
     """
 
     def __init__(
@@ -230,8 +327,9 @@ class EnsembleMLP(nn.Module):
         in_dim: int,
         out_dim: int,
         hidden_sizes: Sequence[int] = MLP_DEFAULTS["hidden_sizes"],
+        precision: str = "fp32",
     ) -> None:
-        super().__init__()
+        super().__init__(n_members, precision)
         _check_positive(in_dim=in_dim, out_dim=out_dim)
         for i, size in enumerate(hidden_sizes):
             _check_positive(**{f"hidden_sizes[{i}]": size})
@@ -241,11 +339,9 @@ class EnsembleMLP(nn.Module):
             layers += [EnsembleLinear(n_members, width, size), nn.GELU(), EnsembleLayerNorm(n_members, size)]
             width = size
         layers.append(EnsembleLinear(n_members, width, out_dim))
-        self.n_members = n_members
         self.layers = nn.Sequential(*layers)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Map ``(E, B, in_dim)`` or shared ``(B, in_dim)`` inputs to ``(E, B, out_dim)``."""
+    def body(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(x)
 
 
@@ -270,7 +366,7 @@ class ResidualBlock(nn.Module):
         return x + self.inner(x)
 
 
-class EnsembleResidualNet(nn.Module):
+class EnsembleResidualNet(EnsembleNetwork):
     """Ensemble of the scaled residual critics of Wang et al. (2025), "1000 Layer Networks for
     Self-Supervised RL".
 
@@ -289,6 +385,8 @@ class EnsembleResidualNet(nn.Module):
         Number of residual blocks.
     block_depth : int
         Dense layers per residual block.
+    precision : {"fp32", "bf16"}
+        See :class:`EnsembleNetwork`.
     """
 
     def __init__(
@@ -299,28 +397,27 @@ class EnsembleResidualNet(nn.Module):
         width: int = RESIDUAL_DEFAULTS["width"],
         n_blocks: int = RESIDUAL_DEFAULTS["n_blocks"],
         block_depth: int = RESIDUAL_DEFAULTS["block_depth"],
+        precision: str = "fp32",
     ) -> None:
-        super().__init__()
+        super().__init__(n_members, precision)
         _check_positive(in_dim=in_dim, out_dim=out_dim, width=width, n_blocks=n_blocks)
-        self.n_members = n_members
         self.stem = nn.Sequential(*_dense_block(n_members, in_dim, width))
         self.blocks = nn.Sequential(*(ResidualBlock(n_members, width, block_depth) for _ in range(n_blocks)))
         self.head = EnsembleLinear(n_members, width, out_dim)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Map ``(E, B, in_dim)`` or shared ``(B, in_dim)`` inputs to ``(E, B, out_dim)``."""
+    def body(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(self.blocks(self.stem(x)))
 
 
 # Architecture name -> (network class, its default keyword arguments).
-ARCHITECTURES: Mapping[str, tuple[type[nn.Module], Mapping[str, Any]]] = MappingProxyType(
+ARCHITECTURES: Mapping[str, tuple[type[EnsembleNetwork], Mapping[str, Any]]] = MappingProxyType(
     {"mlp": (EnsembleMLP, MLP_DEFAULTS), "residual": (EnsembleResidualNet, RESIDUAL_DEFAULTS)}
 )
 
 
 def make_ensemble_network(
-    arch: str, n_members: int, in_dim: int, out_dim: int, **arch_kwargs: Any
-) -> nn.Module:
+    arch: str, n_members: int, in_dim: int, out_dim: int, precision: str = "fp32", **arch_kwargs: Any
+) -> EnsembleNetwork:
     """Build an ensemble critic body by name, so configs can pick the architecture as a string.
 
     Parameters
@@ -329,6 +426,8 @@ def make_ensemble_network(
         ``"mlp"`` (:class:`EnsembleMLP`) or ``"residual"`` (:class:`EnsembleResidualNet`).
     n_members, in_dim, out_dim : int
         Ensemble size and per-member input / output sizes.
+    precision : {"fp32", "bf16"}
+        See :class:`EnsembleNetwork`.
     **arch_kwargs
         Overrides of the architecture's defaults (:data:`MLP_DEFAULTS` or :data:`RESIDUAL_DEFAULTS`).
 
@@ -344,4 +443,4 @@ def make_ensemble_network(
     unknown = sorted(set(arch_kwargs) - set(defaults))
     if unknown:
         raise ValueError(f"unknown arch_kwargs {unknown} for arch {arch!r}; allowed: {sorted(defaults)}")
-    return network(n_members, in_dim, out_dim, **{**defaults, **arch_kwargs})
+    return network(n_members, in_dim, out_dim, precision=precision, **{**defaults, **arch_kwargs})

@@ -64,6 +64,12 @@ class GoalConditionedPolicy(BasePolicy):
     temperature_lr : float, optional
         Fixed learning rate of log_alpha; None follows the critic's learning-rate schedule. Short
         CPU-scale runs need a faster temperature than the paper's million updates do.
+    precision : {"fp32", "bf16"}
+        Compute dtype of the critic networks (forward and backward, training and acting), applied by
+        :class:`sb3_stitch.common.networks.EnsembleNetwork`. "bf16" runs their matrix multiplies in
+        bfloat16 under ``torch.autocast`` (about twice the update rate of the big critic on a CPU with
+        AMX) while weights, optimizer states, the temperature, losses and targets stay float32; it raises
+        a ValueError at the first forward on a device without native bfloat16.
     """
 
     def __init__(
@@ -77,6 +83,7 @@ class GoalConditionedPolicy(BasePolicy):
         target_entropy: float = 1.1,
         init_alpha: float = 1.0,
         temperature_lr: float | None = None,
+        precision: str = "fp32",
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -100,6 +107,7 @@ class GoalConditionedPolicy(BasePolicy):
         if temperature_lr is not None and temperature_lr <= 0:
             raise ValueError(f"temperature_lr must be positive or None, got {temperature_lr}")
         self.temperature_lr = temperature_lr
+        self.precision = precision  # checked by the networks, which apply it
         self.grid_encoding = GridEncoding(encoding)
         self.temperature = BoltzmannTemperature(init_alpha=init_alpha, target_entropy=target_entropy)
         self._build(lr_schedule)
@@ -119,10 +127,10 @@ class GoalConditionedPolicy(BasePolicy):
         """Create the critic modules (and ``critic_target`` where the algorithm bootstraps)."""
 
     def make_network(self, in_dim: int, out_dim: int) -> th.nn.Module:
-        """An ensemble of ``n_critics`` networks of the configured architecture."""
+        """An ensemble of ``n_critics`` networks of the configured architecture and precision."""
         kwargs = dict(self.net_arch)
         arch = kwargs.pop("arch")
-        return make_ensemble_network(arch, self.n_critics, in_dim, out_dim, **kwargs)
+        return make_ensemble_network(arch, self.n_critics, in_dim, out_dim, precision=self.precision, **kwargs)
 
     @property
     def grid_features(self) -> int:
@@ -166,7 +174,7 @@ class GoalConditionedPolicy(BasePolicy):
         data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,
                     optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding, n_critics=self.n_critics,
                     target_entropy=self.target_entropy, init_alpha=self.init_alpha,
-                    temperature_lr=self.temperature_lr)
+                    temperature_lr=self.temperature_lr, precision=self.precision)
         return data
 
 
