@@ -21,6 +21,7 @@ from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.save_util import load_from_pkl
 
 import sb3_stitch.zoo.__main__ as zoo_main
 from envs import PAPER_TASKS, BoxMovingVecEnv, env_id
@@ -232,3 +233,23 @@ def test_every_config_section_is_valid_and_builds_its_model(path):
         kwargs["buffer_size"] = section["buffer_size"] // section["n_envs"] * 2
         model = algo_class(section["policy"], task.make_vec_env("train", n_envs=2), device="cpu", **kwargs)
         assert model.gradient_steps == section["gradient_steps"]
+
+
+def test_zoo_continues_training_from_a_model_and_its_replay_buffer(zoo, tmp_path, capsys):
+    """rl-zoo's ``-i model.zip`` with ``--save-replay-buffer``: the weights and the buffer carry over."""
+    conf = write_config(tmp_path / "tiny.yml", {**TINY, "buffer_size": 2000})  # no wrap-around in 2 runs
+    common = ["--algo", "gcdqn", "--env", ENV, "-conf", str(conf), "-f", str(tmp_path / "logs"), "--seed", "0",
+              "--eval-freq", "-1", "--save-replay-buffer"]
+    assert zoo("train", *common) == 0
+    first = tmp_path / "logs" / "gcdqn" / f"{ENV}_1"
+    assert zoo("train", *common, "-i", str(first / f"{ENV}.zip")) == 0
+    assert "Loading replay buffer" in capsys.readouterr().out
+    second = tmp_path / "logs" / "gcdqn" / f"{ENV}_2"
+    before = load_from_pkl(first / "replay_buffer.pkl")
+    after = load_from_pkl(second / "replay_buffer.pkl")
+    # 100 env steps per column in each run (plus the terminal states' own slots); the first run's
+    # slots are kept as they were.
+    assert before.size() >= 100 and after.size() >= before.size() + 100
+    assert np.array_equal(after._rows[:100], before._rows[:100])  # the start of env 0's column
+    trained = ALGORITHMS["gcdqn"].load(second / f"{ENV}.zip")
+    assert trained._n_updates == 2 * ALGORITHMS["gcdqn"].load(first / f"{ENV}.zip")._n_updates
