@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 import yaml
 from PIL import Image
 
@@ -268,3 +269,18 @@ def test_record_stops_at_the_first_success():
             assert len(grids) == first + 1
             return
     pytest.fail("no random episode solved a 3x3 one-box layout")
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
+def test_a_cuda_device_without_a_gpu_is_an_error_naming_it(tmp_path, capsys):
+    assert main(["train", "--device", "cuda", "--run-dir", str(tmp_path)]) == 2
+    assert "--device cuda: CUDA is not available" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+    with pytest.raises(ValueError, match="device='cuda:0': CUDA is not available"):
+        ALGORITHMS["gcdqn"]("MultiInputPolicy", make_task("quarters").make_vec_env("train", 2), device="cuda:0")
+
+
+def test_num_threads_must_be_positive(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--num-threads", "0"])
+    assert "--num-threads: must be a positive integer" in capsys.readouterr().err

@@ -225,3 +225,27 @@ def test_write_checkpoint_replaces_the_previous_one_atomically(reference, tmp_pa
     second = write_checkpoint(tmp_path / "checkpoint", model)
     assert first.path == second.path and read_checkpoint(second.path).num_timesteps == 800
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint"]  # no temporary or .old left
+
+
+def test_signals_while_a_checkpoint_is_written_change_nothing(conf, reference, tmp_path, monkeypatch):
+    """Ctrl-C in the middle of a periodic checkpoint, and again in the middle of the stop's checkpoint."""
+    import sb3_stitch.common.checkpoints as checkpoints
+
+    original = checkpoints._fsync
+    calls = {"n": 0}
+    per_write = len(checkpoints.CHECKPOINT_FILES) + 3  # the files, the manifest, the directory, its parent
+
+    def fsync_then_signal(path):
+        calls["n"] += 1
+        if calls["n"] in (2, per_write + 2):  # the second fsync of the first and of the second write
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(path)
+
+    monkeypatch.setattr(checkpoints, "_fsync", fsync_then_signal)
+    assert main(train_argv("gcdqn", conf, tmp_path)) == 130
+    assert calls["n"] == 2 * per_write  # the periodic checkpoint at 120 steps, then the stop's
+    monkeypatch.undo()
+    run_dir = run_dir_of(tmp_path, "gcdqn")
+    read_checkpoint(run_dir / "checkpoint")  # complete and matching its manifest
+    assert main(["train", "--resume", str(run_dir)]) == 0
+    assert_same_run(reference["gcdqn"], run_dir)
