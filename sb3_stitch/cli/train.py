@@ -169,7 +169,10 @@ def resolve_device(device: str, console: Console) -> str:
         return "cpu"
     try:
         check_device(device)
-    except (ValueError, RuntimeError) as error:
+    except ValueError:
+        raise ConfigError(f"--device {device}: CUDA is not available on this machine (use --device cpu, or "
+                          f"auto to take a GPU only where there is one)") from None
+    except RuntimeError as error:  # torch's own parse error of a device string
         raise ConfigError(f"--device {device}: {error}") from None
     return device
 
