@@ -1,8 +1,12 @@
-"""Env throughput: transitions/s of the batched core, the native VecEnv and SB3's DummyVecEnv.
+"""Env throughput: transitions/s of the batched core, the native VecEnv, the single env and DummyVecEnv.
 
 5x5 grid, 3 boxes, uniformly random actions drawn before the timed loops. Rows:
 
-- core: ``BoxMovingCore.step`` + ``observation()`` (no auto-reset, no infos): the ceiling;
+- core: ``BoxMovingCore.step`` + ``observation()`` (no auto-reset, no infos): the ceiling; at one env
+  it is what a single-env step cost when the single env went through the core's batched step;
+- single env: ``gymnasium.make("BoxMoving-v0")`` (its wrappers included) stepped and reset by hand, as
+  third-party code uses it; its scalar fast path must make a step at least 4x cheaper than the
+  one-env core's;
 - BoxMovingVecEnv: ``step`` with SB3 auto-reset and the infos a learner reads (those of ended envs);
 - DummyVecEnv over the single ``BoxMovingEnv``: one Python call per env per step, so its cost per
   transition is flat in the number of envs (batching buys it nothing), which is the point of the
@@ -11,7 +15,8 @@
 Each figure is the best of ``--repeats`` timed passes: the machine is shared, and the best pass is the
 one least disturbed. The CPU-time rate (this process's CPU seconds) is printed beside the wall-clock
 one; a large gap means other processes took the cores during the run. Targets on a 2-core machine:
-core >= 10M/s and VecEnv >= 4M/s at 1024 envs, VecEnv >= 20x DummyVecEnv (wall clock).
+core >= 10M/s and VecEnv >= 4M/s at 1024 envs, VecEnv >= 20x DummyVecEnv (wall clock), single env
+>= 4x the one-env core.
 
     python bench/env_throughput.py [--repeats 3] [--quick]
 """
@@ -23,6 +28,7 @@ import time
 from collections.abc import Callable
 from typing import NamedTuple
 
+import gymnasium as gym
 import numpy as np
 from rich.console import Console
 from rich.table import Table
@@ -35,6 +41,7 @@ BATCHED_SIZES = (256, 1024, 4096)
 DUMMY_SIZES = (16, 256)
 TARGETS = {"core": 10e6, "BoxMovingVecEnv": 4e6}  # transitions/s at 1024 envs
 TARGET_RATIO = 20.0
+SINGLE_TARGET_RATIO = 4.0  # single env / one-env core
 
 
 class Row(NamedTuple):
@@ -81,6 +88,20 @@ def vec_env_step(n_envs: int) -> Callable[[np.ndarray], object]:
     return step
 
 
+def single_step(n_envs: int) -> Callable[[np.ndarray], object]:
+    assert n_envs == 1
+    env = gym.make("BoxMoving-v0", **KWARGS)
+    env.reset(seed=0)
+
+    def step(actions: np.ndarray) -> object:
+        result = env.step(actions[0])
+        if result[2] or result[3]:
+            env.reset()
+        return result
+
+    return step
+
+
 def dummy_step(n_envs: int) -> Callable[[np.ndarray], object]:
     env = DummyVecEnv([lambda: BoxMovingEnv(**KWARGS)] * n_envs)
     env.seed(0)
@@ -94,8 +115,10 @@ def measure(repeats: int, quick: bool) -> list[Row]:
     batched_transitions, dummy_transitions = (200_000, 5_000) if quick else (2_000_000, 40_000)
     rows = []
     for name, build, sizes, budget in [
+        ("core", core_step, (1,), dummy_transitions),
         ("core", core_step, BATCHED_SIZES, batched_transitions),
         ("BoxMovingVecEnv", vec_env_step, BATCHED_SIZES, batched_transitions),
+        ("single env", single_step, (1,), dummy_transitions),
         ("DummyVecEnv", dummy_step, DUMMY_SIZES, dummy_transitions),
     ]:
         for n_envs in sizes:
@@ -119,6 +142,9 @@ def report(rows: list[Row], repeats: int) -> None:
     ratio = rate["BoxMovingVecEnv", 1024] / dummy
     console.print(f"VecEnv (1024 envs) / best DummyVecEnv: [bold]{ratio:.1f}x[/bold] "
                   f"(target >= {TARGET_RATIO:.0f}x: {'met' if ratio >= TARGET_RATIO else 'MISSED'})")
+    single = rate["single env", 1] / rate["core", 1]
+    console.print(f"single env / one-env core: [bold]{single:.1f}x[/bold] "
+                  f"(target >= {SINGLE_TARGET_RATIO:.0f}x: {'met' if single >= SINGLE_TARGET_RATIO else 'MISSED'})")
     for name, target in TARGETS.items():
         got = rate[name, 1024]
         console.print(f"{name} at 1024 envs: {got / 1e6:.2f} M/s "

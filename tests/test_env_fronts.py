@@ -13,6 +13,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from PIL import Image
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -155,6 +157,62 @@ def test_single_vec_and_vector_envs_agree(config: str, seed: int) -> None:
             assert "terminal_observation" not in vec_infos[0] and "final_obs" not in vector_info
     assert ends["truncated"] > 0
     assert ends["terminated"] > 0 or not kwargs.get("terminate_on_success")
+
+
+@st.composite
+def short_episode_configs(draw) -> dict[str, Any]:
+    """Kwargs of either generator with episodes short enough that random play hits every kind of end."""
+    ends = {"episode_length": draw(st.integers(1, 40)), "terminate_on_success": draw(st.booleans())}
+    if draw(st.booleans()):
+        n = draw(st.integers(2, 5))
+        high = draw(st.integers(1, min(4, n * n - 1)))
+        return {"grid_size": n, "n_boxes_min": draw(st.integers(1, high)), "n_boxes_max": high,
+                "n_moving_max": draw(st.integers(1, min(high, n * n - high))), **ends}
+    n = draw(st.sampled_from([2, 4]))
+    q = draw(st.integers(1, n // 2))
+    return {"grid_size": n, "generator": "quarters", "quarter_size": q, "n_boxes": draw(st.integers(1, q * q)),
+            "quarter_pairs": draw(st.sampled_from(["adjacent", "diagonal"])),
+            "quarter_filter": draw(st.booleans()), **ends}
+
+
+@settings(max_examples=80, deadline=None)
+@given(kwargs=short_episode_configs(), seed=st.integers(0, 2**32 - 1),
+       actions=st.lists(st.integers(0, 5), min_size=1, max_size=300))
+def test_single_env_fast_path_equals_the_core_step(kwargs: dict[str, Any], seed: int, actions: list[int]) -> None:
+    """BoxMovingEnv's scalar step against the batched core's step on one row, state compared every step.
+
+    Both reset from the same seeded stream, so their episodes coincide as long as their steps do.
+    Actions alternate between Python and numpy integers, the two types callers pass.
+    """
+    env = BoxMovingEnv(**kwargs)
+    core = EnvConfig(**kwargs).make_core(1, seed=seed)
+    env.reset(seed=seed)
+    core.reset()
+    for i, action in enumerate(actions):
+        obs, reward, terminated, truncated, info = env.step(np.int64(action) if i % 2 else action)
+        result = core.step(np.array([action]))
+        assert (reward, terminated, truncated, info) == (
+            float(result.reward[0]), bool(result.terminated[0]), bool(result.truncated[0]),
+            {"is_success": bool(result.success[0])})
+        assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
+        np.testing.assert_array_equal(obs["observation"], core.observation()[0])
+        np.testing.assert_array_equal(obs["achieved_goal"], core.observation()[0])
+        np.testing.assert_array_equal(obs["desired_goal"], core.goal[0])
+        for name in ("box", "carrying", "agent", "mismatch", "elapsed"):
+            np.testing.assert_array_equal(getattr(env.core, name), getattr(core, name), err_msg=name)
+        if terminated or truncated:
+            env.reset()
+            core.reset()
+
+
+def test_single_env_observations_are_fresh_arrays() -> None:
+    """The fast path updates one observation buffer in place; what it returns must not alias it."""
+    env = BoxMovingEnv(grid_size=3)
+    first, _ = env.reset(seed=0)
+    kept = {key: value.copy() for key, value in first.items()}
+    second = env.step(3)[0]
+    assert not np.shares_memory(second["observation"], second["achieved_goal"])
+    assert same_obs(first, kept)
 
 
 def layout_options(vec: BoxMovingVecEnv, i: int) -> dict[str, np.ndarray | None]:
