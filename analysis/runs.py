@@ -98,6 +98,12 @@ def critic_label(critic: Any) -> str:
     return critic if isinstance(critic, str) else "custom"
 
 
+def algo_label(config: dict[str, Any]) -> str:
+    """The run's algorithm label in tables: ``algo``, or ``algo[variant]`` for a named variant."""
+    variant = config.get("variant")
+    return f"{config['algo']}[{variant}]" if variant else str(config["algo"])
+
+
 def read_evaluations(run_dir: str | Path) -> pd.DataFrame:
     """The run's ``evaluations.csv``, checked for the tidy columns."""
     path = check_run_dir(run_dir) / EVALUATIONS_FILE
@@ -113,7 +119,7 @@ def load_run(run_dir: str | Path) -> pd.DataFrame:
     """One run's evaluations with its identity (algo, task, critic, seed), completeness and folder."""
     config = read_config(run_dir)
     table = read_evaluations(run_dir)
-    identity = {"algo": str(config["algo"]), "task": str(config["task_id"]),
+    identity = {"algo": algo_label(config), "task": str(config["task_id"]),
                 "critic": critic_label(config["critic"]), "seed": int(config["seed"]),
                 "complete": run_status(run_dir) is None}
     return table.assign(**identity, run_dir=str(Path(run_dir)))[list(COLUMNS)]
@@ -133,7 +139,7 @@ def check_poolable(run_dirs: Sequence[str | Path]) -> None:
     groups: dict[tuple, list[tuple[Path, int, Any]]] = {}
     for run_dir in run_dirs:
         config = read_config(run_dir)
-        key = (str(config["algo"]), str(config["task_id"]), critic_label(config["critic"]))
+        key = (algo_label(config), str(config["task_id"]), critic_label(config["critic"]))
         groups.setdefault(key, []).append((Path(run_dir), int(config["seed"]), config.get("n_timesteps")))
     for (algo, task, critic), members in groups.items():
         group = f"{algo} on {task} ({critic} critic)"

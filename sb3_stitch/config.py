@@ -206,3 +206,45 @@ def check_section(algo_class: type, section: Mapping[str, Any], where: str = "co
 def model_kwargs(section: Mapping[str, Any]) -> dict[str, Any]:
     """The section's constructor arguments (rl-zoo's own keys removed; ``policy`` is positional)."""
     return {key: value for key, value in section.items() if key not in ZOO_KEYS}
+
+
+def parse_params(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (values in YAML, dotted keys for nesting) as one nested mapping.
+
+    ``["learning_rate=3e-4", "policy_kwargs.energy=l2"]`` gives
+    ``{"learning_rate": 0.0003, "policy_kwargs": {"energy": "l2"}}``.
+    """
+    params: dict[str, Any] = {}
+    for text in texts:
+        key, sep, value = text.partition("=")
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ConfigError(f"--params takes KEY=VALUE (dotted keys for nesting, e.g. policy_kwargs.energy=l2), "
+                              f"got {text!r}")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError as error:
+            raise ConfigError(f"--params {text!r}: the value is not valid YAML ({error})") from None
+        if isinstance(parsed, str):  # PyYAML reads 1e-4 (no dot) as a string
+            try:
+                parsed = float(parsed)
+            except ValueError:
+                pass
+        *parents, leaf = key.split(".")
+        node = params
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--params {text!r}: {part!r} is given both as a value and as a mapping")
+        node[leaf] = parsed
+    return params
+
+
+def apply_overrides(section: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``section`` with ``overrides`` merged in: mappings (``policy_kwargs``) key by key, others replaced."""
+    merged = dict(section)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = apply_overrides(merged[key], value)
+        else:
+            merged[key] = value
+    return merged

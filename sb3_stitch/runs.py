@@ -39,8 +39,10 @@ def algo_label(name: str, hyperparams: Mapping[str, Any]) -> str:
     return f"{name}_{target}" if target is not None else name
 
 
-def run_dir_of(root: str | Path, label: str, task: Task, seed: int) -> Path:
-    return Path(root) / label / task.task_id / f"seed_{seed}"
+def run_dir_of(root: str | Path, label: str, task: Task, seed: int, variant: str | None = None) -> Path:
+    """``<root>/<label>/<task id>/[<variant>/]seed_<seed>``."""
+    task_dir = Path(root) / label / task.task_id
+    return (task_dir / variant if variant else task_dir) / f"seed_{seed}"
 
 
 def task_kwargs(task: Task) -> dict[str, Any]:

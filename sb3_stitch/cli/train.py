@@ -29,12 +29,13 @@ from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
 from sb3_stitch.common.off_policy import check_device
+from sb3_stitch.common.networks import PRECISIONS
 from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_logger import PROGRESS_FILE, RunLogState
 from sb3_stitch.common.run_state import COMPLETE, FAILED, INTERRUPTED, RUNNING, read_run_state, write_run_state
 from sb3_stitch.config import (
-    SCALES, ConfigError, check_section, config_path, constructor_parameters, load_config_file, model_kwargs,
-    select_section,
+    SCALES, ConfigError, apply_overrides, check_section, config_path, constructor_parameters, load_config_file,
+    model_kwargs, parse_params, select_section,
 )
 
 TARGETS = ("td", "mc")
@@ -98,8 +99,25 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--num-threads", type=positive_int, default=1,
                         help="torch CPU threads; small critics train fastest on one (idle OpenMP threads "
                              "spin and steal shared cores)")
+    parser.add_argument("--params", nargs="+", default=[], metavar="KEY=VALUE",
+                        help="override config keys (YAML values, dotted keys for policy_kwargs), e.g. "
+                             "learning_rate=3e-4 policy_kwargs.energy=l2; checked like the config")
+    parser.add_argument("--precision", choices=PRECISIONS, default=None,
+                        help="critic arithmetic: bf16 runs its forward and backward under autocast (fp32 "
+                             "weights and optimizer); None keeps the config's (fp32 by default)")
+    parser.add_argument("--variant", default=None, type=variant_name,
+                        help="name of this set of --params: runs go to <run-dir>/<algo>/<task-id>/<variant>/"
+                             "seed_<seed>/ and analysis keeps variants apart")
+    parser.add_argument("--no-progress-bar", action="store_true", help="no progress bar (logs, sweeps)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     return parser
+
+
+def variant_name(text: str) -> str:
+    """A variant name usable as one directory level."""
+    if not text or text in (".", "..") or "/" in text or text.startswith("seed_"):
+        raise argparse.ArgumentTypeError(f"must be a plain directory name (no '/', not 'seed_*'), got {text!r}")
+    return text
 
 
 @dataclass
@@ -134,9 +152,14 @@ def resolve(args: argparse.Namespace) -> TrainRequest:
             raise ConfigError(f"--target applies to algorithms with a TD/MC target "
                               f"({', '.join(algorithms_with('target'))}); {args.algo} has none")
         section["target"] = args.target
+    section = apply_overrides(section, parse_params(args.params))
     policy_kwargs = section.get("policy_kwargs") or {}
-    if args.critic is not None and isinstance(policy_kwargs, Mapping):  # check_section names a non-mapping
-        section["policy_kwargs"] = {**policy_kwargs, "net_arch": args.critic}
+    if isinstance(policy_kwargs, Mapping):  # else check_section names the non-mapping
+        for key, value in (("net_arch", args.critic), ("precision", args.precision)):
+            if value is not None:
+                policy_kwargs = {**policy_kwargs, key: value}
+        if policy_kwargs:
+            section["policy_kwargs"] = policy_kwargs
     check_section(algo_class, section, f"{conf} [{name}]")
     if "n_timesteps" not in section:
         raise ConfigError(f"{conf} [{name}]: n_timesteps is missing (set it there or pass --timesteps)")
@@ -197,7 +220,7 @@ def rollout_size(model: Any) -> int:
 
 
 def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes: int, checkpoint_freq: int,
-               track_pairs: bool) -> dict[str, Any]:
+               track_pairs: bool, variant: str | None = None) -> dict[str, Any]:
     """The ``config.yml`` of the run (the keys of docs/run_layout.md first), from the built model."""
     hyperparams = runs.resolved_hyperparams(model, request.hyperparams)
     return {
@@ -207,6 +230,7 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
         "regime": request.task.regime,
         "task": runs.task_kwargs(request.task),
         "critic": runs.critic_label(model.policy.net_arch),
+        "variant": variant,
         "seed": request.seed,
         "n_envs": request.n_envs,
         "n_timesteps": request.n_timesteps,
@@ -287,15 +311,16 @@ def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
     checkpoint_freq = eval_freq if args.checkpoint_freq is None else args.checkpoint_freq
     if checkpoint_freq:
         checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq", console)
-    config = run_config(request, model, eval_freq, args.eval_episodes, checkpoint_freq, args.track_pairs)
-    run_dir = runs.run_dir_of(args.run_dir, config["algo"], request.task, request.seed)
+    config = run_config(request, model, eval_freq, args.eval_episodes, checkpoint_freq, args.track_pairs,
+                        args.variant)
+    run_dir = runs.run_dir_of(args.run_dir, config["algo"], request.task, request.seed, args.variant)
     _prepare_run_dir(run_dir, args.overwrite)
     runs.write_config(run_dir, config)
     return _session(request, config, run_dir, device, model=model)
 
 
 # Options that --resume accepts: they extend the run or say where it runs, not what the experiment is.
-RESUME_OPTIONS = frozenset({"resume", "timesteps", "device", "num_threads", "checkpoint_freq"})
+RESUME_OPTIONS = frozenset({"resume", "timesteps", "device", "num_threads", "checkpoint_freq", "no_progress_bar"})
 
 
 def _check_resume_options(args: argparse.Namespace) -> None:
@@ -359,10 +384,10 @@ def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
             session = _resume(args, console) if args.resume is not None else _start(args, console)
         except (ConfigError, ValueError, FileNotFoundError) as error:
             return report_error("train", error)
-        return _train(session, signals, console)
+        return _train(session, signals, console, progress_bar=not args.no_progress_bar)
 
 
-def _train(session: TrainingSession, signals: StopOnSignals, console: Console) -> int:
+def _train(session: TrainingSession, signals: StopOnSignals, console: Console, progress_bar: bool = True) -> int:
     model, request, run_dir = session.model, session.request, session.run_dir
     total = request.n_timesteps
     title = f"{session.config['algo']} on {request.task.task_id}"
@@ -383,7 +408,7 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console) -
                 warnings.simplefilter("ignore", TqdmExperimentalWarning)
                 model.learn(total - model.num_timesteps, callback=[session.evaluation, session.support,
                                                                    session.checkpointer],
-                            progress_bar=True, reset_num_timesteps=session.resumed_from is None)
+                            progress_bar=progress_bar, reset_num_timesteps=session.resumed_from is None)
         except Exception as error:
             write_run_state(run_dir, FAILED, model.num_timesteps, total, error=f"{type(error).__name__}: {error}")
             raise
