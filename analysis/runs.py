@@ -16,7 +16,7 @@ import pandas as pd
 
 from sb3_stitch.common.checkpoints import MODEL_FILE
 from sb3_stitch.common.run_state import read_run_state
-from sb3_stitch.runs import CONFIG_FILE, EVALUATIONS_FILE, SUPPORT_FILE, load_model
+from sb3_stitch.runs import CONFIG_FILE, DEFAULT_VARIANT, EVALUATIONS_FILE, SUPPORT_FILE, load_model
 from sb3_stitch.runs import read_config as read_run_config
 
 RUN_FILES = (CONFIG_FILE, EVALUATIONS_FILE)
@@ -101,7 +101,7 @@ def critic_label(critic: Any) -> str:
 def algo_label(config: dict[str, Any]) -> str:
     """The run's algorithm label in tables: ``algo``, or ``algo[variant]`` for a named variant."""
     variant = config.get("variant")
-    return f"{config['algo']}[{variant}]" if variant else str(config["algo"])
+    return f"{config['algo']}[{variant}]" if variant not in (None, DEFAULT_VARIANT) else str(config["algo"])
 
 
 def read_evaluations(run_dir: str | Path) -> pd.DataFrame:

@@ -30,6 +30,7 @@ CONFIG_FILE = "config.yml"
 EVALUATIONS_FILE = "evaluations.csv"
 SUPPORT_FILE = "train_support.npz"
 CHECKPOINT_DIR = "checkpoint"
+DEFAULT_VARIANT = "default"  # the variant of a sweep trial without overrides
 REQUIRED_KEYS = ("algo", "algo_class", "task", "task_id", "n_envs", "seed")
 
 

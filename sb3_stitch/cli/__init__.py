@@ -4,10 +4,11 @@ Commands (``sb3-stitch COMMAND --help`` lists every option with its default):
 
 - ``train``: one algorithm on one task, with the train/test stitching evaluation, into
   ``runs/<algo>/<task-id>/seed_<s>/`` (docs/run_layout.md). With no option it is the README's main
-  job: GCDQN-TD on Quarters 4x4 with one box at CPU scale, about 10 minutes on 2 CPU cores.
+  job: GCDQN-TD on Quarters 4x4 with one box at CPU scale, about 80 s on 2 CPU cores.
 - ``eval RUN_DIR``: success on the train and test splits, and the gap.
 - ``record RUN_DIR``: one episode as a GIF.
 - ``play``: the keyboard game (the options of ``box-moving-play``).
+- ``sweep SPEC.yml``: a grid of ``train`` runs (``zoo_configs/sweeps/``) on Ray, locally or on a cluster.
 - ``analyze RUN_DIR...``: the analysis report (the options of ``python -m analysis``).
 """
 
@@ -20,6 +21,7 @@ from collections.abc import Sequence
 from analysis.__main__ import add_analyze_arguments, run_analyze
 from envs import play as box_moving_play
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments, run_eval, run_record
+from sb3_stitch.cli.sweep import add_sweep_arguments, run_sweep_command
 from sb3_stitch.cli.train import add_train_arguments, run_train
 
 
@@ -34,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
         ("train", "train an algorithm on a task into a run directory", add_train_arguments, run_train),
         ("eval", "evaluate a run on the train and test splits", add_eval_arguments, run_eval),
         ("record", "write one episode of a run as a GIF", add_record_arguments, run_record),
+        ("sweep", "run a grid of train runs on this machine or a Ray cluster", add_sweep_arguments,
+         run_sweep_command),
         ("analyze", "write the analysis report of runs", add_analyze_arguments, run_analyze),
     ]
     for name, summary, add_arguments, run in subcommands:

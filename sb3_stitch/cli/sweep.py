@@ -1,0 +1,99 @@
+"""``sb3-stitch sweep SPEC.yml``: a grid of ``train`` runs on this machine or a Ray cluster, resumable.
+
+The spec is expanded and every trial checked before Ray starts (:mod:`sb3_stitch.sweep.spec`); the
+trials run as Ray tasks (:mod:`sb3_stitch.sweep.runner`); at the end the complete runs are summarised
+(IQM with 95% bootstrap CIs) and ``<out>/report/`` is written by the code of ``sb3-stitch analyze``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from sb3_stitch.cli.options import non_negative_float, non_negative_int, positive_float, positive_int, report_error
+
+if TYPE_CHECKING:
+    from sb3_stitch.sweep.spec import Sweep
+
+
+def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    parser.add_argument("spec", type=Path, metavar="SPEC.yml", help="sweep spec (see zoo_configs/sweeps/)")
+    parser.add_argument("--out", type=Path, default=None, help="root of the trials' run directories; None means "
+                                                               "runs/<spec name>")
+    parser.add_argument("--address", default=None,
+                        help="Ray cluster address HOST:PORT; None means RAY_ADDRESS, else a local Ray with this "
+                             "machine's CPUs")
+    parser.add_argument("--cpus-per-trial", type=positive_float, default=1, help="CPUs Ray reserves per trial")
+    parser.add_argument("--gpus-per-trial", type=non_negative_float, default=0,
+                        help="GPUs Ray reserves per trial (fractions share a GPU)")
+    parser.add_argument("--max-concurrent", type=positive_int, default=None,
+                        help="trials running at once; None means as many as the resources allow")
+    parser.add_argument("--retries", type=non_negative_int, default=2,
+                        help="retries of a trial whose process or node died (it resumes from its checkpoint); "
+                             "a trial that fails with an error is reported, not retried")
+    parser.add_argument("--num-threads", type=positive_int, default=1, help="torch threads per trial")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue a sweep whose out directory holds trials: complete ones are skipped, "
+                             "interrupted ones resume, new ones start")
+    parser.add_argument("--dry-run", action="store_true", help="print the trials and exit")
+    return parser
+
+
+def print_trials(sweep: Sweep, console: Console) -> None:
+    table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials")
+    for column in ("#", "algo", "task", "variant", "seed", "run directory"):
+        table.add_column(column, overflow="fold")
+    for i, trial in enumerate(sweep.trials, 1):
+        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), str(trial.run_dir))
+    console.print(table)
+
+
+def summarize_sweep(out: Path, console: Console) -> None:
+    """IQM [95% CI] of the complete runs, and the analysis report in ``<out>/report``."""
+    from analysis.report import write_report
+    from analysis.runs import load_runs
+    from analysis.stats import final_summary, print_summary
+
+    try:
+        print_summary(final_summary(load_runs(out)), "final success (IQM [95% CI] over seeds)", console)
+        path = write_report(out, out / "report", console=Console(quiet=True))
+        console.print(f"report written to {path}", markup=False, highlight=False, soft_wrap=True)
+    except (ValueError, FileNotFoundError) as error:
+        console.print(f"no summary: {escape(str(error))}")
+
+
+def run_sweep_command(args: argparse.Namespace, console: Console | None = None) -> int:
+    # The spec module builds on the train command: imported here, not while the CLI package loads.
+    from sb3_stitch.sweep.spec import SpecError, load_spec
+
+    console = console or Console()
+    try:
+        sweep = load_spec(args.spec, args.out)
+    except (SpecError, ValueError, FileNotFoundError) as error:
+        return report_error("sweep", error)
+    out = sweep.out
+    if args.dry_run:
+        print_trials(sweep, console)
+        return 0
+    from sb3_stitch.sweep.runner import existing_trials, run_sweep
+
+    existing = existing_trials(sweep)
+    if existing and not args.resume:
+        return report_error("sweep", f"{len(existing)} of the {len(sweep.trials)} trials already have run "
+                                     f"directories under {out}; pass --resume to continue the sweep (complete "
+                                     f"trials are skipped) or choose another --out")
+    result = run_sweep(sweep, args.cpus_per_trial, args.gpus_per_trial, args.max_concurrent, args.retries,
+                       args.address, args.num_threads, console)
+    for name, error in result.errors.items():
+        console.print(f"[red]failed[/red] {escape(name)}: {escape(error)}")
+    if result.interrupted:
+        console.print(f"Sweep interrupted. Continue with: sb3-stitch sweep {args.spec} --out {out} --resume",
+                      markup=False, highlight=False, soft_wrap=True)
+        return 130
+    summarize_sweep(out, console)
+    return 1 if result.n_failed else 0

@@ -1,0 +1,154 @@
+"""Run a sweep's trials as Ray tasks, on this machine or on a Ray cluster, with a live progress table.
+
+Why Ray core tasks and not Ray Tune: a trial is one ``sb3-stitch train`` run whose run directory
+already records whether it is complete, stopped or killed, and resumes exactly from its checkpoint.
+What is left for a scheduler is placement with per-trial resources and retries that distinguish a
+dead process from a failing one. A Ray task gives exactly that: ``max_retries`` re-runs a task whose
+worker or node died (SIGKILL, OOM, preemption) and ``retry_exceptions=False`` reports an ordinary
+exception instead of retrying it; the retried task finds the checkpoint and resumes. Tune would add
+its own experiment state, result reporting and restore logic on top of what the run directories
+already hold.
+
+Ray is imported here only, never by ``import sb3_stitch`` or ``sb3-stitch train``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from sb3_stitch.common.run_state import read_run_state
+from sb3_stitch.sweep.progress import TrialProgress, read_progress
+from sb3_stitch.sweep.trial import attempts_so_far, run_trial
+
+if TYPE_CHECKING:
+    from sb3_stitch.sweep.spec import Sweep, Trial
+
+REFRESH_S = 1.0
+
+
+@dataclass
+class SweepResult:
+    """What happened to each trial: ``complete``, ``skipped``, ``interrupted`` or ``failed`` (with the error)."""
+
+    states: dict[str, str] = field(default_factory=dict)
+    errors: dict[str, str] = field(default_factory=dict)
+    nodes: dict[str, str] = field(default_factory=dict)
+    interrupted: bool = False
+
+    @property
+    def n_failed(self) -> int:
+        return sum(state == "failed" for state in self.states.values())
+
+
+def existing_trials(sweep: Sweep) -> list[Trial]:
+    """Trials whose run directory already holds a run."""
+    return [trial for trial in sweep.trials if (trial.run_dir / "config.yml").is_file()]
+
+
+def _ray_trial(argv: Sequence[str], run_dir: str, num_threads: int) -> dict[str, Any]:
+    import ray
+
+    summary = run_trial(argv, run_dir, num_threads)
+    summary["node_id"] = ray.get_runtime_context().get_node_id()
+    return summary
+
+
+def init_ray(address: str | None) -> None:
+    """Connect to the cluster at ``address`` (or ``RAY_ADDRESS``), else start a quiet local Ray."""
+    import ray
+
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    kwargs: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING,
+                              "configure_logging": True}
+    if address is None:
+        kwargs.update(num_cpus=os.cpu_count(), include_dashboard=False)
+    ray.init(address=address, **kwargs)
+
+
+def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialProgress], started: float) -> Table:
+    """The live table: one row per trial, and the time left in the caption."""
+    table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials", expand=False)
+    for column in ("trial", "state", "env steps", "steps/s", "train", "test", "retries"):
+        table.add_column(column, justify="left" if column in ("trial", "state") else "right")
+    remaining_steps, rate = 0, 0.0
+    for trial in sweep.trials:
+        info = progress.get(trial.name) or TrialProgress()
+        state = result.states.get(trial.name, info.state or "pending")
+        rate += info.steps_per_s if state == "running" else 0.0
+        if state not in ("complete", "skipped", "failed"):
+            remaining_steps += max(info.total - info.steps, 0) if info.total else 0
+        table.add_row(trial.name, state, f"{info.steps:,} / {info.total:,}" if info.total else "-",
+                      f"{info.steps_per_s:,.0f}" if info.steps_per_s else "-",
+                      f"{info.train:.3f}" if info.train is not None else "-",
+                      f"{info.test:.3f}" if info.test is not None else "-", str(max(info.attempts - 1, 0)))
+    elapsed = time.monotonic() - started
+    eta = f"{remaining_steps / rate / 60:.1f} min left at {rate:,.0f} steps/s" if rate > 0 else "time left: -"
+    table.caption = f"{elapsed / 60:.1f} min elapsed; {eta}"
+    return table
+
+
+def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0, max_concurrent: int | None = None,
+              retries: int = 2, address: str | None = None, num_threads: int = 1,
+              console: Console | None = None) -> SweepResult:
+    """Run every trial of ``sweep`` that is not complete yet; returns what happened to each."""
+    import ray
+
+    console = console or Console()
+    result = SweepResult()
+    todo: list[Trial] = []
+    for trial in sweep.trials:
+        state = read_run_state(trial.run_dir)
+        if state is not None and state.is_complete:
+            result.states[trial.name] = "skipped"
+        else:
+            todo.append(trial)
+    init_ray(address)
+    task = ray.remote(_ray_trial).options(num_cpus=cpus_per_trial, num_gpus=gpus_per_trial,
+                                          max_retries=retries, retry_exceptions=False)
+    limit = max_concurrent or len(todo) or 1
+    waiting, running = list(todo), {}
+    progress: dict[str, TrialProgress] = {}
+    started = time.monotonic()
+    try:
+        with Live(progress_table(sweep, result, progress, started), console=console, refresh_per_second=2,
+                  transient=False) as live:
+            while waiting or running:
+                while waiting and len(running) < limit:
+                    trial = waiting.pop(0)
+                    running[task.remote(list(trial.argv), str(trial.run_dir), num_threads)] = trial
+                    result.states[trial.name] = "running"
+                done, _ = ray.wait(list(running), num_returns=1, timeout=REFRESH_S)
+                for ref in done:
+                    trial = running.pop(ref)
+                    try:
+                        summary = ray.get(ref)
+                        result.states[trial.name] = summary["state"]
+                        result.nodes[trial.name] = summary["node_id"]
+                    except (ray.exceptions.RayError, RuntimeError) as error:
+                        result.states[trial.name] = "failed"
+                        result.errors[trial.name] = str(error).strip().splitlines()[-1]
+                for trial in sweep.trials:
+                    progress[trial.name] = read_progress(trial.run_dir, attempts_so_far(trial.run_dir))
+                live.update(progress_table(sweep, result, progress, started))
+    except KeyboardInterrupt:
+        # Trials stop at their next safe point with a checkpoint (SIGINT through ray.cancel) and
+        # `sweep --resume` continues them.
+        for ref in running:
+            ray.cancel(ref)
+        ray.wait(list(running), num_returns=len(running), timeout=60)
+        for trial in running.values():
+            result.states[trial.name] = "interrupted"
+        result.interrupted = True
+    finally:
+        ray.shutdown()
+    return result

@@ -1,0 +1,250 @@
+"""Sweep specs: a YAML grid of ``sb3-stitch train`` runs, expanded and checked before anything starts.
+
+A spec (``zoo_configs/sweeps/*.yml``)::
+
+    name: few_to_many_1m
+    base:                          # train options shared by every trial (long names, - or _)
+      timesteps: 1_000_000
+      eval_freq: 200_000
+    axes:                          # every combination is a trial
+      algo: [gcdqn_td, crl]        # registry name, plus _td / _mc where the algorithm has a target
+      conf: ["zoo_configs/compare/{algo}.yml"]   # {algo}: the registry name (gcdqn, crl, ...)
+      task: [few_to_many-g4-b3-m1] # task ids (envs.task_from_id)
+      critic: [small]
+      variant:                     # named overrides of hyperparameters or policy_kwargs
+        default: {}
+        l2: {policy_kwargs: {energy: l2}}
+      seed: [0, 1]
+    groups:                        # optional, instead of one product: a product per group
+      - {algo: [crl], variant: [l2]}
+
+Within ``groups``, each entry gives some axes; the others take their values from ``axes``. Each trial
+is one run directory ``<out>/<algo>/<task id>/<variant>/seed_<s>/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from envs import make_task, task_from_id
+from sb3_stitch import ALGORITHMS
+from sb3_stitch.cli.train import add_train_arguments, algorithms_with, resolve
+from sb3_stitch.config import ConfigError
+from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, read_yaml
+
+SPEC_KEYS = ("name", "description", "base", "axes", "groups")
+AXES = ("algo", "conf", "task", "critic", "variant", "seed", "timesteps")
+REQUIRED_AXES = ("algo", "task")
+# Train options a trial's axes or the sweep itself set: a spec's base must not.
+SWEEP_OPTIONS = frozenset({"algo", "target", "task", "grid_size", "n_boxes", "n_on_target", "conf", "critic",
+                           "seed", "params", "variant", "run_dir", "resume", "overwrite",
+                           "no_progress_bar"})
+TASK_OPTIONS = {"grid_size": "--grid-size", "n_boxes": "--n-boxes", "n_on_target": "--n-on-target"}
+
+
+class SpecError(ConfigError):
+    """A sweep spec that cannot be run (the message names the key)."""
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One ``sb3-stitch train`` run of a sweep."""
+
+    algo_label: str
+    task_id: str
+    variant: str
+    seed: int
+    run_dir: Path
+    argv: tuple[str, ...] = field(repr=False)
+
+    @property
+    def name(self) -> str:
+        return f"{self.algo_label}/{self.task_id}/{self.variant}/seed_{self.seed}"
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    out: Path
+    trials: tuple[Trial, ...]
+
+
+def _train_options() -> dict[str, argparse.Action]:
+    parser = add_train_arguments(argparse.ArgumentParser())
+    return {action.dest: action for action in parser._actions if action.option_strings}
+
+
+def split_algo_label(label: str, where: str) -> tuple[str, str | None]:
+    """``gcdqn_td`` -> (``gcdqn``, ``td``); ``crl`` -> (``crl``, None)."""
+    if label in ALGORITHMS:
+        return label, None
+    name, _, target = label.rpartition("_")
+    if name in algorithms_with("target") and target in ("td", "mc"):
+        return name, target
+    valid = sorted([*(a for a in ALGORITHMS if a not in algorithms_with("target")),
+                    *(f"{a}_{t}" for a in algorithms_with("target") for t in ("td", "mc")), *algorithms_with("target")])
+    raise SpecError(f"{where}: unknown algorithm {label!r}; valid: {valid}")
+
+
+def _option_args(dest: str, value: Any, actions: Mapping[str, argparse.Action], where: str) -> list[str]:
+    """The command-line form of one base option (a flag for store_true options)."""
+    action = actions[dest]
+    flag = action.option_strings[0]
+    if isinstance(action, argparse._StoreTrueAction):
+        if not isinstance(value, bool):
+            raise SpecError(f"{where}: {dest} is a flag: true or false, got {value!r}")
+        return [flag] if value else []
+    return [flag, str(value)]
+
+
+def _flatten(overrides: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """Nested overrides as ``--params`` entries: {"policy_kwargs": {"energy": "l2"}} -> policy_kwargs.energy=l2."""
+    items = []
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and value:
+            items += _flatten(value, f"{prefix}{key}.")
+        else:
+            items.append(f"{prefix}{key}={value}")
+    return items
+
+
+def _axis_values(name: str, values: Any, where: str) -> list[Any] | dict[str, Any]:
+    if name == "variant":
+        if isinstance(values, list) and all(isinstance(v, str) for v in values):
+            return {v: None for v in values}  # names only, defined in axes
+        if not isinstance(values, Mapping) or not values:
+            raise SpecError(f"{where}.variant must map variant names to overrides (or list names), got {values!r}")
+        for variant, overrides in values.items():
+            if overrides is not None and not isinstance(overrides, Mapping):
+                raise SpecError(f"{where}.variant.{variant} must be a mapping of overrides, got {overrides!r}")
+        return dict(values)
+    if not isinstance(values, list):
+        values = [values]
+    if not values:
+        raise SpecError(f"{where}.{name} has no values")
+    return values
+
+
+def load_spec(path: str | Path, out: str | Path | None = None) -> Sweep:
+    """Read, expand and check the spec at ``path``; trials run under ``out`` (default ``runs/<name>``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise SpecError(f"sweep spec {path} does not exist")
+    spec = read_yaml(path)
+    if not isinstance(spec, Mapping):
+        raise SpecError(f"{path} must hold a mapping with keys {list(SPEC_KEYS)}")
+    return expand(spec, out, str(path))
+
+
+def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = "spec") -> Sweep:
+    """The trials of a parsed spec (SpecError naming the key on any problem)."""
+    unknown = sorted(set(spec) - set(SPEC_KEYS))
+    if unknown:
+        raise SpecError(f"{where}: unknown keys {unknown}; valid keys: {list(SPEC_KEYS)}")
+    name = spec.get("name")
+    if not isinstance(name, str) or not name or "/" in name:
+        raise SpecError(f"{where}: name must be a non-empty string without '/', got {name!r}")
+    out = Path(out) if out is not None else Path("runs") / name
+    actions = _train_options()
+    base = spec.get("base") or {}
+    if not isinstance(base, Mapping):
+        raise SpecError(f"{where}.base must map train options to values, got {base!r}")
+    base_args: list[str] = []
+    for key, value in base.items():
+        dest = str(key).replace("-", "_")
+        if dest not in actions:
+            raise SpecError(f"{where}.base: unknown train option {key!r}; valid: "
+                            f"{sorted(set(actions) - SWEEP_OPTIONS - {'help'})}")
+        if dest in SWEEP_OPTIONS:
+            raise SpecError(f"{where}.base: {key!r} is set by the sweep (axes or trial layout), not by base")
+        base_args += _option_args(dest, value, actions, f"{where}.base.{key}")
+    axes = spec.get("axes")
+    if not isinstance(axes, Mapping):
+        raise SpecError(f"{where}.axes must map axis names ({list(AXES)}) to values, got {axes!r}")
+    unknown = sorted(set(axes) - set(AXES))
+    if unknown:
+        raise SpecError(f"{where}.axes: unknown axes {unknown}; valid axes: {list(AXES)}")
+    axes = {axis: _axis_values(axis, values, f"{where}.axes") for axis, values in axes.items()}
+    if "timesteps" in axes and any(str(key).replace("-", "_") == "timesteps" for key in base):
+        raise SpecError(f"{where}: timesteps is both in base and in axes; give it in one place")
+    missing = [axis for axis in REQUIRED_AXES if axis not in axes]
+    if missing:
+        raise SpecError(f"{where}.axes: missing {missing} (every trial needs an algorithm and a task)")
+    variants = axes.get("variant", {DEFAULT_VARIANT: {}})
+    groups = spec.get("groups")
+    if groups is None:
+        groups = [{}]
+    elif not isinstance(groups, list) or not groups:
+        raise SpecError(f"{where}.groups must be a non-empty list of mappings of axes to values")
+    combos = []
+    for g, group in enumerate(groups):
+        label = f"{where}.groups[{g}]"
+        if not isinstance(group, Mapping):
+            raise SpecError(f"{label} must map axes to values, got {group!r}")
+        unknown = sorted(set(group) - set(AXES))
+        if unknown:
+            raise SpecError(f"{label}: unknown axes {unknown}; valid axes: {list(AXES)}")
+        chosen = {**axes, **{axis: _axis_values(axis, values, label) for axis, values in group.items()}}
+        variant_names = list(chosen.get("variant", variants))
+        for variant in variant_names:
+            if variant not in variants or variants[variant] is None and variant != DEFAULT_VARIANT:
+                raise SpecError(f"{label}.variant: {variant!r} is not defined in axes.variant")
+        keys = [axis for axis in AXES if axis in chosen and axis != "variant"]
+        for values in itertools.product(*(chosen[axis] for axis in keys), variant_names):
+            combos.append((dict(zip([*keys, "variant"], values)), label))
+    trials = [_trial(combo, variants, base_args, out, label) for combo, label in combos]
+    seen: dict[Path, str] = {}
+    for trial, (combo, label) in zip(trials, combos):
+        if trial.run_dir in seen:
+            raise SpecError(f"{label}: two trials map to one run directory {trial.run_dir} ({seen[trial.run_dir]} "
+                            f"and {combo}); give them different variants")
+        seen[trial.run_dir] = str(combo)
+    return Sweep(name, out, tuple(trials))
+
+
+def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: list[str], out: Path,
+           where: str) -> Trial:
+    label = str(combo["algo"])
+    algo, target = split_algo_label(label, f"{where}.algo")
+    task_id = str(combo["task"])
+    try:
+        task = task_from_id(task_id)
+    except (ValueError, TypeError) as error:
+        raise SpecError(f"{where}.task: {error}") from None
+    params = dict(task.params)
+    cli_task = {key: params[key] for key in TASK_OPTIONS if params.get(key) is not None}
+    if make_task(task.regime, **cli_task).task_id != task_id:
+        raise SpecError(f"{where}.task: {task_id!r} sets more than sb3-stitch train can pass (grid size, boxes, "
+                        f"boxes on target); use ids of the form regime-gN-bK[-mM], e.g. {task.task_id.split('-q')[0]}")
+    seed = combo.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SpecError(f"{where}.seed: seeds are non-negative integers, got {seed!r}")
+    variant = str(combo["variant"])
+    argv = ["train", "--algo", algo, "--task", task.regime]
+    for key, value in cli_task.items():
+        argv += [TASK_OPTIONS[key], str(value)]
+    if target is not None:
+        argv += ["--target", target]
+    if "conf" in combo:
+        argv += ["--conf", str(Path(str(combo["conf"]).format(algo=algo)).resolve())]
+    if "critic" in combo:
+        argv += ["--critic", str(combo["critic"])]
+    if "timesteps" in combo:
+        argv += ["--timesteps", str(combo["timesteps"])]
+    params = _flatten(variants.get(variant) or {})
+    if params:
+        argv += ["--params", *params]
+    argv += ["--variant", variant, "--seed", str(seed), "--run-dir", str(out), *base_args]
+    args = add_train_arguments(argparse.ArgumentParser()).parse_args(argv[1:])
+    try:
+        request = resolve(args)  # every config, key and value is checked before anything starts
+    except (ConfigError, ValueError, FileNotFoundError) as error:
+        raise SpecError(f"{where} ({label}, {task_id}, {variant}): {error}") from None
+    resolved_label = algo_label(algo, request.hyperparams)
+    run_dir = out / resolved_label / task.task_id / variant / f"seed_{seed}"
+    return Trial(resolved_label, task.task_id, variant, seed, run_dir, tuple(argv))
