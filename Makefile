@@ -10,7 +10,7 @@ $(STAMP): setup.cfg pyproject.toml requirements-cpu.txt
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -r requirements-cpu.txt
-	$(BIN)/pip install --quiet -e ".[test]"
+	$(BIN)/pip install --quiet -e ".[test,sweep]"
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -57,10 +57,11 @@ def summarize_sweep(out: Path, console: Console) -> None:
     """IQM [95% CI] of the complete runs, and the analysis report in ``<out>/report``."""
     from analysis.report import write_report
     from analysis.runs import load_runs
-    from analysis.stats import final_summary, print_summary
+    from analysis.stats import final_summary, print_table, success_overview
 
     try:
-        print_summary(final_summary(load_runs(out)), "final success (IQM [95% CI] over seeds)", console)
+        print_table(success_overview(final_summary(load_runs(out))), "final success (IQM [95% CI] over seeds)",
+                    console)
         path = write_report(out, out / "report", console=Console(quiet=True))
         console.print(f"report written to {path}", markup=False, highlight=False, soft_wrap=True)
     except (ValueError, FileNotFoundError) as error:

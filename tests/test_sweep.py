@@ -1,0 +1,185 @@
+"""``sb3-stitch sweep``: spec expansion and its errors, and sweeps on local Ray and a two-node cluster.
+
+The Ray tests run tiny trials (800 env steps of a 16-unit critic); each starts its own Ray, which
+dominates their time. The fault-injection test SIGKILLs a trial's worker process mid-run: Ray
+retries the task and the trial resumes from its checkpoint.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from envs import BoxMovingVecEnv
+from sb3_stitch.cli import main
+from sb3_stitch.common.checkpoints import latest_checkpoint
+from sb3_stitch.common.run_state import read_run_state
+from sb3_stitch.config import CONFIG_DIR
+from sb3_stitch.sweep.spec import SpecError, expand, load_spec
+from sb3_stitch.sweep.trial import trial_log_path
+
+TINY = {"n_envs": 4, "n_timesteps": 800, "policy": "MultiInputPolicy", "buffer_size": 400, "learning_starts": 100,
+        "batch_size": 16, "train_freq": 10, "gradient_steps": 4,
+        "policy_kwargs": {"net_arch": {"arch": "mlp", "hidden_sizes": [16]}}}
+
+
+@pytest.fixture
+def conf(tmp_path) -> Path:
+    path = tmp_path / "tiny.yml"
+    path.write_text(yaml.safe_dump({"default": TINY}))
+    return path
+
+
+def tiny_spec(conf_path: Path, **axes) -> dict:
+    return {"name": "tiny", "base": {"eval_freq": 400, "eval_episodes": 4, "checkpoint_freq": 120},
+            "axes": {"algo": ["gcdqn_td", "crl"], "conf": [str(conf_path)], "task": ["no_stitching-g3-b1"],
+                     "seed": [0, 1], **axes}}
+
+
+def write_spec(path: Path, spec: dict) -> Path:
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+# ------------------------------------------------------------------------------------------- spec
+def test_the_shipped_specs_expand_to_the_documented_trials():
+    comparison = load_spec(CONFIG_DIR / "sweeps" / "comparison.yml", out="out")
+    assert len(comparison.trials) == 6 * 2 * 3
+    assert comparison.trials[0].run_dir == Path("out/gcdqn_td/quarters-g4-b1/default/seed_0")
+    few_to_many = load_spec(CONFIG_DIR / "sweeps" / "few_to_many_1m.yml", out="out")
+    assert sorted(t.run_dir.relative_to("out").as_posix() for t in few_to_many.trials) == sorted(
+        f"{algo}/few_to_many-g4-b3-m1/{variant}/seed_{seed}"
+        for algo, variant in (("gcdqn_td", "default"), ("crl", "default"), ("crl", "l2")) for seed in (0, 1))
+    l2 = next(t for t in few_to_many.trials if t.variant == "l2")
+    assert "policy_kwargs.energy=l2" in l2.argv and "--timesteps" in l2.argv
+
+
+def test_expansion_is_the_product_of_the_axes(conf, tmp_path):
+    sweep = expand(tiny_spec(conf, variant={"default": {}, "lr": {"learning_rate": 3e-4}}), out=tmp_path)
+    assert len(sweep.trials) == 2 * 2 * 2
+    assert len({t.run_dir for t in sweep.trials}) == 8
+    assert {t.algo_label for t in sweep.trials} == {"gcdqn_td", "crl"}
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"colour": "red"}, r"unknown keys \['colour'\]"),
+    ({"axes": {"task": ["no_stitching-g3-b1"]}}, r"missing \['algo'\]"),
+    ({"axes": {"algo": ["dqn"], "task": ["no_stitching-g3-b1"]}}, "unknown algorithm 'dqn'"),
+    ({"axes": {"algo": ["crl"], "task": ["sokoban-g3-b1"]}}, "task"),
+    ({"axes": {"algo": [], "task": ["no_stitching-g3-b1"]}}, "algo has no values"),
+    ({"axes": {"algo": ["crl"], "task": ["no_stitching-g3-b1"], "speed": [1]}}, r"unknown axes \['speed'\]"),
+    ({"base": {"seed": 3}}, "'seed' is set by the sweep"),
+    ({"base": {"learning_rate": 3}}, "unknown train option 'learning_rate'"),
+    ({"groups": [{"variant": ["l2"]}]}, "'l2' is not defined"),
+    ({"axes": {"algo": ["crl"], "task": ["no_stitching-g3-b1"], "variant": {"x": {"energy2": "l2"}}}},
+     r"unknown keys \['energy2'\]"),
+    ({"axes": {"algo": ["crl"], "task": ["no_stitching-g3-b1"], "conf": ["missing.yml"]}},
+     "config file .*missing.yml does not exist"),
+])
+def test_bad_specs_fail_before_anything_runs_naming_the_key(conf, tmp_path, change, message):
+    spec = {**tiny_spec(conf), **change}
+    if "axes" in change and "conf" not in change["axes"]:
+        spec["axes"] = {**change["axes"], "conf": [str(conf)]}
+    with pytest.raises(SpecError, match=message):
+        expand(spec, out=tmp_path)
+
+
+def test_two_trials_in_one_run_directory_are_refused(conf, tmp_path):
+    copy = tmp_path / "copy.yml"
+    copy.write_text(conf.read_text())
+    with pytest.raises(SpecError, match="two trials map to one run directory"):
+        expand(tiny_spec(conf, conf=[str(conf), str(copy)]), out=tmp_path)
+
+
+def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):
+    spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "4 trials" in out and not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------------------- local Ray
+def test_a_sweep_runs_resumes_and_skips_on_local_ray(conf, tmp_path, monkeypatch, capsys):
+    """An interrupted trial resumes, new ones start, and a second --resume runs nothing."""
+    spec_path = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
+    sweep = load_spec(spec_path, out=tmp_path / "out")
+    first = sweep.trials[0]
+    original, calls = BoxMovingVecEnv.step_wait, {"n": 0}
+
+    def step_wait(self):
+        calls["n"] += 1
+        if calls["n"] == 70:
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(self)
+
+    monkeypatch.setattr(BoxMovingVecEnv, "step_wait", step_wait)
+    assert main(list(first.argv)) == 130  # the trial as the sweep would start it, stopped midway
+    monkeypatch.undo()
+    assert read_run_state(first.run_dir).state == "interrupted"
+    out = str(tmp_path / "out")
+    assert main(["sweep", str(spec_path), "--out", out]) == 2
+    assert "pass --resume" in capsys.readouterr().err
+    assert main(["sweep", str(spec_path), "--out", out, "--resume"]) == 0
+    for trial in sweep.trials:
+        state = read_run_state(trial.run_dir)
+        assert state.state == "complete" and state.num_timesteps == 800, trial.name
+    assert "resuming from the checkpoint at" in trial_log_path(first.run_dir).read_text()
+    assert all("starting" in trial_log_path(t.run_dir).read_text() for t in sweep.trials[1:])
+    assert (tmp_path / "out" / "report" / "report.md").is_file()
+    assert "final success" in capsys.readouterr().out
+    assert main(["sweep", str(spec_path), "--out", out, "--resume"]) == 0
+    # complete trials are skipped without a new attempt
+    assert all(trial_log_path(t.run_dir).read_text().count("attempt ") == 1 for t in sweep.trials)
+
+
+# ---------------------------------------------------------------------------- cluster + fault
+def kill_when_checkpointed(run_dir: Path, steps: int, killed: dict) -> None:
+    """SIGKILL the process training ``run_dir`` once its checkpoint has ``steps`` env steps."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        log = trial_log_path(run_dir)
+        checkpoint = latest_checkpoint(run_dir / "checkpoint", verify_hashes=False)
+        if log.is_file() and checkpoint is not None and checkpoint.num_timesteps >= steps:
+            pid = int(re.search(r"\(pid (\d+)\)", log.read_text()).group(1))
+            os.kill(pid, signal.SIGKILL)
+            killed["pid"] = pid
+            return
+        time.sleep(0.005)
+
+
+def test_a_two_node_cluster_runs_trials_on_both_and_survives_a_killed_worker(conf, tmp_path):
+    ray = pytest.importorskip("ray")
+    from ray.cluster_utils import Cluster
+
+    from sb3_stitch.sweep.runner import run_sweep
+
+    sweep = expand({**tiny_spec(conf, algo=["gcdqn_td"]), "base": {
+        "eval_freq": 400, "eval_episodes": 4, "checkpoint_freq": 120, "timesteps": 2000}}, out=tmp_path / "out")
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    cluster.add_node(num_cpus=1)
+    killed: dict = {}
+    watcher = threading.Thread(target=kill_when_checkpointed, args=(sweep.trials[0].run_dir, 480, killed))
+    watcher.start()
+    try:
+        result = run_sweep(sweep, address=cluster.address, retries=2)
+    finally:
+        watcher.join()
+        ray.shutdown()
+        cluster.shutdown()
+    assert killed, "the trial ended before its worker could be killed"
+    assert result.states == {t.name: "complete" for t in sweep.trials} and not result.errors
+    assert len(set(result.nodes.values())) == 2  # one trial per node
+    victim = sweep.trials[0].run_dir
+    log = trial_log_path(victim).read_text()
+    assert re.search(r"attempt 2 .*resuming from the checkpoint at \d", log), log
+    assert read_run_state(victim).num_timesteps == 2000
+    evaluations = pd.read_csv(victim / "evaluations.csv")
+    assert not evaluations.duplicated(["timesteps", "split", "metric"]).any()
