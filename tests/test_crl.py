@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import torch
 
+import sb3_stitch.crl.policies as crl_policies
 from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip,
                            grid_batch, linear_embeddings, numpy_contrastive_loss)
 from sb3_stitch import CRL
 from sb3_stitch.crl.crl import contrastive_loss
-from sb3_stitch.crl.policies import pairwise_energy
+from sb3_stitch.crl.policies import _input_layer_and_rest, pairwise_energy
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -51,9 +52,15 @@ def test_gradients_reach_both_encoders_and_not_the_temperature(env):
     assert model.policy.temperature.log_alpha.grad is None
 
 
-def test_acting_energies_agree_with_the_training_matrix(env):
-    """The diagonal of the B x B matrix is e(s_i, a_i, g_i); acting evaluates the same e for every action."""
+@pytest.mark.parametrize("block_rows", [None, 3])
+def test_acting_energies_agree_with_the_training_matrix(env, monkeypatch, block_rows):
+    """The diagonal of the B x B matrix is e(s_i, a_i, g_i); acting evaluates the same e for every action.
+
+    Also when acting takes its 7 rows in blocks of 3 (CPU cache blocking of the activations).
+    """
     model = CRL("MultiInputPolicy", env, **SMALL)
+    if block_rows is not None:  # 2 critics x 6 actions x 256 hidden activations per row
+        monkeypatch.setattr(crl_policies, "_ACTING_ACTIVATIONS", block_rows * 2 * 6 * 256)
     batch = grid_batch(7)
     obs, goals = batch.observations["observation"], batch.observations["desired_goal"]
     with torch.no_grad():
@@ -64,6 +71,39 @@ def test_acting_energies_agree_with_the_training_matrix(env):
     torch.testing.assert_close(matrix.diagonal(dim1=1, dim2=2), taken)
     # Boltzmann logits: log of the ensemble-mean Q = exp(e).
     torch.testing.assert_close(logits, per_action.exp().mean(dim=0).log())
+
+
+def concatenated_phi(model: CRL, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """phi(s, a) the direct way: the encoded observation and the one-hot action through the whole network."""
+    one_hot = torch.nn.functional.one_hot(actions.long().view(-1), model.policy.n_actions).float()
+    return model.policy.phi(torch.cat([model.policy.encode(obs), one_hot], dim=1))
+
+
+@pytest.mark.parametrize("net_arch", [{"arch": "mlp", "hidden_sizes": (32, 32)},
+                                      {"arch": "residual", "width": 32, "n_blocks": 1, "block_depth": 2}])
+@pytest.mark.parametrize("encoding", ["raw", "onehot"])
+def test_split_input_layer_equals_the_concatenated_input(env, net_arch, encoding):
+    """phi's input layer evaluated as W_s s + b + W_a[a]: the same embeddings and (training) gradients."""
+    model = CRL("MultiInputPolicy", env, **SMALL, policy_kwargs={"net_arch": net_arch, "encoding": encoding})
+    batch = grid_batch(9)
+    obs, actions = batch.observations["observation"], batch.actions
+    every_action = torch.arange(6).repeat(9)
+    with torch.no_grad():
+        expected = concatenated_phi(model, obs.repeat_interleave(6, dim=0), every_action).unflatten(1, (9, 6))
+        torch.testing.assert_close(model.policy.embed_every_action(obs), expected, rtol=1e-6, atol=1e-6)
+    weights = torch.randn(2, 9, 64, generator=torch.Generator().manual_seed(0))
+    gradients = []
+    for phi in (model.policy.embed_state_actions, lambda o, a: concatenated_phi(model, o, a)):
+        model.policy.phi.zero_grad()
+        (phi(obs, actions) * weights).sum().backward()
+        gradients.append([p.grad.clone() for p in model.policy.phi.parameters()])
+    for split, concatenated in zip(*gradients):
+        torch.testing.assert_close(split, concatenated, rtol=1e-6, atol=1e-6)
+
+
+def test_split_input_layer_needs_a_known_architecture():
+    with pytest.raises(TypeError, match="Linear"):
+        _input_layer_and_rest(torch.nn.Linear(2, 2))
 
 
 def test_pairwise_energy_rejects_unknown_names():

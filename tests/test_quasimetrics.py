@@ -101,18 +101,19 @@ def test_mrn_is_a_quasimetric_on_random_embeddings():
 BLOCK_SIZES = [1, 20, 100, 126, 700, None]
 
 
-@pytest.mark.parametrize("block_pairs", BLOCK_SIZES)
+@pytest.mark.parametrize("block_pairs, n_rows, n_cols", [(pairs, 6, 7) for pairs in BLOCK_SIZES]
+                         + [(None, 6, 1), (None, 1, 7)])  # one row on a side: autograd through the formula
 @pytest.mark.parametrize("embeddings", ["random", "tied"])
-def test_mrn_values_and_gradients_match_numpy(monkeypatch, block_pairs, embeddings):
+def test_mrn_values_and_gradients_match_numpy(monkeypatch, block_pairs, n_rows, n_cols, embeddings):
     if block_pairs is not None:
         monkeypatch.setattr(quasimetrics, "_BLOCK_PAIRS", block_pairs)
     if embeddings == "random":
         generator = torch.Generator().manual_seed(1)
-        x, y = (torch.randn(3, rows, 16, generator=generator, dtype=torch.float64) for rows in (6, 7))
+        x, y = (torch.randn(3, n, 16, generator=generator, dtype=torch.float64) for n in (n_rows, n_cols))
     else:
-        x, y = tied_embeddings((3, 6, 16), 1), tied_embeddings((3, 7, 16), 2)
+        x, y = tied_embeddings((3, n_rows, 16), 1), tied_embeddings((3, n_cols, 16), 2)
         y[:, 0] = x[:, 0]  # a zero distance in every lead row
-    upstream = torch.randn(3, 6, 7, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
+    upstream = torch.randn(3, n_rows, n_cols, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
     values, grad_x, grad_y = values_and_gradients(mrn_distance, x, y, upstream, 4)
     for lead in range(3):
         expected = numpy_mrn(x[lead].numpy(), y[lead].numpy(), 4, upstream[lead].numpy())
@@ -125,6 +126,7 @@ def test_mrn_values_and_gradients_match_numpy(monkeypatch, block_pairs, embeddin
 @pytest.mark.parametrize("x_shape, y_shape", [
     ((2, 256, 64), (2, 256, 64)),  # CMD's training batch: the 256 x 256 pairs are split into row blocks
     ((2, 9, 6, 64), (2, 9, 1, 64)),  # acting: 6 actions of 9 rows against each row's goal
+    ((2, 9, 1, 64), (2, 1, 4, 64)),  # one row against four goals
     ((5, 64), (2, 1, 7, 64)),  # leading dimensions broadcast on both sides
 ])
 def test_mrn_matches_the_autograd_formula_in_float32(x_shape, y_shape):

@@ -52,6 +52,7 @@ def mrn_distance(x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor
     maxima, 0 where the maximum is not positive. It is computed by hand (:class:`_MRNDistance`) on
     cache-sized blocks of pairs: autograd through the formula keeps a ``(..., K, P, R, d / 2K)``
     difference tensor whose ``amax`` backward alone made a CMD update several times slower than CRL's.
+    That tensor is small when ``P`` or ``R`` is 1 (acting), and autograd takes the formula then.
 
     Parameters
     ----------
@@ -76,7 +77,23 @@ def mrn_distance(x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor
     if width % (2 * n_components) or y.shape[-1] != width:
         raise ValueError(f"embedding widths must be equal multiples of 2 * n_components = "
                          f"{2 * n_components}, got {width} and {y.shape[-1]}")
+    if min(x.shape[-2], y.shape[-2]) == 1:
+        return _mrn_through_autograd(x, y, n_components)
     return _MRNDistance.apply(x, y, n_components)
+
+
+def _mrn_through_autograd(x: th.Tensor, y: th.Tensor, n_components: int) -> th.Tensor:
+    """:func:`mrn_distance` for a single row on one side (acting: each row's actions against its goal).
+
+    The pairwise differences are then no larger than the other side's embeddings, so the formula can
+    be differentiated by autograd at little cost, while :class:`_MRNDistance`'s broadcasts would have
+    inner loops one pair long. ``vector_norm``'s gradient at 0 is 0, as ``cdist``'s.
+    """
+    half = x.shape[-1] // n_components // 2
+    differences = (x.unsqueeze(-2) - y.unsqueeze(-3)).unflatten(-1, (n_components, 2, half))
+    symmetric = th.linalg.vector_norm(differences[..., 0, :], dim=-1)
+    asymmetric = differences[..., 1, :].amax(dim=-1).relu()
+    return (symmetric + asymmetric).mean(dim=-1)
 
 
 def _component_columns(t: th.Tensor, lead: th.Size, n_components: int) -> th.Tensor:

@@ -10,10 +10,14 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 
+from sb3_stitch.common.networks import EnsembleLinear, EnsembleMLP, EnsembleResidualNet
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.quasimetrics import euclidean_distances, mrn_distance
 
 ENERGIES = ("dot", "l2", "cosine", "mrn")
+# float32 activations per block of acting rows on a CPU (1 MiB, 85 rows of the small critic): measured at
+# 256 rows on one thread, the logits take 1.15-1.3x less time than in one block; 2**17 or 2**19 do worse.
+_ACTING_ACTIVATIONS = 1 << 18
 
 
 def pairwise_energy(energy: str, x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor:
@@ -37,6 +41,26 @@ def pairwise_energy(energy: str, x: th.Tensor, y: th.Tensor, n_components: int =
     raise ValueError(f"energy must be one of {ENERGIES}, got {energy!r}")
 
 
+def _input_layer_and_rest(network: th.nn.Module) -> tuple[EnsembleLinear, list[th.nn.Module]]:
+    """The affine input layer of an ensemble critic body and the modules that follow it, in order.
+
+    Lets a caller evaluate the input layer its own way (see :meth:`ContrastivePolicy.embed_state_actions`)
+    and then the rest of the network, without a second copy of its parameters.
+
+    Raises
+    ------
+    TypeError
+        If ``network`` is not one of :mod:`sb3_stitch.common.networks`' architectures.
+    """
+    if isinstance(network, EnsembleMLP):
+        first, *rest = network.layers
+    elif isinstance(network, EnsembleResidualNet):
+        first, *rest = [*network.stem, network.blocks, network.head]
+    else:
+        raise TypeError(f"no input layer known for {type(network).__name__}")
+    return first, rest
+
+
 class ContrastivePolicy(GoalConditionedPolicy):
     """Boltzmann policy over a contrastive critic ``Q(s, a, g) = exp(e(phi(s, a), psi(g)))``.
 
@@ -46,8 +70,10 @@ class ContrastivePolicy(GoalConditionedPolicy):
     ensemble averages Q itself (the occupancy ratio the energies estimate in log space), not the energies.
 
     The action enters ``phi`` as a one-hot vector concatenated to the encoded observation, the faithful
-    reading of ``phi(s, a)`` (and the paper's code). Acting therefore encodes ``(s, a)`` for every action,
-    ``B * n_actions`` rows; ``psi(g)`` is computed once per row.
+    reading of ``phi(s, a)`` (and the paper's code). Acting therefore encodes ``(s, a)`` for every action;
+    as phi's input layer is affine, its output is ``W_s s + b + W_a[a]``, so the observation part is
+    computed once per row and each action adds its row of ``W_a`` (the layers after it see
+    ``B * n_actions`` rows); ``psi(g)`` is computed once per row.
 
     Parameters
     ----------
@@ -88,14 +114,35 @@ class ContrastivePolicy(GoalConditionedPolicy):
         self.psi = self.make_network(self.grid_features, self.repr_dim)
 
     # ---------------------------------------------------------------------------- embeddings
-    def _embed_encoded(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """phi of encoded observations ``(N, F)`` and integer actions ``(N,)``: ``(E, N, repr_dim)``."""
-        one_hot = F.one_hot(actions.long().view(-1), self.n_actions).to(features.dtype)
-        return self.phi(th.cat([features, one_hot], dim=-1))
+    def _phi_input_layer(self, observation: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """phi's input layer split at the one-hot action, for uint8 observations ``(B, C)``.
+
+        Returns ``W_s s + b`` ``(E, B, H)`` and the action rows ``W_a`` ``(E, n_actions, H)``: the input
+        layer's output for ``(s, a)`` is their sum.
+        """
+        first = _input_layer_and_rest(self.phi)[0]
+        features = self.encode(observation)
+        n_features = features.shape[-1]
+        state_part = th.baddbmm(first.bias, features.expand(first.n_members, *features.shape),
+                                first.weight[:, :n_features])
+        return state_part, first.weight[:, n_features:]
+
+    def _phi_after_input_layer(self, hidden: th.Tensor) -> th.Tensor:
+        """The layers of phi after its input layer, applied to that layer's output ``(E, N, H)``."""
+        for module in _input_layer_and_rest(self.phi)[1]:
+            hidden = module(hidden)
+        return hidden
 
     def embed_state_actions(self, observation: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)``/``(B, 1)``."""
-        return self._embed_encoded(self.encode(observation), actions)
+        state_part, action_rows = self._phi_input_layer(observation)
+        return self._phi_after_input_layer(state_part + action_rows[:, actions.long().view(-1)])
+
+    def embed_every_action(self, observation: th.Tensor) -> th.Tensor:
+        """phi(s, a) ``(E, B, n_actions, repr_dim)`` of uint8 observations ``(B, C)`` and every action."""
+        state_part, action_rows = self._phi_input_layer(observation)
+        hidden = (state_part.unsqueeze(2) + action_rows.unsqueeze(1)).flatten(1, 2)
+        return self._phi_after_input_layer(hidden).unflatten(1, (len(observation), self.n_actions))
 
     def embed_goals(self, goal: th.Tensor) -> th.Tensor:
         """psi(g) ``(E, B, repr_dim)`` of uint8 goals ``(B, C)``."""
@@ -108,12 +155,21 @@ class ContrastivePolicy(GoalConditionedPolicy):
         return pairwise_energy(self.energy, phi, psi, self.n_components)
 
     def action_energies(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
-        """Energies ``(E, B, n_actions)`` of every action at each row's (s, g)."""
-        n_rows = len(observation)
-        features = self.encode(observation).repeat_interleave(self.n_actions, dim=0)
-        actions = th.arange(self.n_actions, device=features.device).repeat(n_rows)
-        phi = self._embed_encoded(features, actions).unflatten(1, (n_rows, self.n_actions))
-        psi = self.embed_goals(goal).unsqueeze(2)
+        """Energies ``(E, B, n_actions)`` of every action at each row's (s, g).
+
+        On a CPU the rows are taken in blocks whose ``(E, rows * n_actions, H)`` activations fit in L2
+        (:data:`_ACTING_ACTIVATIONS`); rows are independent, so the result is the same.
+        """
+        hidden = _input_layer_and_rest(self.phi)[0].out_features
+        rows = max(1, _ACTING_ACTIVATIONS // (self.n_critics * self.n_actions * hidden))
+        if observation.device.type != "cpu" or len(observation) <= rows:
+            return self._action_energies(observation, goal)
+        blocks = zip(observation.split(rows), goal.split(rows))
+        return th.cat([self._action_energies(o, g) for o, g in blocks], dim=1)
+
+    def _action_energies(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
+        """:meth:`action_energies` of one block of rows."""
+        phi, psi = self.embed_every_action(observation), self.embed_goals(goal).unsqueeze(2)
         return pairwise_energy(self.energy, phi, psi, self.n_components).squeeze(-1)
 
     def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
