@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from sb3_stitch.cli.signals import STOP_SIGNALS
 from sb3_stitch.common.run_state import read_run_state
 from sb3_stitch.sweep.progress import TrialProgress, read_progress
 from sb3_stitch.sweep.trial import attempts_so_far, run_trial
@@ -115,6 +117,8 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
     init_ray(address)
     task = ray.remote(_ray_trial).options(num_cpus=cpus_per_trial, num_gpus=gpus_per_trial,
                                           max_retries=retries, retry_exceptions=False)
+    # Ctrl-C and SIGTERM end the loop below even where the shell started the driver with SIGINT ignored.
+    previous = {signum: signal.signal(signum, signal.default_int_handler) for signum in STOP_SIGNALS}
     limit = max_concurrent or len(todo) or 1
     waiting, running = list(todo), {}
     progress: dict[str, TrialProgress] = {}
@@ -151,4 +155,6 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
         result.interrupted = True
     finally:
         ray.shutdown()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return result
