@@ -10,6 +10,7 @@ import sb3_stitch.crl.policies as crl_policies
 from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip,
                            grid_batch, linear_embeddings, numpy_contrastive_loss)
 from sb3_stitch import CRL
+from sb3_stitch.common.networks import native_bf16
 from sb3_stitch.crl.crl import contrastive_loss
 from sb3_stitch.crl.policies import _input_layer_and_rest, pairwise_energy
 
@@ -99,6 +100,21 @@ def test_split_input_layer_equals_the_concatenated_input(env, net_arch, encoding
         gradients.append([p.grad.clone() for p in model.policy.phi.parameters()])
     for split, concatenated in zip(*gradients):
         torch.testing.assert_close(split, concatenated, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.skipif(not native_bf16("cpu"), reason="this CPU has no native bfloat16")
+def test_split_input_layer_runs_at_the_critic_precision(env):
+    """With ``precision="bf16"`` the layers after the split input layer compute in bf16, outputs in float32."""
+    model = CRL("MultiInputPolicy", env, **SMALL, policy_kwargs={"precision": "bf16"})
+    dtypes = []
+    for module in model.policy.phi.layers[1:]:
+        module.register_forward_hook(lambda module, args, out: dtypes.append(out.dtype))
+    batch = grid_batch(5)
+    obs, goals = batch.observations["observation"], batch.observations["desired_goal"]
+    with torch.no_grad():
+        outputs = (model.policy.action_logits(obs, goals), model.policy.energy_matrix(obs, batch.actions, goals))
+    assert len(dtypes) == 2 * len(model.policy.phi.layers[1:]) and set(dtypes) == {torch.bfloat16}
+    assert all(output.dtype == torch.float32 for output in outputs)
 
 
 def test_split_input_layer_needs_a_known_architecture():

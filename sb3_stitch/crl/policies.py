@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import torch as th
@@ -10,7 +11,7 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 
-from sb3_stitch.common.networks import EnsembleLinear, EnsembleMLP, EnsembleResidualNet
+from sb3_stitch.common.networks import EnsembleLinear, EnsembleMLP, EnsembleNetwork, EnsembleResidualNet
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.quasimetrics import euclidean_distances, mrn_distance
 
@@ -41,7 +42,7 @@ def pairwise_energy(energy: str, x: th.Tensor, y: th.Tensor, n_components: int =
     raise ValueError(f"energy must be one of {ENERGIES}, got {energy!r}")
 
 
-def _input_layer_and_rest(network: th.nn.Module) -> tuple[EnsembleLinear, list[th.nn.Module]]:
+def _input_layer_and_rest(network: EnsembleNetwork) -> tuple[EnsembleLinear, list[th.nn.Module]]:
     """The affine input layer of an ensemble critic body and the modules that follow it, in order.
 
     Lets a caller evaluate the input layer its own way (see :meth:`ContrastivePolicy.embed_state_actions`)
@@ -59,6 +60,21 @@ def _input_layer_and_rest(network: th.nn.Module) -> tuple[EnsembleLinear, list[t
     else:
         raise TypeError(f"no input layer known for {type(network).__name__}")
     return first, rest
+
+
+class _AtPrecisionOf(EnsembleNetwork):
+    """``function`` run at the precision of ``network``, by :meth:`EnsembleNetwork.forward`.
+
+    That method is the one place where a critic's precision is applied (bf16 autocast, float32
+    outputs); a function that evaluates a network's layers in its own way goes through it too.
+    """
+
+    def __init__(self, network: EnsembleNetwork, function: Callable[[th.Tensor], th.Tensor]) -> None:
+        super().__init__(network.n_members, network.precision)
+        self.function = function
+
+    def body(self, x: th.Tensor) -> th.Tensor:
+        return self.function(x)
 
 
 class ContrastivePolicy(GoalConditionedPolicy):
@@ -114,35 +130,37 @@ class ContrastivePolicy(GoalConditionedPolicy):
         self.psi = self.make_network(self.grid_features, self.repr_dim)
 
     # ---------------------------------------------------------------------------- embeddings
-    def _phi_input_layer(self, observation: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """phi's input layer split at the one-hot action, for uint8 observations ``(B, C)``.
+    def _phi(self, observation: th.Tensor,
+             input_layer: Callable[[th.Tensor, th.Tensor], th.Tensor]) -> th.Tensor:
+        """phi of uint8 observations ``(B, C)``, its input layer's output built by ``input_layer``.
 
-        Returns ``W_s s + b`` ``(E, B, H)`` and the action rows ``W_a`` ``(E, n_actions, H)``: the input
-        layer's output for ``(s, a)`` is their sum.
+        phi's input layer is affine in ``[s, one_hot(a)]``: its output for ``(s, a)`` is ``W_s s + b``
+        ``(E, B, H)`` plus row ``a`` of ``W_a`` ``(E, n_actions, H)``, the two arguments given to
+        ``input_layer``, which returns the ``(E, N, H)`` input of the layers after it.
         """
-        first = _input_layer_and_rest(self.phi)[0]
-        features = self.encode(observation)
-        n_features = features.shape[-1]
-        state_part = th.baddbmm(first.bias, features.expand(first.n_members, *features.shape),
-                                first.weight[:, :n_features])
-        return state_part, first.weight[:, n_features:]
+        first, rest = _input_layer_and_rest(self.phi)
 
-    def _phi_after_input_layer(self, hidden: th.Tensor) -> th.Tensor:
-        """The layers of phi after its input layer, applied to that layer's output ``(E, N, H)``."""
-        for module in _input_layer_and_rest(self.phi)[1]:
-            hidden = module(hidden)
-        return hidden
+        def body(features: th.Tensor) -> th.Tensor:
+            n_features = features.shape[-1]
+            state_part = th.baddbmm(first.bias, features.expand(first.n_members, *features.shape),
+                                    first.weight[:, :n_features])
+            hidden = input_layer(state_part, first.weight[:, n_features:].to(state_part.dtype))
+            for module in rest:
+                hidden = module(hidden)
+            return hidden
+
+        return _AtPrecisionOf(self.phi, body)(self.encode(observation))
 
     def embed_state_actions(self, observation: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)``/``(B, 1)``."""
-        state_part, action_rows = self._phi_input_layer(observation)
-        return self._phi_after_input_layer(state_part + action_rows[:, actions.long().view(-1)])
+        actions = actions.long().view(-1)
+        return self._phi(observation, lambda state_part, action_rows: state_part + action_rows[:, actions])
 
     def embed_every_action(self, observation: th.Tensor) -> th.Tensor:
         """phi(s, a) ``(E, B, n_actions, repr_dim)`` of uint8 observations ``(B, C)`` and every action."""
-        state_part, action_rows = self._phi_input_layer(observation)
-        hidden = (state_part.unsqueeze(2) + action_rows.unsqueeze(1)).flatten(1, 2)
-        return self._phi_after_input_layer(hidden).unflatten(1, (len(observation), self.n_actions))
+        phi = self._phi(observation, lambda state_part, action_rows:
+                        (state_part.unsqueeze(2) + action_rows.unsqueeze(1)).flatten(1, 2))
+        return phi.unflatten(1, (len(observation), self.n_actions))
 
     def embed_goals(self, goal: th.Tensor) -> th.Tensor:
         """psi(g) ``(E, B, repr_dim)`` of uint8 goals ``(B, C)``."""
