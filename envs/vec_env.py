@@ -116,12 +116,12 @@ class BoxMovingVecEnv(VecEnv):
             self.core.seed(self._pending_seed)
             self._pending_seed = None
         options = self._options
+        self._reset_options()  # options apply to this reset only, also when they are rejected below
         grids = self._batched_option(options, "grid")
         if grids is not None:
             self.reset_to(grids, self._batched_option(options, "allowed_region"))
         else:
             self.core.reset()
-        self._reset_options()
         self._returns[:] = 0.0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return self._observations(self.core.observation())

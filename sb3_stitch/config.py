@@ -57,13 +57,27 @@ def config_path(algo: str, scale: str = "cpu", critic: str | None = None) -> Pat
     return folder / f"{algo}.yml"
 
 
+def read_yaml(path: Path) -> Any:
+    """A YAML file's content; a syntax error is a ValueError naming the file and the line."""
+    try:
+        with path.open() as handle:
+            return yaml.safe_load(handle)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"{path}, line {mark.line + 1}" if mark is not None else str(path)
+        problem = getattr(error, "problem", None) or str(error)
+        raise ValueError(f"{where}: malformed YAML ({problem})") from None
+
+
 def load_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a YAML config: a mapping of section name (env id or ``default``) to a mapping of keys."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
-    with path.open() as handle:
-        sections = yaml.safe_load(handle)
+    try:
+        sections = read_yaml(path)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
     if not isinstance(sections, dict) or not sections:
         raise ConfigError(f"config file {path} must map section names (env ids or {DEFAULT_SECTION!r}) to "
                           f"hyperparameters, got {type(sections).__name__}")

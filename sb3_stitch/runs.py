@@ -24,7 +24,7 @@ from envs import Task, make_task
 from sb3_stitch.common.checkpoints import MODEL_FILE, latest_checkpoint
 from sb3_stitch.common.policies import CRITIC_SIZES, resolve_critic
 from sb3_stitch.common.run_state import read_run_state
-from sb3_stitch.config import LAUNCHER_KEYS, POLICY_LAUNCHER_KEYS, constructor_parameters
+from sb3_stitch.config import LAUNCHER_KEYS, POLICY_LAUNCHER_KEYS, constructor_parameters, read_yaml
 
 CONFIG_FILE = "config.yml"
 EVALUATIONS_FILE = "evaluations.csv"
@@ -110,18 +110,6 @@ def write_config(run_dir: Path, config: Mapping[str, Any]) -> Path:
     with path.open("w") as handle:
         yaml.safe_dump(yaml_safe(dict(config)), handle, sort_keys=False)
     return path
-
-
-def read_yaml(path: Path) -> Any:
-    """A YAML file's content; a syntax error is a ValueError naming the file and the line."""
-    try:
-        with path.open() as handle:
-            return yaml.safe_load(handle)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f"{path}, line {mark.line + 1}" if mark is not None else str(path)
-        problem = getattr(error, "problem", None) or str(error)
-        raise ValueError(f"{where}: malformed YAML ({problem})") from None
 
 
 def read_config(run_dir: str | Path, required: tuple[str, ...] = REQUIRED_KEYS) -> dict[str, Any]:

@@ -64,6 +64,24 @@ def check_goal_spaces(observation_space: spaces.Space, action_space: spaces.Spac
         raise ValueError(f"action space must be spaces.Discrete, got {action_space}")
 
 
+def check_goal_observation(observation: Any, observation_space: spaces.Dict) -> None:
+    """Raise a ValueError naming the expected keys and shapes unless ``observation`` fits the space.
+
+    SB3 would otherwise fail deep inside its preprocessing with a KeyError or a reshape error.
+    """
+    shape = observation_space["observation"].shape
+    expected = f"a dict with keys {list(GOAL_KEYS)}, each of shape {shape} or (n_envs, *{shape})"
+    if not isinstance(observation, dict):
+        raise ValueError(f"observation must be {expected}; got {type(observation).__name__}")
+    missing = [key for key in GOAL_KEYS if key not in observation]
+    if missing:
+        raise ValueError(f"observation lacks the keys {missing}: it must be {expected}")
+    shapes = {key: np.shape(observation[key]) for key in GOAL_KEYS}
+    if any(s[-len(shape):] != shape or len(s) not in (len(shape), len(shape) + 1) for s in shapes.values()) \
+            or len({s[:-len(shape)] for s in shapes.values()}) != 1:
+        raise ValueError(f"observation must be {expected}; got shapes {shapes}")
+
+
 class GoalConditionedAlgorithm(OffPolicyAlgorithm):
     """Off-policy goal-conditioned RL with hindsight relabeling and a Boltzmann policy.
 
@@ -263,6 +281,12 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             self._online_params = list(self.policy.critic.parameters())
             self._target_params = list(self.policy.critic_target.parameters())
 
+    def predict(self, observation: dict[str, np.ndarray], state=None, episode_start=None,
+                deterministic: bool = False):
+        """SB3's ``predict``, after checking that ``observation`` is a GoalEnv dict of this model's grids."""
+        check_goal_observation(observation, self.observation_space)
+        return super().predict(observation, state, episode_start, deterministic)
+
     # ------------------------------------------------------------------------ stopping safely
     def request_stop(self) -> None:
         """Ask ``learn()`` to return at the next safe point (e.g. from a signal handler).
@@ -339,7 +363,11 @@ def _reward_fn_missing(achieved_goal, desired_goal, info):
 
 
 def reward_functions(env: VecEnv | None):
-    """The env's vectorised ``compute_reward`` and, where it has one, its ``goal_key`` (None otherwise)."""
+    """The env's vectorised ``compute_reward`` and, where it has one, its ``goal_key`` (None otherwise).
+
+    A goal key that cannot key the env's own goals (the box-moving key packs at most 64 cells, so
+    grids above 8x8) is dropped: the buffer then relabels through ``compute_reward``, slower but exact.
+    """
     if env is None:
         return _reward_fn_missing, None
     compute_reward = getattr(env, "compute_reward", None)
@@ -351,4 +379,10 @@ def reward_functions(env: VecEnv | None):
         compute_reward = env.get_attr("compute_reward", indices=[0])[0]
         if env.has_attr("goal_key"):
             goal_key = env.get_attr("goal_key", indices=[0])[0]
+    if goal_key is not None:
+        space = env.observation_space["achieved_goal"]
+        try:
+            goal_key(np.zeros((1, *space.shape), dtype=space.dtype))
+        except ValueError:
+            goal_key = None
     return compute_reward, goal_key

@@ -35,7 +35,8 @@ from envs import make_task, task_from_id
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli.train import add_train_arguments, algorithms_with, resolve
 from sb3_stitch.config import ConfigError
-from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, read_yaml
+from sb3_stitch.config import read_yaml
+from sb3_stitch.runs import DEFAULT_VARIANT, algo_label
 
 SPEC_KEYS = ("name", "description", "base", "axes", "groups")
 AXES = ("algo", "conf", "task", "critic", "variant", "seed", "timesteps")

@@ -1,0 +1,92 @@
+"""Bad input that used to end in a traceback or be silently accepted: each gets an early, clear error now."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from envs import BoxMovingVecEnv, make_task
+from sb3_stitch import GCDQN
+from sb3_stitch.cli import main
+from sb3_stitch.runs import load_model
+
+
+@pytest.fixture(scope="module")
+def model() -> GCDQN:
+    return GCDQN("MultiInputPolicy", BoxMovingVecEnv(2, grid_size=3, n_boxes=1, seed=0), learning_starts=10,
+                 batch_size=8, buffer_size=100, train_freq=10, gradient_steps=1)
+
+
+def test_learn_refuses_a_negative_budget(model):
+    with pytest.raises(ValueError, match="total_timesteps must be a non-negative integer, got -5"):
+        model.learn(-5)
+
+
+@pytest.mark.parametrize("observation, message", [
+    (np.zeros((2, 9), np.uint8), "must be a dict with keys .*got ndarray"),
+    ({"observation": np.zeros((2, 9), np.uint8), "achieved_goal": np.zeros((2, 9), np.uint8)},
+     r"lacks the keys \['desired_goal'\]"),
+    ({key: np.zeros((2, n), np.uint8) for key, n in (("observation", 9), ("achieved_goal", 9), ("desired_goal", 4))},
+     r"each of shape \(9,\).*'desired_goal': \(2, 4\)"),
+])
+def test_predict_names_the_expected_keys_and_shapes(model, observation, message):
+    with pytest.raises(ValueError, match=message):
+        model.predict(observation)
+
+
+def test_predict_takes_one_observation_or_a_batch(model):
+    obs = {key: np.zeros(9, np.uint8) for key in ("observation", "achieved_goal", "desired_goal")}
+    assert model.predict(obs)[0].shape == ()
+    batch = {key: np.zeros((3, 9), np.uint8) for key in obs}
+    assert model.predict(batch)[0].shape == (3,)
+
+
+def test_a_rejected_reset_option_does_not_stick():
+    vec = BoxMovingVecEnv(2, grid_size=4, seed=0)
+    vec.set_options([{"grid": np.zeros((4, 4), np.int8)}, {}])  # given for one env only
+    with pytest.raises(ValueError, match="must be given for every env or none"):
+        vec.reset()
+    obs = vec.reset()  # the rejected options are gone
+    assert obs["observation"].shape == (2, 16)
+
+
+def test_grids_above_eight_by_eight_train_through_compute_reward():
+    """The uint64 goal key packs 64 cells; a 9x9 grid relabels through compute_reward instead."""
+    model = GCDQN("MultiInputPolicy", BoxMovingVecEnv(2, grid_size=9, n_boxes=2, seed=0), learning_starts=20,
+                  batch_size=8, buffer_size=200, train_freq=10, gradient_steps=1)
+    model.learn(60)
+    assert model.replay_buffer._goal_key is None and model._n_updates > 0
+
+
+def test_a_malformed_yaml_config_names_the_file_and_line(tmp_path, capsys):
+    conf = tmp_path / "bad.yml"
+    conf.write_text("default:\n  n_envs: 4\n  policy_kwargs: {net_arch: [16\n")
+    assert main(["train", "--conf", str(conf), "--run-dir", str(tmp_path / "runs")]) == 2
+    assert f"{conf}, line 4: malformed YAML" in capsys.readouterr().err
+
+
+def test_negative_seed_names_the_option(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--seed", "-1"])
+    assert "--seed: must be a non-negative integer, got -1" in capsys.readouterr().err
+
+
+def test_a_run_whose_config_and_model_disagree_on_the_grid_is_refused(model, tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    model.save(run_dir / "model.zip")  # trained on 3x3
+    task = make_task("quarters", grid_size=6, n_boxes=1)
+    config = {"algo": "gcdqn_td", "algo_class": "sb3_stitch.GCDQN", "task_id": task.task_id,
+              "task": {"regime": "quarters", "grid_size": 6, "n_boxes": 1}, "n_envs": 2, "seed": 0}
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+    with pytest.raises(ValueError, match="config.yml says a 6x6 grid but .*model.zip was trained on 9 cells"):
+        load_model(run_dir)
+
+
+def test_a_malformed_run_config_names_the_file_and_line(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.yml").write_text("algo: gcdqn_td\ntask: [\n")
+    assert main(["eval", str(run_dir)]) == 2
+    assert "config.yml, line 3: malformed YAML" in capsys.readouterr().err
