@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import torch as th
 from matplotlib.figure import Figure
 from rich.console import Console
 from rich.markup import escape
@@ -25,10 +26,10 @@ from tqdm import tqdm
 
 from analysis import plots
 from analysis.runs import SUPPORT_FILE, find_run_dirs, incomplete_runs, load_model, load_runs, read_config
-from sb3_stitch.common.checkpoints import MODEL_FILE
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             print_table, save_table, success_overview)
 from envs.tasks import task_from_id
+from sb3_stitch.common.checkpoints import MODEL_FILE
 
 DEFAULT_EPISODES = 20
 DEFAULT_VALUE_STATES = 500
@@ -64,7 +65,7 @@ class RolloutAPI:
 
 
 def rollout_api() -> RolloutAPI:
-    """Import the modules the model-based sections need; raises ImportError or AttributeError."""
+    """The functions the model-based sections call (a seam for tests that fake them)."""
     from analysis.measures import closed_vs_open, off_support
     from analysis.planner import optimal_lengths_from
     from sb3_stitch.common.rollouts import rollout
@@ -164,7 +165,9 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     support = api.load_support(run_dir / SUPPORT_FILE)
     episodes, observations = [], {}
     for offset, split in enumerate(ROLLOUT_SPLITS):
-        rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
+        with th.random.fork_rng():  # the Boltzmann policy samples from torch: seeded, as --seed promises
+            th.manual_seed(seed + offset)
+            rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
         off_fraction = api.off_support(rollouts, support).off_fraction
         episodes.append(pd.DataFrame({"split": split, "episode": np.arange(len(rollouts.success)),
                                       "success": np.asarray(rollouts.success, dtype=float),
@@ -256,12 +259,7 @@ def _model_sections(report: Report, df: pd.DataFrame, run_dirs: list[Path], n_ep
         report.skipped.append(f"{', '.join(ROLLOUT_SECTIONS)}: no run directory holds both {MODEL_FILE} and "
                               f"{SUPPORT_FILE}")
         return
-    try:
-        api = rollout_api()
-    except (ImportError, AttributeError) as error:
-        report.skipped.append(f"{', '.join(ROLLOUT_SECTIONS)}: the rollout/support/planner/measures modules "
-                              f"are not available ({error})")
-        return
+    api = rollout_api()  # our own modules: an ImportError here is a bug to report, not a section to skip
     if len(ready) < len(run_dirs):
         report.skipped.append(f"rollouts of {len(run_dirs) - len(ready)} of {len(run_dirs)} runs: they lack "
                               f"{MODEL_FILE} or {SUPPORT_FILE}")

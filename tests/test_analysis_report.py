@@ -393,7 +393,7 @@ def test_model_sections_run_when_models_and_supports_exist(runs, tmp_path, monke
     assert labels["closed_fraction"].eq(0.25).all()
 
 
-def test_model_sections_are_skipped_with_the_reason_when_modules_are_missing(runs, tmp_path, monkeypatch):
+def test_an_import_error_in_our_own_modules_fails_the_report(runs, tmp_path, monkeypatch):
     run_dir = find_run_dirs(runs)[0]
     (run_dir / "model.zip").write_bytes(b"")
     (run_dir / "train_support.npz").write_bytes(b"")
@@ -402,5 +402,5 @@ def test_model_sections_are_skipped_with_the_reason_when_modules_are_missing(run
         raise ImportError("No module named 'sb3_stitch.common.rollouts'")
 
     monkeypatch.setattr(report, "rollout_api", missing)
-    path = report.write_report(runs, tmp_path / "report", reps=50)
-    assert "No module named 'sb3_stitch.common.rollouts'" in path.read_text()
+    with pytest.raises(ImportError, match="sb3_stitch.common.rollouts"):
+        report.write_report(runs, tmp_path / "report", reps=50)
