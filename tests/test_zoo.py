@@ -36,7 +36,7 @@ TINY = {
     **TINY_CONFIG,
     "monitor_kwargs": "dict(info_keywords=('is_success',))",
 }
-CONFIGS = sorted(CONFIG_DIR.rglob("*.yml"))
+CONFIGS = sorted(p for p in CONFIG_DIR.rglob("*.yml") if "sweeps" not in p.parts)  # sweeps: tests/test_sweep.py
 SECTION_ENV = re.compile(r"BoxMoving-(?P<task>.+)-train-v0")
 
 
