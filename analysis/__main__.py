@@ -1,7 +1,6 @@
 """``python -m analysis RUN_DIR... --out report/``: write the analysis report of a set of runs.
 
-The arguments and the command live in :func:`add_analyze_arguments` and :func:`run_analyze` so that the
-``sb3-stitch analyze`` subcommand offers exactly the same interface.
+``sb3-stitch analyze`` forwards its command line here, so both offer exactly the same interface.
 """
 
 from __future__ import annotations
@@ -44,8 +43,8 @@ def run_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m analysis", description=__doc__.splitlines()[0],
+def main(argv: Sequence[str] | None = None, prog: str = "python -m analysis") -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     return run_analyze(add_analyze_arguments(parser).parse_args(argv))
 

@@ -18,7 +18,6 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from analysis.__main__ import add_analyze_arguments, run_analyze
 from envs import play as box_moving_play
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments, run_eval, run_record
 from sb3_stitch.cli.sweep import add_sweep_arguments, run_sweep_command
@@ -38,15 +37,17 @@ def build_parser() -> argparse.ArgumentParser:
         ("record", "write one episode of a run as a GIF", add_record_arguments, run_record),
         ("sweep", "run a grid of train runs on this machine or a Ray cluster", add_sweep_arguments,
          run_sweep_command),
-        ("analyze", "write the analysis report of runs", add_analyze_arguments, run_analyze),
     ]
     for name, summary, add_arguments, run in subcommands:
         subparser = commands.add_parser(name, help=summary, description=summary,
                                         formatter_class=HelpFormatter)
         add_arguments(subparser)
         subparser.set_defaults(run=run)
-    # play forwards its whole command line (--help included) to box-moving-play.
+    # play and analyze forward their whole command lines (--help included) to box-moving-play and to
+    # `python -m analysis`: the analysis package (matplotlib, seaborn) loads only when it runs.
     commands.add_parser("play", help="play the env from the keyboard (options: sb3-stitch play --help)",
+                        add_help=False).set_defaults(run=None)
+    commands.add_parser("analyze", help="write the analysis report of runs (options: sb3-stitch analyze --help)",
                         add_help=False).set_defaults(run=None)
     return parser
 
@@ -56,6 +57,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args, extra = parser.parse_known_args(sys.argv[1:] if argv is None else list(argv))
     if args.command == "play":
         return box_moving_play.main(extra)
+    if args.command == "analyze":
+        from analysis.__main__ import main as analyze
+
+        return analyze(extra, prog="sb3-stitch analyze")
     if extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     return args.run(args)
