@@ -267,6 +267,10 @@ def test_record_stops_at_the_first_success():
         grids, first = record_episode(Scripted(actions), config, seed, stop_at_success=True)
         if first is not None:
             assert len(grids) == first + 1
+            # the frames carry the targets: the last one shows every box on its target
+            from envs.codes import HAS_BOX, HAS_TARGET
+            assert np.array_equal(HAS_BOX[grids[-1]], HAS_TARGET[grids[-1]])
+            assert HAS_TARGET[grids[0]].sum() == 1
             return
     pytest.fail("no random episode solved a 3x3 one-box layout")
 

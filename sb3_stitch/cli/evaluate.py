@@ -19,7 +19,9 @@ from envs.config import EnvConfig
 from sb3_stitch import runs
 from sb3_stitch.cli.options import positive_int, report_error
 from sb3_stitch.cli.tables import print_results
+from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
 from sb3_stitch.common.evaluation import evaluate_stitching, rollout_split
+from sb3_stitch.common.rollouts import rollout
 
 BOTH = "both"
 RUN_DIR_HELP = "a run directory (holding config.yml and model.zip, or the checkpoint of an interrupted run)"
@@ -80,29 +82,24 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
 
 def record_episode(model: Any, config: EnvConfig, seed: int, deterministic: bool = False,
                    stop_at_success: bool = True) -> tuple[list[np.ndarray], int | None]:
-    """Play one evaluation episode of ``config``.
+    """Play one evaluation episode of ``config`` (:func:`~sb3_stitch.common.rollouts.rollout`).
 
-    Returns the grids of the episode (the start included) and the step of its first success (None
-    when unsolved); the episode stops there unless ``stop_at_success`` is False.
+    Returns the grids of the episode (targets drawn in, the start included) and the step of its
+    first success (None when unsolved); the episode stops there unless ``stop_at_success`` is False.
+    The policy's sampling is seeded with ``seed`` in a forked torch generator.
     """
-    config = config.for_evaluation()
-    core = config.make_core(1, seed)
-    core.reset()
-    grids = [core.grids()[0]]
-    first_success = None
     with th.random.fork_rng():
         th.manual_seed(seed)
-        for step in range(1, config.episode_length + 1):
-            obs = core.observation()
-            actions, _ = model.predict({"observation": obs, "achieved_goal": obs, "desired_goal": core.goal},
-                                       deterministic=deterministic)
-            success = bool(core.step(np.asarray(actions).reshape(1)).success[0])
-            grids.append(core.grids()[0])
-            if success and first_success is None:
-                first_success = step
-                if stop_at_success:
-                    break
-    return grids, first_success
+        episode = rollout(model, config, 1, seed, deterministic)
+    first = int(episode.first_success[0])
+    last = first if stop_at_success and first > 0 else int(episode.lengths[0])
+    side = episode.grid_size
+    start = decode(episode.init_grids)
+    observed = episode.states[0, : last + 1].astype(np.intp)
+    agents = HAS_AGENT[observed].argmax(axis=1)
+    grids = encode(HAS_BOX[observed], np.repeat(start.target, len(observed), axis=0), agents,
+                   IS_CARRYING[observed[np.arange(len(observed)), agents]])
+    return list(grids.reshape(-1, side, side)), (first if first > 0 else None)
 
 
 def run_record(args: argparse.Namespace, console: Console | None = None) -> int:
