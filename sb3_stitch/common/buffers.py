@@ -39,9 +39,10 @@ from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer
 from stable_baselines3.common.type_aliases import TensorDict
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_stitch.common.spaces import GOAL_KEYS, check_goal_spaces
+
 # Canonical order of the relabeling sources: ``GoalReplaySamples.goal_sources`` indexes into it.
 GOAL_SOURCES = ("future", "random", "next", "env")
-GOAL_ENV_KEYS = ("observation", "achieved_goal", "desired_goal")
 # Read-only, so that a caller editing "its" default cannot change every later buffer.
 DEFAULT_GOAL_MIXTURE: Mapping[str, float] = MappingProxyType({"future": 1.0})
 
@@ -99,26 +100,6 @@ def truncated_geometric_offsets(u: np.ndarray, n_later: np.ndarray, gamma: float
         offsets = 1 + np.floor(np.log1p(-u * total_mass) / log_gamma)
     # Offsets are >= 1 by construction; the minimum only absorbs floating-point rounding at the top.
     return np.minimum(offsets.astype(np.int64), n_later)
-
-
-def _check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
-    """Raise ValueError unless the spaces are a GoalEnv dict of boxes and a discrete action space."""
-    if not isinstance(observation_space, spaces.Dict):
-        raise ValueError(f"observation_space must be a gymnasium spaces.Dict with keys {GOAL_ENV_KEYS}, "
-                         f"got {type(observation_space).__name__}")
-    missing = [key for key in GOAL_ENV_KEYS if key not in observation_space.spaces]
-    if missing:
-        raise ValueError(f"observation_space must contain the keys {GOAL_ENV_KEYS}, missing {missing}")
-    not_boxes = [key for key, space in observation_space.spaces.items() if not isinstance(space, spaces.Box)]
-    if not_boxes:
-        raise ValueError(f"observation_space entries must be spaces.Box, got other spaces for {not_boxes}")
-    achieved, desired = observation_space["achieved_goal"], observation_space["desired_goal"]
-    if len(achieved.shape) != 1 or achieved.shape != desired.shape or achieved.dtype != desired.dtype:
-        raise ValueError("observation_space 'achieved_goal' and 'desired_goal' must be 1-D boxes of the same "
-                         f"shape and dtype, got {achieved.shape}/{achieved.dtype} and "
-                         f"{desired.shape}/{desired.dtype}")
-    if not isinstance(action_space, spaces.Discrete):
-        raise ValueError(f"action_space must be spaces.Discrete, got {type(action_space).__name__}")
 
 
 def _check_goal_mixture(goal_mixture: Mapping[str, float]) -> np.ndarray:
@@ -229,7 +210,7 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
         gamma: float = 0.99,
         compute_mc_returns: bool = False,
     ) -> None:
-        _check_spaces(observation_space, action_space)
+        check_goal_spaces(observation_space, action_space)
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage must be False: this buffer stores each state only once")
         if n_envs < 1 or buffer_size // n_envs < 2:

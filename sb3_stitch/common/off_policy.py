@@ -22,8 +22,8 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, GoalReplaySamples
 from sb3_stitch.common.policies import GoalConditionedPolicy
+from sb3_stitch.common.spaces import check_goal_observation, check_goal_spaces
 
-GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 TEMPERATURE_GOALS = ("random", "fresh_random", "batch")
 
 
@@ -45,41 +45,6 @@ class CriticLoss(NamedTuple):
     loss: th.Tensor
     logs: dict[str, th.Tensor]
     random_goal_logits: th.Tensor | None = None
-
-
-def check_goal_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
-    """Raise a clear error unless the spaces are a GoalEnv dict of uint8 grids and discrete actions."""
-    if not isinstance(observation_space, spaces.Dict) or set(observation_space.spaces) != set(GOAL_KEYS):
-        raise ValueError(
-            f"observation space must be a GoalEnv spaces.Dict with keys {list(GOAL_KEYS)}, got {observation_space}"
-        )
-    shapes = {key: observation_space[key].shape for key in GOAL_KEYS}
-    if len(set(shapes.values())) != 1 or any(
-        not isinstance(observation_space[key], spaces.Box) or observation_space[key].dtype != np.uint8
-        for key in GOAL_KEYS
-    ):
-        raise ValueError(f"observation, achieved_goal and desired_goal must be uint8 Box spaces of one shape, "
-                         f"got {observation_space}")
-    if not isinstance(action_space, spaces.Discrete):
-        raise ValueError(f"action space must be spaces.Discrete, got {action_space}")
-
-
-def check_goal_observation(observation: Any, observation_space: spaces.Dict) -> None:
-    """Raise a ValueError naming the expected keys and shapes unless ``observation`` fits the space.
-
-    SB3 would otherwise fail deep inside its preprocessing with a KeyError or a reshape error.
-    """
-    shape = observation_space["observation"].shape
-    expected = f"a dict with keys {list(GOAL_KEYS)}, each of shape {shape} or (n_envs, *{shape})"
-    if not isinstance(observation, dict):
-        raise ValueError(f"observation must be {expected}; got {type(observation).__name__}")
-    missing = [key for key in GOAL_KEYS if key not in observation]
-    if missing:
-        raise ValueError(f"observation lacks the keys {missing}: it must be {expected}")
-    shapes = {key: np.shape(observation[key]) for key in GOAL_KEYS}
-    if any(s[-len(shape):] != shape or len(s) not in (len(shape), len(shape) + 1) for s in shapes.values()) \
-            or len({s[:-len(shape)] for s in shapes.values()}) != 1:
-        raise ValueError(f"observation must be {expected}; got shapes {shapes}")
 
 
 class GoalConditionedAlgorithm(OffPolicyAlgorithm):
