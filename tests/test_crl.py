@@ -74,47 +74,48 @@ def test_acting_energies_agree_with_the_training_matrix(env, monkeypatch, block_
     torch.testing.assert_close(logits, per_action.exp().mean(dim=0).log())
 
 
-def concatenated_phi(model: CRL, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """phi(s, a) the direct way: the encoded observation and the one-hot action through the whole network."""
-    one_hot = torch.nn.functional.one_hot(actions.long().view(-1), model.policy.n_actions).float()
-    return model.policy.phi(torch.cat([model.policy.encode(obs), one_hot], dim=1))
+def every_action_by_concatenation(model: CRL, obs: torch.Tensor) -> torch.Tensor:
+    """phi(s, a) ``(E, B, 6, repr_dim)`` for every action the direct way: [s, one_hot(a)] through phi."""
+    phi = model.policy.embed_state_actions(obs.repeat_interleave(6, dim=0), torch.arange(6).repeat(len(obs)))
+    return phi.unflatten(1, (len(obs), 6))
 
 
 @pytest.mark.parametrize("net_arch", [{"arch": "mlp", "hidden_sizes": (32, 32)},
                                       {"arch": "residual", "width": 32, "n_blocks": 1, "block_depth": 2}])
 @pytest.mark.parametrize("encoding", ["raw", "onehot"])
-def test_split_input_layer_equals_the_concatenated_input(env, net_arch, encoding):
-    """phi's input layer evaluated as W_s s + b + W_a[a]: the same embeddings and (training) gradients."""
+def test_every_action_embeddings_equal_the_concatenated_input(env, net_arch, encoding):
+    """phi's input layer evaluated as W_s s + b + W_a[a] for every action: phi(s, a) to 1e-6, and gradients.
+
+    The gradients sum the same float32 terms in another order (W_a's over rows, not over a one-hot
+    product), hence 1e-5; nothing trains through this path today, the temperature step reads it detached.
+    """
     model = CRL("MultiInputPolicy", env, **SMALL, policy_kwargs={"net_arch": net_arch, "encoding": encoding})
-    batch = grid_batch(9)
-    obs, actions = batch.observations["observation"], batch.actions
-    every_action = torch.arange(6).repeat(9)
-    with torch.no_grad():
-        expected = concatenated_phi(model, obs.repeat_interleave(6, dim=0), every_action).unflatten(1, (9, 6))
-        torch.testing.assert_close(model.policy.embed_every_action(obs), expected, rtol=1e-6, atol=1e-6)
-    weights = torch.randn(2, 9, 64, generator=torch.Generator().manual_seed(0))
-    gradients = []
-    for phi in (model.policy.embed_state_actions, lambda o, a: concatenated_phi(model, o, a)):
+    obs = grid_batch(9).observations["observation"]
+    weights = torch.randn(2, 9, 6, 64, generator=torch.Generator().manual_seed(0))
+    embeddings, gradients = [], []
+    for every_action in (model.policy.embed_every_action, lambda o: every_action_by_concatenation(model, o)):
         model.policy.phi.zero_grad()
-        (phi(obs, actions) * weights).sum().backward()
+        embeddings.append(every_action(obs))
+        (embeddings[-1] * weights).sum().backward()
         gradients.append([p.grad.clone() for p in model.policy.phi.parameters()])
+    torch.testing.assert_close(*embeddings, rtol=1e-6, atol=1e-6)
     for split, concatenated in zip(*gradients):
-        torch.testing.assert_close(split, concatenated, rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(split, concatenated, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.skipif(not native_bf16("cpu"), reason="this CPU has no native bfloat16")
-def test_split_input_layer_runs_at_the_critic_precision(env):
-    """With ``precision="bf16"`` the layers after the split input layer compute in bf16, outputs in float32."""
+def test_every_action_embeddings_run_at_the_critic_precision(env):
+    """With ``precision="bf16"`` the layers after the split input layer run in bf16, outputs in float32."""
     model = CRL("MultiInputPolicy", env, **SMALL, policy_kwargs={"precision": "bf16"})
     dtypes = []
     for module in model.policy.phi.layers[1:]:
         module.register_forward_hook(lambda module, args, out: dtypes.append(out.dtype))
     batch = grid_batch(5)
-    obs, goals = batch.observations["observation"], batch.observations["desired_goal"]
     with torch.no_grad():
-        outputs = (model.policy.action_logits(obs, goals), model.policy.energy_matrix(obs, batch.actions, goals))
-    assert len(dtypes) == 2 * len(model.policy.phi.layers[1:]) and set(dtypes) == {torch.bfloat16}
-    assert all(output.dtype == torch.float32 for output in outputs)
+        logits = model.policy.action_logits(batch.observations["observation"],
+                                            batch.observations["desired_goal"])
+    assert len(dtypes) == len(model.policy.phi.layers[1:]) and set(dtypes) == {torch.bfloat16}
+    assert logits.dtype == torch.float32
 
 
 def test_split_input_layer_needs_a_known_architecture():

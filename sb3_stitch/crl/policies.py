@@ -45,7 +45,7 @@ def pairwise_energy(energy: str, x: th.Tensor, y: th.Tensor, n_components: int =
 def _input_layer_and_rest(network: EnsembleNetwork) -> tuple[EnsembleLinear, list[th.nn.Module]]:
     """The affine input layer of an ensemble critic body and the modules that follow it, in order.
 
-    Lets a caller evaluate the input layer its own way (see :meth:`ContrastivePolicy.embed_state_actions`)
+    Lets a caller evaluate the input layer its own way (see :meth:`ContrastivePolicy.embed_every_action`)
     and then the rest of the network, without a second copy of its parameters.
 
     Raises
@@ -130,13 +130,19 @@ class ContrastivePolicy(GoalConditionedPolicy):
         self.psi = self.make_network(self.grid_features, self.repr_dim)
 
     # ---------------------------------------------------------------------------- embeddings
-    def _phi(self, observation: th.Tensor,
-             input_layer: Callable[[th.Tensor, th.Tensor], th.Tensor]) -> th.Tensor:
-        """phi of uint8 observations ``(B, C)``, its input layer's output built by ``input_layer``.
+    def embed_state_actions(self, observation: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)``/``(B, 1)``."""
+        features = self.encode(observation)
+        one_hot = F.one_hot(actions.long().view(-1), self.n_actions).to(features.dtype)
+        return self.phi(th.cat([features, one_hot], dim=-1))
 
-        phi's input layer is affine in ``[s, one_hot(a)]``: its output for ``(s, a)`` is ``W_s s + b``
-        ``(E, B, H)`` plus row ``a`` of ``W_a`` ``(E, n_actions, H)``, the two arguments given to
-        ``input_layer``, which returns the ``(E, N, H)`` input of the layers after it.
+    def embed_every_action(self, observation: th.Tensor) -> th.Tensor:
+        """phi(s, a) ``(E, B, n_actions, repr_dim)`` of uint8 observations ``(B, C)`` and every action.
+
+        phi's input layer is affine in ``[s, one_hot(a)]``, so its output is ``W_s s + b + W_a[a]``:
+        ``W_s s + b`` is computed once per row and each action adds its row of ``W_a``, instead of
+        multiplying ``n_actions`` copies of ``s`` through the layer. (A training batch has one action per
+        row and takes the plain network: there, the backward of the row gather is the slower one.)
         """
         first, rest = _input_layer_and_rest(self.phi)
 
@@ -144,22 +150,13 @@ class ContrastivePolicy(GoalConditionedPolicy):
             n_features = features.shape[-1]
             state_part = th.baddbmm(first.bias, features.expand(first.n_members, *features.shape),
                                     first.weight[:, :n_features])
-            hidden = input_layer(state_part, first.weight[:, n_features:].to(state_part.dtype))
+            action_rows = first.weight[:, n_features:].to(state_part.dtype)
+            hidden = (state_part.unsqueeze(2) + action_rows.unsqueeze(1)).flatten(1, 2)
             for module in rest:
                 hidden = module(hidden)
             return hidden
 
-        return _AtPrecisionOf(self.phi, body)(self.encode(observation))
-
-    def embed_state_actions(self, observation: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)``/``(B, 1)``."""
-        actions = actions.long().view(-1)
-        return self._phi(observation, lambda state_part, action_rows: state_part + action_rows[:, actions])
-
-    def embed_every_action(self, observation: th.Tensor) -> th.Tensor:
-        """phi(s, a) ``(E, B, n_actions, repr_dim)`` of uint8 observations ``(B, C)`` and every action."""
-        phi = self._phi(observation, lambda state_part, action_rows:
-                        (state_part.unsqueeze(2) + action_rows.unsqueeze(1)).flatten(1, 2))
+        phi = _AtPrecisionOf(self.phi, body)(self.encode(observation))
         return phi.unflatten(1, (len(observation), self.n_actions))
 
     def embed_goals(self, goal: th.Tensor) -> th.Tensor:
