@@ -269,8 +269,15 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         """Whether the last ``learn()`` returned at a requested stop, before its total was reached."""
         return self.stop_requested and self.num_timesteps < self._total_timesteps
 
-    def learn(self, total_timesteps: int, callback: MaybeCallback = None, log_interval: int = 4,
+    def learn(self, total_timesteps: int, callback: MaybeCallback = None, log_interval: int | None = None,
               tb_log_name: str = "run", reset_num_timesteps: bool = True, progress_bar: bool = False):
+        """SB3's ``learn``; ``log_interval=None`` (the default here) logs one row per rollout.
+
+        SB3 counts ``log_interval`` in episodes, which with many parallel envs end at nearly every step:
+        its default of 4 wrote a log row (and printed a table with ``verbose=1``) about every env step.
+        An integer keeps SB3's meaning.
+        """
+        self._log_each_rollout = log_interval is None
         if isinstance(total_timesteps, bool) or not isinstance(total_timesteps, (int, np.integer)) \
                 or total_timesteps < 0:
             raise ValueError(f"total_timesteps must be a non-negative integer, got {total_timesteps!r}")
@@ -283,8 +290,11 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
                          log_interval: int | None = None) -> RolloutReturn:
         if self.stop_requested:  # the safe point of request_stop()
             return RolloutReturn(0, 0, continue_training=False)
-        return super().collect_rollouts(env, callback, train_freq, replay_buffer, action_noise,
-                                        learning_starts, log_interval)
+        rollout = super().collect_rollouts(env, callback, train_freq, replay_buffer, action_noise,
+                                           learning_starts, log_interval)
+        if getattr(self, "_log_each_rollout", False) and rollout.continue_training:
+            self.dump_logs()
+        return rollout
 
     # ------------------------------------------------------------------- fast collection path
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
@@ -309,7 +319,8 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         # The Polyak aliases are lists of the policy's own parameters: saved, they would store the
         # critic twice more in model.zip (they are rebuilt by _setup_model on load).
-        return [*super()._excluded_save_params(), "stop_requested", "_online_params", "_target_params"]
+        return [*super()._excluded_save_params(), "stop_requested", "_online_params", "_target_params",
+                "_log_each_rollout"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer", "policy.temperature_optimizer"], []
