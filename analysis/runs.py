@@ -16,7 +16,7 @@ import pandas as pd
 
 from sb3_stitch.common.checkpoints import MODEL_FILE
 from sb3_stitch.common.run_state import read_run_state
-from sb3_stitch.runs import CONFIG_FILE, DEFAULT_VARIANT, EVALUATIONS_FILE, SUPPORT_FILE, load_model
+from sb3_stitch.runs import CONFIG_FILE, DEFAULT_VARIANT, EVALUATIONS_FILE, SUPPORT_FILE, critic_table_label, load_model
 from sb3_stitch.runs import read_config as read_run_config
 
 RUN_FILES = (CONFIG_FILE, EVALUATIONS_FILE)
@@ -93,11 +93,6 @@ def read_config(run_dir: str | Path, required: Sequence[str] = CONFIG_KEYS) -> d
     return read_run_config(check_run_dir(run_dir), required=tuple(required))
 
 
-def critic_label(critic: Any) -> str:
-    """A table label for the config's ``critic``: the preset name, or ``"custom"`` for a spec mapping."""
-    return critic if isinstance(critic, str) else "custom"
-
-
 def algo_label(config: dict[str, Any]) -> str:
     """The run's algorithm label in tables: ``algo``, or ``algo[variant]`` for a named variant."""
     variant = config.get("variant")
@@ -120,7 +115,7 @@ def load_run(run_dir: str | Path) -> pd.DataFrame:
     config = read_config(run_dir)
     table = read_evaluations(run_dir)
     identity = {"algo": algo_label(config), "task": str(config["task_id"]),
-                "critic": critic_label(config["critic"]), "seed": int(config["seed"]),
+                "critic": critic_table_label(config["critic"]), "seed": int(config["seed"]),
                 "complete": run_status(run_dir) is None}
     return table.assign(**identity, run_dir=str(Path(run_dir)))[list(COLUMNS)]
 
@@ -139,7 +134,7 @@ def check_poolable(run_dirs: Sequence[str | Path]) -> None:
     groups: dict[tuple, list[tuple[Path, int, Any]]] = {}
     for run_dir in run_dirs:
         config = read_config(run_dir)
-        key = (algo_label(config), str(config["task_id"]), critic_label(config["critic"]))
+        key = (algo_label(config), str(config["task_id"]), critic_table_label(config["critic"]))
         groups.setdefault(key, []).append((Path(run_dir), int(config["seed"]), config.get("n_timesteps")))
     for (algo, task, critic), members in groups.items():
         group = f"{algo} on {task} ({critic} critic)"

@@ -57,6 +57,11 @@ def critic_label(net_arch: Any) -> str | dict[str, Any]:
     return next((name for name, preset in CRITIC_SIZES.items() if preset == spec), spec)
 
 
+def critic_table_label(critic: str | Mapping[str, Any]) -> str:
+    """A config's ``critic`` (:func:`critic_label`) as a table label: the preset name, or ``"custom"``."""
+    return critic if isinstance(critic, str) else "custom"
+
+
 def yaml_safe(value: Any) -> Any:
     """``value`` in plain YAML types.
 

@@ -69,11 +69,13 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
         return report_error("eval", error)
     announce_source(model, console)
     if args.split == BOTH:
-        results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic)
+        results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic,
+                                     progress_bar=True)
     else:
         # The same seed per split as evaluate_stitching, so both commands draw the same episodes.
         seed = args.seed + SPLITS.index(args.split)
-        result = rollout_split(model, task.config(args.split), args.episodes, seed, args.deterministic)
+        result = rollout_split(model, task.config(args.split), args.episodes, seed, args.deterministic,
+                               progress_bar=True)
         results = {args.split: result}
     print_results(results, f"{config['algo']} on {config['task_id']} (seed {config['seed']}): "
                            f"{args.episodes} episodes per split", console)

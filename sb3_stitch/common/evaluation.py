@@ -44,14 +44,14 @@ class SplitResult:
 
 
 def rollout_split(model: Predictor, config: EnvConfig, n_episodes: int, seed: int,
-                  deterministic: bool = False) -> SplitResult:
+                  deterministic: bool = False, progress_bar: bool = False) -> SplitResult:
     """Play ``n_episodes`` episodes of ``config`` (without the training filter) to the horizon.
 
     The policy's own sampling is seeded too (in a forked torch RNG, so training is not disturbed).
     """
     with th.random.fork_rng():
         th.manual_seed(seed)
-        episodes = rollout(model, config, n_episodes, seed, deterministic)
+        episodes = rollout(model, config, n_episodes, seed, deterministic, progress_bar)
     solved = episodes.first_success > 0
     final = episodes.states[np.arange(n_episodes), episodes.lengths]
     boxes_on_target = (HAS_BOX[final] & HAS_BOX[episodes.goals]).sum(axis=1)
@@ -65,14 +65,14 @@ def rollout_split(model: Predictor, config: EnvConfig, n_episodes: int, seed: in
 
 
 def evaluate_stitching(model: Predictor, task: Task, n_episodes: int = 200, seed: int = 0,
-                       deterministic: bool = False) -> dict[str, Any]:
+                       deterministic: bool = False, progress_bar: bool = False) -> dict[str, Any]:
     """Evaluate on the task's train and test splits.
 
     Actions are sampled from the Boltzmann policy by default, as the paper evaluates. Returns
     ``{"train": SplitResult, "test": SplitResult, "gap": train success - test success}``.
     """
     results: dict[str, Any] = {
-        split: rollout_split(model, task.config(split), n_episodes, seed + i, deterministic)
+        split: rollout_split(model, task.config(split), n_episodes, seed + i, deterministic, progress_bar)
         for i, split in enumerate(SPLITS)
     }
     results["gap"] = results["train"].success - results["test"].success

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from envs.config import EnvConfig
 
@@ -75,7 +76,7 @@ def _actions_of(policy: Policy, obs: dict[str, np.ndarray], deterministic: bool)
 
 
 def rollout(policy: Policy, env_config: EnvConfig, n_episodes: int, seed: int,
-            deterministic: bool = False) -> Rollouts:
+            deterministic: bool = False, progress_bar: bool = False) -> Rollouts:
     """Play ``n_episodes`` episodes of ``env_config`` at once and record them.
 
     Parameters
@@ -91,6 +92,8 @@ def rollout(policy: Policy, env_config: EnvConfig, n_episodes: int, seed: int,
         Seed of the start layouts (a stochastic policy's own randomness is not seeded here).
     deterministic : bool
         Passed to ``predict``.
+    progress_bar : bool
+        Show a tqdm bar over the episode steps (all episodes advance together).
     """
     if not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
         raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
@@ -106,7 +109,8 @@ def rollout(policy: Policy, env_config: EnvConfig, n_episodes: int, seed: int,
     running = np.ones(n_episodes, dtype=bool)
     init_grids, goals = core.grids(), core.goal.copy()
     states[:, 0] = core.observation()
-    for t in range(horizon):
+    for t in tqdm(range(horizon), desc=f"{n_episodes} episodes", unit="step", disable=not progress_bar,
+                  leave=False):
         obs = states[:, t]
         chosen = _actions_of(policy, {"observation": obs, "achieved_goal": obs.copy(), "desired_goal": goals},
                              deterministic).reshape(-1)
