@@ -30,14 +30,18 @@ def env_id(task: Task, split: str) -> str:
 
 
 def _register_all() -> None:
+    # gymnasium.make returns the env itself: gymnasium 1.x wrappers hide compute_reward, which GoalEnv
+    # users (SB3's HER, check_env) call on the env. The env refuses step() before reset() by itself
+    # (OrderEnforcing's job) and is checked by SB3's check_env in tests/ (the passive checker's job).
     if "BoxMoving-v0" not in registry:
-        register("BoxMoving-v0", entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT)
+        register("BoxMoving-v0", entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT,
+                 order_enforce=False, disable_env_checker=True)
     for task in PAPER_TASKS.values():
         for split in SPLITS:
             name = env_id(task, split)
             if name not in registry:
                 register(name, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT,
-                         kwargs=task.env_kwargs(split))
+                         kwargs=task.env_kwargs(split), order_enforce=False, disable_env_checker=True)
 
 
 _register_all()

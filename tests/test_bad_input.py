@@ -90,3 +90,19 @@ def test_a_malformed_run_config_names_the_file_and_line(tmp_path, capsys):
     (run_dir / "config.yml").write_text("algo: gcdqn_td\ntask: [\n")
     assert main(["eval", str(run_dir)]) == 2
     assert "config.yml, line 3: malformed YAML" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("env_id", ["BoxMoving-v0", "BoxMoving-quarters-g4-b1-train-v0"])
+def test_sb3_check_env_passes_on_gymnasium_make(env_id):
+    """No wrapper hides the GoalEnv's compute_reward, and step() before reset() is still refused."""
+    import warnings
+
+    import gymnasium as gym
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(env_id)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env)
