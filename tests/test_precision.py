@@ -18,7 +18,7 @@ import torch
 from algo_fixtures import BRIEF_TRAINING, SMALL, assert_learns_tiny_task, assert_round_trip, grid_batch
 from sb3_stitch import CLearning, CMD, CRL, GCDQN
 from sb3_stitch.common import networks
-from sb3_stitch.common.networks import cpu_has_native_bf16, make_ensemble_network, native_bf16
+from sb3_stitch.common.networks import cpu_has_native_bf16, make_ensemble_network, native_bf16, shared_weight_casts
 
 LOSS_RTOL = 1e-2
 GRADIENT_RTOL = 3e-2
@@ -94,6 +94,53 @@ def test_fp32_is_untouched_by_autocast():
     assert torch.equal(default(x), explicit(x))
     assert not torch.equal(default(x), bf16(x))
     torch.testing.assert_close(bf16(x), default(x), rtol=3e-2, atol=3e-2)
+
+
+def weight_casts(run) -> int:
+    """How many float32 -> bfloat16 copies ``run()`` makes (the autocast casts of the weights among them)."""
+    with torch.profiler.profile() as profile:
+        run()
+    return sum(event.count for event in profile.key_averages() if event.key == "aten::_to_copy")
+
+
+@needs_bf16
+def test_shared_weight_casts_cast_once_for_several_forwards_and_change_no_value():
+    torch.manual_seed(0)
+    network = make_ensemble_network("residual", 2, 10, 4, precision="bf16", width=16, n_blocks=1)
+    x = torch.randn(5, 10)
+    with torch.no_grad():
+        separate = [network(x) for _ in range(3)]
+        with shared_weight_casts("bf16", "cpu"):
+            shared = [network(x) for _ in range(3)]
+        assert all(torch.equal(a, b) for a, b in zip(separate, shared))
+
+        def three_forwards() -> None:
+            with shared_weight_casts("bf16", "cpu"):
+                for _ in range(3):
+                    network(x)
+
+        assert weight_casts(three_forwards) < weight_casts(lambda: [network(x) for _ in range(3)])
+
+
+@needs_bf16
+def test_a_cast_made_without_grad_does_not_cut_the_gradient_of_a_later_forward():
+    torch.manual_seed(0)
+    network = make_ensemble_network("mlp", 2, 10, 4, precision="bf16", hidden_sizes=(16,))
+    x = torch.randn(5, 10)
+    network(x).sum().backward()
+    expected = [p.grad.clone() for p in network.parameters()]
+    network.zero_grad()
+    with shared_weight_casts("bf16", "cpu"):
+        with torch.no_grad():
+            network(x)  # caches nothing a forward with grad would reuse
+        network(x).sum().backward()
+    for param, gradient in zip(network.parameters(), expected):
+        torch.testing.assert_close(param.grad, gradient, rtol=0, atol=0)
+
+
+def test_shared_weight_casts_do_nothing_in_fp32():
+    with shared_weight_casts("fp32", "cpu"):
+        assert not torch.is_autocast_enabled("cpu")
 
 
 @needs_bf16

@@ -20,6 +20,7 @@ the temperature never see bfloat16.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import platform
@@ -99,6 +100,23 @@ def check_precision(precision: str, device_type: str | None = None) -> None:
         raise ValueError(f"precision='bf16' needs native bfloat16 arithmetic, which this {device_type} lacks "
                          f"(x86 CPUs need AVX512-BF16 or AMX); emulated bf16 is no faster than fp32, "
                          f"use precision='fp32'")
+
+
+def shared_weight_casts(precision: str, device_type: str) -> contextlib.AbstractContextManager:
+    """A scope in which the bf16 forwards of every network share one cast of each weight.
+
+    autocast casts a float32 parameter to bfloat16 at its first use in an autocast region and caches the
+    cast until the outermost region exits. Each :class:`EnsembleNetwork` forward is a region of its own,
+    so a caller that evaluates a network in several calls (rows in blocks, a loss and then the
+    temperature's logits) casts its weights every time, which for the big critic costs as much as a
+    forward pass of a few hundred rows. This scope is an outer autocast region that is *disabled*: it
+    runs nothing in bfloat16 itself, but keeps the casts until it exits. Weights must not change inside
+    it (an optimizer step would leave stale casts); a cast made without grad is not reused by a forward
+    with grad (autocast checks). For "fp32" it does nothing.
+    """
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    return torch.autocast(device_type, enabled=False)
 
 
 def _check_positive(**values: int) -> None:

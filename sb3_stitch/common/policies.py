@@ -9,6 +9,7 @@ modules; sampling, the temperature, the optimizers and save/load live here.
 from __future__ import annotations
 
 from abc import abstractmethod
+from contextlib import AbstractContextManager
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 
-from sb3_stitch.common.networks import GridEncoding, make_ensemble_network
+from sb3_stitch.common.networks import GridEncoding, make_ensemble_network, shared_weight_casts
 from sb3_stitch.common.temperature import BoltzmannTemperature
 
 CRITIC_SIZES = {
@@ -146,14 +147,24 @@ class GoalConditionedPolicy(BasePolicy):
     def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
         """Boltzmann logits (B, n_actions) of observations and goals (uint8 (B, C))."""
 
+    def shared_weight_casts(self) -> AbstractContextManager:
+        """:func:`~sb3_stitch.common.networks.shared_weight_casts` for the critics, on the policy's device.
+
+        Acting evaluates the critic with fixed weights, possibly in several calls (the contrastive
+        policies take their rows in blocks), so it runs in this scope; so can a loss and the temperature's
+        logits of one update, as long as the optimizer steps outside it.
+        """
+        return shared_weight_casts(self.precision, self.device.type)
+
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        logits = self.action_logits(observation["observation"], observation["desired_goal"])
+        with self.shared_weight_casts():
+            logits = self.action_logits(observation["observation"], observation["desired_goal"])
         return self.temperature.sample(logits, deterministic)
 
     def predict_values(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The critic's action values (Boltzmann logits) for a numpy dict batch, (B, n_actions)."""
         obs, _ = self.obs_to_tensor(observation)
-        with th.no_grad():
+        with th.no_grad(), self.shared_weight_casts():
             logits = self.action_logits(obs["observation"], obs["desired_goal"])
         return logits.cpu().numpy()
 
