@@ -1,8 +1,8 @@
 """The single-env gymnasium front: a GoalEnv over a one-row batched core, stepped by a scalar fast path.
 
-The core's batched step costs about 40 us for one env (a dozen numpy calls, each paying array
-overhead for a single element), which is what DummyVecEnv, gymnasium's vector wrappers and other RL
-libraries pay per transition. :meth:`BoxMovingEnv.step` therefore applies the same transition to the
+Stepping the batched core for one env costs 25-45 us (a dozen numpy calls, each paying array overhead
+for a single element), which DummyVecEnv, gymnasium's vector wrappers and other RL libraries would pay
+per transition. :meth:`BoxMovingEnv.step` therefore applies the same transition to the
 core's arrays with Python scalars instead. Resets, loading grids, goals and rendering stay the core's;
 the fast path is pinned to the core's step by ``tests/test_env_fronts.py`` (random configurations and
 action sequences, state compared after every step) and by the golden-file replays.
