@@ -1,9 +1,25 @@
-"""Training throughput: collection transitions/s, gradient updates/s end to end, the bare update ceiling.
+"""Training throughput: env steps/s of ``learn()``, collection, updates/s in ``train()``, the update ceiling.
 
-Same task for every row (5x5 grid, 3 boxes, batch 256, hidden (256, 256)); stock SB3 DQN + HER over
-DummyVecEnv is measured in the same run, so the ratios are on one machine state. Prints a table.
+Same task for every row (5x5 grid, 3 boxes, batch 256, ``train_freq`` 100 and 50 gradient steps per
+rollout); stock SB3 DQN + HER over DummyVecEnv is measured in the same run with the same number of envs,
+the same replay ratio and, in its "our critic" row, the same network, so the ratios are on one machine
+state. Columns:
 
-    python bench/train_throughput.py [--n-envs 256] [--rollouts 5] [--quick] [--threads 1]
+- env steps/s of learn(): transitions collected divided by the wall time of the whole ``learn()`` call
+  (collection, updates, logging): what a training run gets;
+- collect transitions/s: ``collect_rollouts`` alone;
+- updates/s in train(): gradient steps divided by the time of ``train()`` (batch sampling and goal
+  relabeling, the critic and temperature steps, the Polyak update);
+- updates/s, fixed batch: the algorithm's own ``train()`` with the replay buffer's ``sample`` replaced by
+  one fixed batch, i.e. the update ceiling without sampling; also per CPU second of this process, which a
+  neighbour taking the core (time-slicing on a shared machine) does not lower;
+- sample(256) ms: one batch from the replay buffer.
+
+Rates of learn() phases are medians over rollouts, fixed-batch rates medians over repeats: one call slowed
+by a neighbour on a shared machine does not move them. ``--only`` selects rows whose label contains any
+of the given words (e.g. ``--only big`` for the fp32 / bf16 pair of each big critic).
+
+    python bench/train_throughput.py [--n-envs 256] [--rollouts 5] [--quick] [--threads 1] [--only WORD ...]
 """
 
 from __future__ import annotations
@@ -11,21 +27,25 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3 import DQN, HerReplayBuffer
-from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 import envs
 from sb3_stitch import ALGORITHMS
 
 TASK = envs.make_task("no_stitching", grid_size=5, n_boxes=3)
+STEPS_PER_ROLLOUT = 100  # train_freq, in steps of every env
+GRADIENT_STEPS = 50  # per rollout
+BATCH_SIZE = 256
 
 
 class Timer:
@@ -50,50 +70,62 @@ class Timer:
         return float(np.median(self.durations)) if self.durations else float("nan")
 
 
-def measure_learn(model, n_envs: int, rollouts: int, steps_per_rollout: int, gradient_steps: int) -> dict[str, float]:
-    """Run ``learn`` and time its collection and training phases, per rollout (median over rollouts)."""
-    collect = Timer(model, "collect_rollouts")
-    train = Timer(model, "train")
-    model.learn(n_envs * steps_per_rollout * rollouts)
-    return {"collect_tps": n_envs * steps_per_rollout / collect.median, "updates_per_s": gradient_steps / train.median}
+class Figures(NamedTuple):
+    learn_tps: float  # env steps/s of the whole learn() calls
+    collect_tps: float
+    train_ups: float  # updates/s in train()
+    fixed_ups: float  # updates/s of train() on a fixed batch
+    fixed_cpu_ups: float  # the same per CPU second of this process: immune to a neighbour taking the core
+    sample_ms: float
 
 
-def bare_update_rate(update: Callable[[], None], n: int = 50, repeats: int = 5) -> float:
-    """Updates/s of one optimizer step on a fixed batch (no sampling, no relabeling), median of repeats."""
-    for _ in range(5):
-        update()
-    rates = []
-    for _ in range(repeats):
+def measure(models: dict[str, OffPolicyAlgorithm], n_envs: int, rollouts: int, repeats: int = 5,
+            seconds: float = 1.0) -> dict[str, Figures]:
+    """Time ``learn`` (whole and per phase), ``sample``, then ``train`` on a fixed batch, for each model.
+
+    The models of a group (e.g. one critic in fp32 and in bf16) take turns: one ``learn`` call of one
+    rollout each, then one fixed-batch pass each, so their ratios compare runs under the same load of a
+    shared machine. The fixed-batch rate calls the algorithm's own ``train`` (its loss, temperature and
+    Polyak code, not a copy of them) with the buffer's ``sample`` returning one batch; each pass makes as
+    many updates as fit in about ``seconds`` (at least 3), so fast and slow critics are timed about
+    equally long.
+    """
+    timers = {label: (Timer(model, "collect_rollouts"), Timer(model, "train")) for label, model in models.items()}
+    learn_seconds = dict.fromkeys(models, 0.0)
+    for rollout in range(rollouts):
+        for label, model in models.items():
+            start = time.perf_counter()
+            model.learn(n_envs * STEPS_PER_ROLLOUT, reset_num_timesteps=rollout == 0)
+            learn_seconds[label] += time.perf_counter() - start
+    phases = {label: (n_envs * STEPS_PER_ROLLOUT / collect.median, GRADIENT_STEPS / train.median)
+              for label, (collect, train) in timers.items()}  # before the fixed-batch calls add to them
+    sample_ms, n_updates = {}, {}
+    rates: dict[str, list[tuple[float, float]]] = {label: [] for label in models}  # (wall, CPU time)
+    for label, model in models.items():
+        buffer = model.replay_buffer
         start = time.perf_counter()
-        for _ in range(n):
-            update()
-        rates.append(n / (time.perf_counter() - start))
-    return float(np.median(rates))
+        for _ in range(20):
+            batch = buffer.sample(BATCH_SIZE, env=None)
+        sample_ms[label] = (time.perf_counter() - start) / 20 * 1e3
+        buffer.sample = lambda *args, batch=batch, **kwargs: batch
+        start = time.perf_counter()
+        model.train(3, BATCH_SIZE)  # warm-up, and a first estimate of the rate
+        n_updates[label] = max(3, round(seconds * 3 / (time.perf_counter() - start)))
+    for _ in range(repeats):
+        for label, model in models.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            model.train(n_updates[label], BATCH_SIZE)
+            rates[label].append((n_updates[label] / (time.perf_counter() - start),
+                                 n_updates[label] / (time.process_time() - start_cpu)))
+    return {label: Figures(n_envs * STEPS_PER_ROLLOUT * rollouts / learn_seconds[label], *phases[label],
+                           *np.median(rates[label], axis=0).tolist(), sample_ms[label]) for label in models}
 
 
-def ours(name: str, n_envs: int, rollouts: int, policy_kwargs: dict[str, Any], **kwargs: Any) -> dict[str, float]:
+def ours(name: str, n_envs: int, policy_kwargs: dict[str, Any], **kwargs: Any) -> OffPolicyAlgorithm:
     env = TASK.make_vec_env("train", n_envs=n_envs, seed=0)
-    algo = ALGORITHMS[name]
-    model = algo("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0, train_freq=100,
-                 gradient_steps=50, policy_kwargs=policy_kwargs, seed=0, **kwargs)
-    figures = measure_learn(model, n_envs, rollouts, 100, 50)
-    batch = model.replay_buffer.sample(model.batch_size)
-
-    def update() -> None:
-        loss = model.critic_loss(batch).loss
-        model.policy.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        model.policy.optimizer.step()
-        if model.uses_target_network:
-            with th.no_grad():
-                th._foreach_lerp_(model._target_params, model._online_params, model.tau)
-
-    figures["bare_updates_per_s"] = bare_update_rate(update)
-    start = time.perf_counter()
-    for _ in range(200):
-        model.replay_buffer.sample(model.batch_size)
-    figures["sample_ms"] = (time.perf_counter() - start) / 200 * 1e3
-    return figures
+    return ALGORITHMS[name]("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0,
+                            train_freq=STEPS_PER_ROLLOUT, gradient_steps=GRADIENT_STEPS, batch_size=BATCH_SIZE,
+                            policy_kwargs=policy_kwargs, seed=0, **kwargs)
 
 
 class PaperCriticExtractor(BaseFeaturesExtractor):
@@ -116,67 +148,122 @@ STOCK_CRITICS = {
     "SB3 DQN + HER": {"net_arch": [256, 256]},
     "SB3 DQN + HER, our critic": {"net_arch": [], "features_extractor_class": PaperCriticExtractor},
 }
+# What stays different in the stock rows however they are configured.
+STOCK_DIFFERENCES = (
+    "Stock rows differ by design: SB3's DummyVecEnv steps one gymnasium env per Python call (ours: "
+    "BoxMovingVecEnv, one array step); epsilon-greedy acting (ours: Boltzmann with a learned temperature, "
+    "no temperature step); HER 'future' goals with 4 relabeled per real one (ours: 50% future, 50% random "
+    "stored states); a hard target copy every 10k steps (ours: Polyak every update). Same otherwise: envs, "
+    "train_freq, gradient steps, batch 256, buffer size, one critic (compare with GCDQN ensemble 1), and "
+    "in 'our critic' the same layers.")
 
 
-def stock_sb3(n_envs: int, rollouts: int, policy_kwargs: dict[str, Any]) -> dict[str, float]:
+def stock_sb3(n_envs: int, policy_kwargs: dict[str, Any]) -> DQN:
     env = make_vec_env(envs.BoxMovingEnv, n_envs=n_envs, env_kwargs=TASK.env_kwargs("train"), seed=0)
-    model = DQN("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0, train_freq=100,
-                gradient_steps=50, batch_size=256, replay_buffer_class=HerReplayBuffer,
-                replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
-                policy_kwargs=policy_kwargs, seed=0)
-    figures = measure_learn(model, n_envs, rollouts, 100, 50)
-    start = time.perf_counter()
-    for _ in range(50):
-        model.replay_buffer.sample(256, env=None)
-    figures["sample_ms"] = (time.perf_counter() - start) / 50 * 1e3
-    figures["bare_updates_per_s"] = float("nan")
-    return figures
+    return DQN("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0,
+               train_freq=STEPS_PER_ROLLOUT, gradient_steps=GRADIENT_STEPS, batch_size=BATCH_SIZE,
+               replay_buffer_class=HerReplayBuffer,
+               replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+               policy_kwargs=policy_kwargs, seed=0)
+
+
+Group = dict[str, Callable[[], OffPolicyAlgorithm]]  # label -> model builder; a group's models take turns
+
+
+def groups_to_run(args: argparse.Namespace) -> list[tuple[int, Group]]:
+    """(rollouts, group) in table order; builders run only for the rows ``--only`` keeps.
+
+    A label ending in ", bf16)" or " (bf16)" is the bf16 twin of the same label without it (see
+    :func:`fp32_twin`) and shares its group, as GCDQN ensemble 1 shares the stock SB3 rows' group.
+    """
+    n, r = args.n_envs, args.rollouts
+    small, big = {"net_arch": "small"}, {"net_arch": "big"}
+    bf16 = {"precision": "bf16"}
+    groups: list[tuple[int, Group]] = [
+        (r, {"GCDQN-TD (ensemble 2)": lambda: ours("gcdqn", n, small, target="td"),
+             "GCDQN-TD (ensemble 2, bf16)": lambda: ours("gcdqn", n, {**small, **bf16}, target="td")}),
+        (r, {"GCDQN-TD (ensemble 1)": lambda: ours("gcdqn", n, {**small, "n_critics": 1}, target="td"),
+             **{f"{label} (DummyVecEnv x{n})": lambda p=policy_kwargs: stock_sb3(n, p)
+                for label, policy_kwargs in STOCK_CRITICS.items()}}),
+        (r, {"GCDQN-MC (ensemble 2)": lambda: ours("gcdqn", n, small, target="mc")}),
+    ]
+    if not args.quick:
+        for name in sorted(set(ALGORITHMS) - {"gcdqn", "crl"}):
+            for extra in ([{"target": "td"}, {"target": "mc"}] if name == "clearning" else [{}]):
+                label = f"{name}{'-' + extra['target'].upper() if extra else ''}"
+                groups.append((r, {label: lambda name=name, extra=extra: ours(name, n, small, **extra)}))
+        groups += [
+            (r, {"crl": lambda: ours("crl", n, small), "crl (bf16)": lambda: ours("crl", n, {**small, **bf16})}),
+            (r, {"crl, temperature_batch_size 64 (CPU configs)":
+                 lambda: ours("crl", n, small, temperature_batch_size=64)}),
+            # The big critic over one rollout: minutes in fp32.
+            (1, {"GCDQN-TD (big critic)": lambda: ours("gcdqn", n, big, target="td"),
+                 "GCDQN-TD (big critic, bf16)": lambda: ours("gcdqn", n, {**big, **bf16}, target="td")}),
+            (1, {"crl (big critic)": lambda: ours("crl", n, big),
+                 "crl (big critic, bf16)": lambda: ours("crl", n, {**big, **bf16})}),
+            (1, {"crl (big critic, temperature_batch_size 64)":
+                 lambda: ours("crl", n, big, temperature_batch_size=64),
+                 "crl (big critic, temperature_batch_size 64, bf16)":
+                 lambda: ours("crl", n, {**big, **bf16}, temperature_batch_size=64)}),
+        ]
+    if args.only:
+        groups = [(rollouts, {label: build for label, build in group.items()
+                              if any(word in label for word in args.only)}) for rollouts, group in groups]
+    return [(rollouts, group) for rollouts, group in groups if group]
+
+
+def fp32_twin(label: str) -> str | None:
+    """The fp32 row a bf16 row is compared with: "crl (big critic, bf16)" -> "crl (big critic)"."""
+    if label.endswith("(bf16)"):
+        return label.removesuffix(" (bf16)")
+    if label.endswith(", bf16)"):
+        return label.removesuffix(", bf16)") + ")"
+    return None
+
+
+def report(rows: dict[str, Figures]) -> None:
+    console = Console(width=160)
+    table = Table(title=f"Training throughput, {TASK.task_id}, batch {BATCH_SIZE}, torch threads "
+                        f"{th.get_num_threads()}", caption=STOCK_DIFFERENCES)
+    for column in ("agent", "env steps/s of learn()", "collect transitions/s", "updates/s in train()",
+                   "updates/s, fixed batch", "per CPU s", "% of fixed batch", "sample(256) ms"):
+        table.add_column(column, justify="right")
+    for label, f in rows.items():
+        table.add_row(label, f"{f.learn_tps:,.0f}", f"{f.collect_tps:,.0f}", f"{f.train_ups:,.1f}",
+                      f"{f.fixed_ups:,.1f}", f"{f.fixed_cpu_ups:,.1f}", f"{100 * f.train_ups / f.fixed_ups:.0f}%",
+                      f"{f.sample_ms:.2f}")
+    console.print(table)
+    for label in rows:
+        if fp32_twin(label) in rows:
+            bf16, fp32 = rows[label], rows[fp32_twin(label)]
+            console.print(f"{fp32_twin(label)}: bf16 / fp32 = {bf16.fixed_ups / fp32.fixed_ups:.2f}x "
+                          f"fixed-batch updates/s ({bf16.fixed_cpu_ups / fp32.fixed_cpu_ups:.2f}x per CPU s), "
+                          f"{bf16.train_ups / fp32.train_ups:.2f}x in train(), "
+                          f"{bf16.learn_tps / fp32.learn_tps:.2f}x env steps/s of learn()")
+    stock = [label for label in rows if label.startswith("SB3")]
+    if "GCDQN-TD (ensemble 1)" in rows and len(stock) == 2:
+        ours_1, stock_own, stock_ours = rows["GCDQN-TD (ensemble 1)"], rows[stock[0]], rows[stock[1]]
+        console.print(
+            f"GCDQN ensemble 1 vs stock DQN + HER with our critic: {ours_1.learn_tps / stock_ours.learn_tps:.1f}x "
+            f"env steps/s of learn(), {ours_1.train_ups / stock_ours.train_ups:.1f}x updates/s in train(), "
+            f"{ours_1.collect_tps / stock_ours.collect_tps:.1f}x collection; vs stock's own ReLU critic: "
+            f"{ours_1.learn_tps / stock_own.learn_tps:.1f}x env steps/s of learn()")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--n-envs", type=int, default=256)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--n-envs", type=int, default=256, help="envs of every row, stock SB3's included")
     parser.add_argument("--rollouts", type=int, default=5, help="rollouts per row; rates are medians over them")
     parser.add_argument("--quick", action="store_true", help="GCDQN rows and stock SB3 only")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads (more than one per core makes small updates spin, not speed up)")
+    parser.add_argument("--only", nargs="+", metavar="WORD", help="rows whose label contains one of these")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    small = {"net_arch": "small"}
-    rows: list[tuple[str, dict[str, float]]] = [
-        ("GCDQN-TD (ensemble 2)", ours("gcdqn", args.n_envs, args.rollouts, small, target="td")),
-        ("GCDQN-TD (ensemble 1)", ours("gcdqn", args.n_envs, args.rollouts, {**small, "n_critics": 1}, target="td")),
-        ("GCDQN-MC (ensemble 2)", ours("gcdqn", args.n_envs, args.rollouts, small, target="mc")),
-    ]
-    if not args.quick:
-        for name in sorted(set(ALGORITHMS) - {"gcdqn"}):
-            variants = [{"target": "td"}, {"target": "mc"}] if name == "clearning" else [{}]
-            for extra in variants:
-                label = f"{name}{'-' + extra['target'].upper() if extra else ''}"
-                rows.append((label, ours(name, args.n_envs, args.rollouts, small, **extra)))
-        rows.append(("crl, temperature_batch_size 64 (CPU configs)",
-                     ours("crl", args.n_envs, args.rollouts, small, temperature_batch_size=64)))
-        rows.append(("crl (big: residual 1024 x 2)", ours("crl", args.n_envs, 1, {"net_arch": "big"})))
-    stock_envs = min(args.n_envs, 64)
-    for label, policy_kwargs in STOCK_CRITICS.items():
-        rows.append((f"{label} (DummyVecEnv x{stock_envs})", stock_sb3(stock_envs, args.rollouts, policy_kwargs)))
-
-    table = Table(title=f"Training throughput, {TASK.task_id}, batch 256, torch threads {th.get_num_threads()}")
-    for column in ("agent", "collect transitions/s", "updates/s (end to end)", "bare updates/s", "% of bare",
-                   "sample(256) ms"):
-        table.add_column(column, justify="right")
-    for label, f in rows:
-        share = 100 * f["updates_per_s"] / f["bare_updates_per_s"] if np.isfinite(f["bare_updates_per_s"]) else np.nan
-        table.add_row(label, f"{f['collect_tps']:,.0f}", f"{f['updates_per_s']:,.0f}",
-                      f"{f['bare_updates_per_s']:,.0f}", f"{share:.0f}%", f"{f['sample_ms']:.2f}")
-    Console().print(table)
-    ours_1 = dict(rows)["GCDQN-TD (ensemble 1)"]
-    stock, stock_same_critic = rows[-2][1], rows[-1][1]
-    Console().print(
-        f"ensemble-1 GCDQN updates/s vs stock DQN+HER: {ours_1['updates_per_s'] / stock['updates_per_s']:.1f}x "
-        f"(its own ReLU critic), {ours_1['updates_per_s'] / stock_same_critic['updates_per_s']:.1f}x (our critic); "
-        f"collection, ensemble 2 vs stock: {rows[0][1]['collect_tps'] / stock['collect_tps']:.1f}x, "
-        f"ensemble 1 vs stock with our critic: {ours_1['collect_tps'] / stock_same_critic['collect_tps']:.1f}x")
+    rows: dict[str, Figures] = {}
+    for rollouts, group in groups_to_run(args):
+        rows.update(measure({label: build() for label, build in group.items()}, args.n_envs, rollouts))
+    report(rows)
 
 
 if __name__ == "__main__":
