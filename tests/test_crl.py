@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-import sb3_stitch.crl.policies as crl_policies
 from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip,
                            grid_batch, linear_embeddings, numpy_contrastive_loss)
 from sb3_stitch import CRL
@@ -53,15 +52,9 @@ def test_gradients_reach_both_encoders_and_not_the_temperature(env):
     assert model.policy.temperature.log_alpha.grad is None
 
 
-@pytest.mark.parametrize("block_rows", [None, 3])
-def test_acting_energies_agree_with_the_training_matrix(env, monkeypatch, block_rows):
-    """The diagonal of the B x B matrix is e(s_i, a_i, g_i); acting evaluates the same e for every action.
-
-    Also when acting takes its 7 rows in blocks of 3 (CPU cache blocking of the activations).
-    """
+def test_acting_energies_agree_with_the_training_matrix(env):
+    """The diagonal of the B x B matrix is e(s_i, a_i, g_i); acting evaluates the same e for every action."""
     model = CRL("MultiInputPolicy", env, **SMALL)
-    if block_rows is not None:  # 2 critics x 6 actions x 256 hidden activations per row
-        monkeypatch.setattr(crl_policies, "_ACTING_ACTIVATIONS", block_rows * 2 * 6 * 256)
     batch = grid_batch(7)
     obs, goals = batch.observations["observation"], batch.observations["desired_goal"]
     with torch.no_grad():

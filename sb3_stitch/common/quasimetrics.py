@@ -16,7 +16,7 @@ import torch as th
 
 # Pairs (one component of one (x_p, y_r) pair each) per block of the CPU MRN kernel: its buffers of
 # n_dims x 2**15 float32 values (512 KiB for 4 dimensions) stay in a core's L2 cache. Measured on one
-# thread at batch 256: 2**14 is 25% slower (per-op dispatch), 2**17 10% slower (cache misses).
+# thread at batch 256: 2**14 and 2**17 are 20-25% slower (per-op dispatch, cache misses).
 _BLOCK_PAIRS = 1 << 15
 # (lead rows, components, rows) of the MRN kernel's (L, K, P) grid.
 _Block = tuple[slice, slice, slice]

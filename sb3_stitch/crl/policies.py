@@ -16,9 +16,6 @@ from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.quasimetrics import euclidean_distances, mrn_distance
 
 ENERGIES = ("dot", "l2", "cosine", "mrn")
-# float32 activations per block of acting rows on a CPU (1 MiB, 85 rows of the small critic): measured at
-# 256 rows on one thread, the logits take 1.15-1.3x less time than in one block; 2**17 or 2**19 do worse.
-_ACTING_ACTIVATIONS = 1 << 18
 
 
 def pairwise_energy(energy: str, x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor:
@@ -170,20 +167,7 @@ class ContrastivePolicy(GoalConditionedPolicy):
         return pairwise_energy(self.energy, phi, psi, self.n_components)
 
     def action_energies(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
-        """Energies ``(E, B, n_actions)`` of every action at each row's (s, g).
-
-        On a CPU the rows are taken in blocks whose ``(E, rows * n_actions, H)`` activations fit in L2
-        (:data:`_ACTING_ACTIVATIONS`); rows are independent, so the result is the same.
-        """
-        hidden = _input_layer_and_rest(self.phi)[0].out_features
-        rows = max(1, _ACTING_ACTIVATIONS // (self.n_critics * self.n_actions * hidden))
-        if observation.device.type != "cpu" or len(observation) <= rows:
-            return self._action_energies(observation, goal)
-        blocks = zip(observation.split(rows), goal.split(rows))
-        return th.cat([self._action_energies(o, g) for o, g in blocks], dim=1)
-
-    def _action_energies(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
-        """:meth:`action_energies` of one block of rows."""
+        """Energies ``(E, B, n_actions)`` of every action at each row's (s, g)."""
         phi, psi = self.embed_every_action(observation), self.embed_goals(goal).unsqueeze(2)
         return pairwise_energy(self.energy, phi, psi, self.n_components).squeeze(-1)
 
