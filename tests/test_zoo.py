@@ -253,3 +253,17 @@ def test_zoo_continues_training_from_a_model_and_its_replay_buffer(zoo, tmp_path
     assert np.array_equal(after._rows[:100], before._rows[:100])  # the start of env 0's column
     trained = ALGORITHMS["gcdqn"].load(second / f"{ENV}.zip")
     assert trained._n_updates == 2 * ALGORITHMS["gcdqn"].load(first / f"{ENV}.zip")._n_updates
+
+
+def test_zoo_params_are_checked_before_anything_is_built(monkeypatch):
+    """``-params`` is checked with the config, and the docstring's own example passes."""
+    from sb3_stitch.config import ConfigError
+
+    monkeypatch.setattr(ExperimentManager, "default_vec_env_cls", None)
+    env = "BoxMoving-few_to_many-g5-b3-m1-train-v0"
+    with pytest.raises(ConfigError, match=r"with -params: unknown keys \['target_entropy'\]"):
+        zoo_main.prepare("train", ["--algo", "crl", "--env", env, "-params", "target_entropy:1.0"])
+    example = "policy_kwargs:dict(net_arch='small', repr_dim=64, energy='dot', target_entropy=1.0)"
+    assert example in zoo_main.__doc__
+    zoo_main.prepare("train", ["--algo", "crl", "--env", env, "-conf", str(CONFIG_DIR / "crl.yml"),
+                               "-params", example])

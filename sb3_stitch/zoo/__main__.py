@@ -15,7 +15,8 @@ Examples::
 
     python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -f logs
     python -m sb3_stitch.zoo train --algo crl --env BoxMoving-few_to_many-g5-b3-m1-train-v0 \\
-        -conf zoo_configs/crl.yml -params "target_entropy:1.0" --seed 1
+        -conf zoo_configs/crl.yml --seed 1 \\
+        -params "policy_kwargs:dict(net_arch='small', repr_dim=64, energy='dot', target_entropy=1.0)"
     python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 -params "target:'mc'"
     python -m sb3_stitch.zoo train --algo gcdqn --env BoxMoving-quarters-g4-b1-train-v0 \\
         -optimize --n-trials 20
@@ -47,15 +48,35 @@ def _peek(args: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("--algo")
     parser.add_argument("--env")
     parser.add_argument("-conf", "--conf-file")
+    parser.add_argument("-params", "--hyperparams", nargs="+", default=[])
     return parser.parse_known_args(args)[0]
 
 
-def _check_config(algo: str, env_id: str, path: str) -> None:
-    """Check the section rl-zoo will read from a YAML config (``.py`` configs and modules are rl-zoo's)."""
+def _hyperparams(items: Sequence[str]) -> dict:
+    """``-params key:value ...`` as rl-zoo reads them (each value evaluated as Python, as rl-zoo does)."""
+    params = {}
+    for item in items:
+        key, sep, value = item.partition(":")
+        if not sep:
+            raise ConfigError(f"-params takes key:value pairs, got {item!r}")
+        try:
+            params[key] = eval(value, {})  # rl-zoo's StoreDict evaluates the same string
+        except Exception as error:  # noqa: BLE001 - any Python error in the user's value
+            raise ConfigError(f"-params {item!r}: the value is not a Python expression ({error})") from None
+    return params
+
+
+def _check_config(algo: str, env_id: str, path: str, params: Sequence[str] = ()) -> None:
+    """Check the section rl-zoo will read from a YAML config, with ``-params`` applied as rl-zoo does.
+
+    ``.py`` configs and modules are rl-zoo's own. ``-params`` replaces whole keys (``policy_kwargs``
+    included), as in rl-zoo.
+    """
     if not path.endswith((".yml", ".yaml")):
         return
     name, section = select_section(load_config_file(path), env_id, path)
-    check_section(ALGORITHMS[algo], section, f"{path} [{name}]", zoo=True)
+    where = f"{path} [{name}]" + (" with -params" if params else "")
+    check_section(ALGORITHMS[algo], {**section, **_hyperparams(params)}, where, zoo=True)
 
 
 def prepare(command: str, args: Sequence[str]) -> list[str]:
@@ -72,7 +93,7 @@ def prepare(command: str, args: Sequence[str]) -> list[str]:
         if conf is None:
             conf = str(config_path(peek.algo))
             args += ["--conf-file", conf]
-        _check_config(peek.algo, peek.env or "", conf)
+        _check_config(peek.algo, peek.env or "", conf, peek.hyperparams)
     if command == "enjoy" and box_moving and "--no-render" not in args:
         args.append("--no-render")
     return args
