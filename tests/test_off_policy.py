@@ -53,8 +53,13 @@ def test_unknown_temperature_goals_raise_value_errors_naming_them(env, value):
         GCDQN("MultiInputPolicy", env, temperature_goals=value, **SMALL)
 
 
-def test_temperature_goals_choices():
-    assert TEMPERATURE_GOALS == ("random", "fresh_random", "batch")
+@pytest.mark.parametrize("value", TEMPERATURE_GOALS)
+def test_every_documented_temperature_goal_choice_trains(env, value):
+    """Each choice the docstring lists is accepted, kept, saved with the model and used by train()."""
+    model = trained(GCDQN, env, temperature_goals=value)
+    alpha = model.policy.temperature.alpha.item()
+    model.train(STEPS, batch_size=BATCH)
+    assert model.temperature_goals == value and model.policy.temperature.alpha.item() != alpha
 
 
 @pytest.mark.parametrize("algorithm, kwargs, n_calls", [
