@@ -4,54 +4,41 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+
+
+def _bounded(text: str, cast: Callable[[str], float], low: float, strict: bool, kind: str) -> float:
+    """``text`` as a number of ``kind`` above ``low`` (argparse reports ``argument --option: must be ...``)."""
+    try:
+        value = cast(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be {kind}, got {text!r}") from None
+    if value < low or (strict and value == low):
+        raise argparse.ArgumentTypeError(f"must be {kind}, got {value}")
+    return value
 
 
 def positive_int(text: str) -> int:
-    """An integer >= 1 (argparse reports ``argument --option: must be a positive integer, got ...``)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+    """An integer >= 1."""
+    return _bounded(text, int, 0, True, "a positive integer")
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0."""
+    return _bounded(text, int, 0, False, "a non-negative integer")
+
+
+def positive_float(text: str) -> float:
+    """A number > 0."""
+    return _bounded(text, float, 0.0, True, "a number > 0")
+
+
+def non_negative_float(text: str) -> float:
+    """A number >= 0."""
+    return _bounded(text, float, 0.0, False, "a number >= 0")
 
 
 def report_error(command: str, error: Exception | str) -> int:
     """Print ``sb3-stitch COMMAND: error: ...`` to stderr (argparse's style) and return exit status 2."""
     print(f"sb3-stitch {command}: error: {error}", file=sys.stderr)
     return 2
-
-
-def non_negative_int(text: str) -> int:
-    """An integer >= 0 (argparse reports ``argument --option: must be a non-negative integer, got ...``)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
-
-
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-
-
-def positive_float(text: str) -> float:
-    """A number > 0."""
-    value = _number(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
-
-
-def non_negative_float(text: str) -> float:
-    """A number >= 0."""
-    value = _number(text)
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
