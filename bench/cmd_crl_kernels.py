@@ -9,9 +9,13 @@ temperature step) and one update on a fixed batch (loss, backward, Adam). The en
 enough to repeat on a shared machine.
 
 Times are the CPU time of this (single-threaded) process, so that other processes on a shared machine
-inflate them far less than wall time; each figure is the median over ``--repeats`` repeats.
+inflate them far less than wall time; each figure is the median over ``--repeats`` repeats. A fresh
+process returns freed multi-MiB tensors to the system, and page faults then slow code that allocates
+them (as one acting block of 256 rows does) by up to 30%; inside ``learn()`` the allocator is warm. To
+time that state, raise glibc's thresholds:
 
-    python bench/cmd_crl_kernels.py [--repeats 7] [--encoding raw]
+    MALLOC_MMAP_THRESHOLD_=268435456 MALLOC_TRIM_THRESHOLD_=1073741824 \
+        python bench/cmd_crl_kernels.py [--repeats 7] [--encoding raw]
 """
 
 from __future__ import annotations

@@ -138,8 +138,9 @@ class ContrastivePolicy(GoalConditionedPolicy):
 
         phi's input layer is affine in ``[s, one_hot(a)]``, so its output is ``W_s s + b + W_a[a]``:
         ``W_s s + b`` is computed once per row and each action adds its row of ``W_a``, instead of
-        multiplying ``n_actions`` copies of ``s`` through the layer. (A training batch has one action per
-        row and takes the plain network: there, the backward of the row gather is the slower one.)
+        multiplying ``n_actions`` copies of ``s`` through the layer. A training batch, one action per row,
+        takes the plain network (:meth:`embed_state_actions`): a gather of ``W_a``'s rows would save
+        nothing there and its backward is slower than the one-hot product's.
         """
         first, rest = _input_layer_and_rest(self.phi)
 
