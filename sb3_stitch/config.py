@@ -34,7 +34,7 @@ DEFAULT_SECTION = "default"
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "monitor_kwargs")
 # Constructor arguments that the launchers set, so a config must not.
 LAUNCHER_KEYS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"})
-POLICY_LAUNCHER_KEYS = frozenset({"observation_space", "action_space", "lr_schedule"})
+POLICY_LAUNCHER_KEYS = frozenset({"observation_space", "action_space", "lr_schedule", "target_critic"})
 # Keys whose string values rl-zoo evaluates as Python (the CLI takes plain YAML values only).
 ZOO_EVALUATED = frozenset({"policy_kwargs", "replay_buffer_kwargs", "monitor_kwargs", "learning_rate"})
 

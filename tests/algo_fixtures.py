@@ -63,10 +63,13 @@ def set_linear_weights(model: GoalConditionedAlgorithm, online_scale: float, tar
     """Give the online and target critics of a :data:`LINEAR` action-value model fixed random weights.
 
     Different scales keep the two critics apart, so that a target computed from the wrong one fails.
+    Monte-Carlo models have no target critic.
     """
     generator = torch.Generator().manual_seed(0)
     with torch.no_grad():
         for network, scale in ((model.policy.critic, online_scale), (model.policy.critic_target, target_scale)):
+            if network is None:
+                continue
             layer = network.layers[0]
             layer.weight.copy_(torch.randn(layer.weight.shape, generator=generator) * scale)
             layer.bias.copy_(torch.randn(layer.bias.shape, generator=generator) * scale)

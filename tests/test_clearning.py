@@ -123,11 +123,14 @@ def test_bad_parameters_raise_value_errors_naming_them(env, kwargs, name):
 @pytest.mark.parametrize("target", ["td", "mc"])
 def test_save_load_round_trip_and_target_updates(env, tmp_path, target):
     model = CLearning("MultiInputPolicy", env, target=target, weighting="ratio", **BRIEF_TRAINING)
-    initial_target = [p.clone() for p in model.policy.critic_target.parameters()]
-    model.learn(100)
-    final_target = model.policy.critic_target.parameters()
-    moved = any(not torch.equal(a, b) for a, b in zip(initial_target, final_target))
-    assert moved == (target == "td")  # MC does not bootstrap, so it skips the Polyak update
+    if target == "td":
+        initial_target = [p.clone() for p in model.policy.critic_target.parameters()]
+        model.learn(100)
+        final_target = model.policy.critic_target.parameters()
+        assert any(not torch.equal(a, b) for a, b in zip(initial_target, final_target))  # Polyak-updated
+    else:  # MC does not bootstrap: no target critic at all
+        model.learn(100)
+        assert model.policy.critic_target is None
     loaded = assert_round_trip(model, env, tmp_path / "clearning")
     assert (loaded.target, loaded.weighting, loaded.goal_mixture) == (target, "ratio", model.goal_mixture)
 

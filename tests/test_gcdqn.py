@@ -107,7 +107,10 @@ def test_gradients_reach_only_the_online_critic(env, target):
     model = make_model(env, target)
     model.critic_loss(with_returns(grid_batch(BATCH_SIZE))).loss.backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.policy.critic.parameters())
-    assert all(p.grad is None for p in model.policy.critic_target.parameters())
+    if target == "td":
+        assert all(p.grad is None for p in model.policy.critic_target.parameters())
+    else:  # Monte-Carlo targets read no target critic, so none is built
+        assert model.policy.critic_target is None
     assert model.policy.temperature.log_alpha.grad is None
 
 
@@ -194,16 +197,20 @@ def test_learns_on_every_env_front(front):
 @pytest.mark.parametrize("target", ["td", "mc"])
 def test_save_load_round_trip(env, tmp_path, target):
     model = GCDQN("MultiInputPolicy", env, target=target, **BRIEF_TRAINING)
-    initial_target = [p.clone() for p in model.policy.critic_target.parameters()]
+    initial_target = [p.clone() for p in model.policy.critic_target.parameters()] if target == "td" else []
     model.learn(100)
-    if target == "td":  # (MC never reads the target critic)
+    if target == "td":  # (MC builds no target critic)
         final_target = model.policy.critic_target.parameters()
         assert any(not torch.equal(a, b) for a, b in zip(initial_target, final_target))
     loaded = assert_round_trip(model, env, tmp_path / "gcdqn")
     assert (loaded.target, loaded.goal_mixture) == (target, model.goal_mixture)
     assert loaded.replay_buffer.compute_mc_returns == (target == "mc")
-    for online, target_copy in ((loaded.policy.critic, model.policy.critic),
-                                (loaded.policy.critic_target, model.policy.critic_target)):
+    pairs = [(loaded.policy.critic, model.policy.critic)]
+    if target == "td":
+        pairs.append((loaded.policy.critic_target, model.policy.critic_target))
+    else:
+        assert loaded.policy.critic_target is None
+    for online, target_copy in pairs:
         for a, b in zip(online.parameters(), target_copy.parameters()):
             torch.testing.assert_close(a, b, rtol=0, atol=0)
 

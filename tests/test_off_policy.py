@@ -194,12 +194,14 @@ def test_one_train_call_updates_target_counter_temperature_and_logs(env, monkeyp
 
 @pytest.mark.parametrize("algorithm", [CLearning, GCDQN])
 def test_target_network_is_skipped_without_bootstrapping(env, algorithm):
+    """Monte-Carlo targets never read a target critic: none is built, so none is Polyak-updated."""
     model = trained(algorithm, env, target="mc", tau=0.5)
     assert not model.uses_target_network
-    before = perturbed_target(model)
-    model.train(STEPS, batch_size=BATCH)
-    for p, q in zip(model.policy.critic_target.parameters(), before):
-        torch.testing.assert_close(p, q, rtol=0, atol=0)
+    assert model.policy.critic_target is None
+    model.train(STEPS, batch_size=BATCH)  # no Polyak step to take
+    with pytest.raises(RuntimeError, match="without a target critic"):
+        model.policy.action_values(torch.zeros(1, 9, dtype=torch.uint8), torch.zeros(1, 9, dtype=torch.uint8),
+                                   target=True)
 
 
 @pytest.mark.parametrize("temperature_lr, expected", [(None, "schedule"), (0.02, 0.02)])

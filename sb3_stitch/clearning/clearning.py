@@ -9,9 +9,8 @@ import torch.nn.functional as F
 
 from sb3_stitch.clearning.policies import CLearningPolicy, MultiInputPolicy
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import CriticLoss, GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import TARGETS, CriticLoss, GoalConditionedAlgorithm
 
-TARGETS = ("td", "mc")
 WEIGHTINGS = ("self_normalized", "ratio")
 # The positives each target trains on: TD bootstraps from the next state, MC reads future states directly.
 GOAL_MIXTURES: dict[str, dict[str, float]] = {"td": {"next": 1.0}, "mc": {"future": 1.0}}

@@ -28,7 +28,7 @@ from sb3_stitch.cli.options import non_negative_int, positive_int, report_error
 from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
-from sb3_stitch.common.off_policy import check_device
+from sb3_stitch.common.off_policy import TARGETS, check_device
 from sb3_stitch.common.networks import PRECISIONS
 from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_logger import PROGRESS_FILE, RunLogState
@@ -38,7 +38,6 @@ from sb3_stitch.config import (
     model_kwargs, parse_params, select_section,
 )
 
-TARGETS = ("td", "mc")
 N_EVALUATIONS = 10  # evaluations during training when --eval-freq is not given (the last at the end)
 EVAL_SEED_OFFSET = 10_000  # evaluation layouts are drawn from a stream the training envs never use
 CHECKPOINT_INTERVAL_S = 600  # a checkpoint at least this often (wall time) unless --checkpoint-freq 0

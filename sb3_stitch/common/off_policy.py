@@ -23,8 +23,10 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, GoalReplaySamples
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.spaces import check_goal_observation, check_goal_spaces
+from sb3_stitch.config import constructor_parameters
 
 TEMPERATURE_GOALS = ("random", "fresh_random", "batch")
+TARGETS = ("td", "mc")  # the critic targets of the algorithms that have both (GCDQN, C-learning)
 
 
 class CriticLoss(NamedTuple):
@@ -167,6 +169,9 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             **{**self.replay_buffer_kwargs, "goal_mixture": self.goal_mixture, "gamma": self.gamma,
                "compute_mc_returns": self.needs_mc_returns},
         )
+        if "target_critic" in constructor_parameters(self.policy_class):
+            # Built only where the loss reads it (see uses_target_network).
+            self.policy_kwargs = {**self.policy_kwargs, "target_critic": self.uses_target_network}
         super()._setup_model()
         self._create_aliases()
 

@@ -194,16 +194,34 @@ class ActionValuePolicy(GoalConditionedPolicy):
 
     GCDQN reads the outputs as Q-values and C-learning as classifier logits; both act on the ensemble
     mean.
+
+    Parameters
+    ----------
+    target_critic : bool
+        Build the target copy. The algorithm sets it: Monte-Carlo targets never read a target critic,
+        so those models neither build nor save nor Polyak-update one.
+    Other parameters: see :class:`GoalConditionedPolicy`.
     """
+
+    def __init__(self, *args: Any, target_critic: bool = True, **kwargs: Any) -> None:
+        self.target_critic = bool(target_critic)  # read by _build_critic, which the base __init__ calls
+        super().__init__(*args, **kwargs)
 
     def _build_critic(self) -> None:
         self.critic = self.make_network(2 * self.grid_features, self.n_actions)
-        self.critic_target = self.make_network(2 * self.grid_features, self.n_actions)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
+        self.critic_target = None
+        if self.target_critic:
+            self.critic_target = self.make_network(2 * self.grid_features, self.n_actions)
+            self.critic_target.load_state_dict(self.critic.state_dict())
+            self.critic_target.requires_grad_(False)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "target_critic": self.target_critic}
 
     def action_values(self, observation: th.Tensor, goal: th.Tensor, target: bool = False) -> th.Tensor:
         """Per-member outputs (n_critics, B, n_actions) of the online or the target critic."""
+        if target and self.critic_target is None:
+            raise RuntimeError("this policy was built without a target critic (target_critic=False)")
         network = self.critic_target if target else self.critic
         return network(self.encode(observation, goal))
 

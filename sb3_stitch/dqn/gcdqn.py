@@ -8,10 +8,9 @@ import torch as th
 import torch.nn.functional as F
 
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import CriticLoss, GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import TARGETS, CriticLoss, GoalConditionedAlgorithm
 from sb3_stitch.dqn.policies import GCDQNPolicy, MultiInputPolicy
 
-TARGETS = ("td", "mc")
 
 
 class GCDQN(GoalConditionedAlgorithm):
@@ -19,8 +18,9 @@ class GCDQN(GoalConditionedAlgorithm):
 
     The critic Q(s, g, .) is an ensemble (default 2) trained with MSE on every member towards
 
-    - ``target="td"``: ``r + gamma * max_a' mean_members Q_target(s', a', g)``, always bootstrapping
-      (the tasks have no terminal states);
+    - ``target="td"``: ``r + gamma * (1 - done) * max_a' mean_members Q_target(s', a', g)``; ``done``
+      marks terminal transitions (``terminate_on_success=True``; truncations bootstrap, and the paper's
+      tasks never terminate);
     - ``target="mc"``: the discounted return under the relabeled goal, to the end of the stored
       episode.
 
@@ -59,7 +59,8 @@ class GCDQN(GoalConditionedAlgorithm):
                 return batch.mc_returns.view(-1)
             next_q = self.policy.action_values(batch.next_observations["observation"],
                                                batch.next_observations["desired_goal"], target=True)
-            return batch.rewards.view(-1) + self.gamma * next_q.mean(dim=0).max(dim=1).values
+            bootstrap = (1.0 - batch.dones.view(-1)) * next_q.mean(dim=0).max(dim=1).values
+            return batch.rewards.view(-1) + self.gamma * bootstrap
 
     def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
         targets = self.td_targets(batch)
