@@ -106,3 +106,13 @@ def test_sb3_check_env_passes_on_gymnasium_make(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         check_env(env)
+
+
+def test_net_arch_takes_sb3s_list_of_hidden_sizes():
+    env = BoxMovingVecEnv(2, grid_size=3, n_boxes=1, seed=0)
+    model = GCDQN("MultiInputPolicy", env, policy_kwargs={"net_arch": [32, 16]}, buffer_size=100)
+    assert model.policy.net_arch == {"arch": "mlp", "hidden_sizes": (32, 16)}
+    widths = [layer.out_features for layer in model.policy.critic.layers if hasattr(layer, "out_features")]
+    assert widths == [32, 16, 6]
+    with pytest.raises(ValueError, match="net_arch as a list must hold positive layer widths"):
+        GCDQN("MultiInputPolicy", env, policy_kwargs={"net_arch": [32, 0]}, buffer_size=100)

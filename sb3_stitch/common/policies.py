@@ -28,16 +28,26 @@ CRITIC_SIZES = {
 }
 
 
-def resolve_critic(net_arch: str | dict[str, Any] | None) -> dict[str, Any]:
-    """Critic architecture from a size name ("small" / "big") or an explicit dict with ``arch``."""
+def resolve_critic(net_arch: str | dict[str, Any] | list[int] | tuple[int, ...] | None) -> dict[str, Any]:
+    """The critic spec of ``net_arch``: a preset name, SB3's list of hidden sizes, or an explicit dict.
+
+    ``[256, 256]`` (SB3's habit) is the MLP ``{"arch": "mlp", "hidden_sizes": (256, 256)}``.
+    """
     if net_arch is None:
         net_arch = "small"
     if isinstance(net_arch, str):
         if net_arch not in CRITIC_SIZES:
-            raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)} or a dict with 'arch', got {net_arch!r}")
+            raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)}, a list of hidden sizes or a dict "
+                             f"with 'arch', got {net_arch!r}")
         return dict(CRITIC_SIZES[net_arch])
+    if isinstance(net_arch, (list, tuple)):
+        if not net_arch or any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1
+                               for n in net_arch):
+            raise ValueError(f"net_arch as a list must hold positive layer widths, e.g. [256, 256], got {net_arch!r}")
+        return {"arch": "mlp", "hidden_sizes": tuple(int(n) for n in net_arch)}
     if not isinstance(net_arch, dict) or "arch" not in net_arch:
-        raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)} or a dict with 'arch', got {net_arch!r}")
+        raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)}, a list of hidden sizes or a dict "
+                         f"with 'arch', got {net_arch!r}")
     return dict(net_arch)
 
 
@@ -51,9 +61,9 @@ class GoalConditionedPolicy(BasePolicy):
     action_space : spaces.Discrete
     lr_schedule : Schedule
         Learning rate of the critic and of the temperature.
-    net_arch : str or dict
-        "small" (MLP (256, 256), the paper's default), "big" (residual, width 1024, 2 blocks) or a
-        dict ``{"arch": "mlp" | "residual", ...network kwargs}``.
+    net_arch : str, list or dict
+        "small" (MLP (256, 256), the paper's default), "big" (residual, width 1024, 2 blocks), SB3's
+        list of hidden sizes (``[256, 256]``: an MLP) or a dict ``{"arch": "mlp" | "residual", ...}``.
     encoding : str
         Input encoding of the grid codes: "raw" (paper default), "scaled", "onehot", "factored".
     n_critics : int
