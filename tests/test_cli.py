@@ -209,7 +209,7 @@ BAD_REQUESTS = [
     ({"buffer_size": 6}, [], "buffer_size must give at least 2 slots per env (>= 2 * n_envs = 8), got 6"),
     ({"target": "lambda"}, [], "target must be one of ('td', 'mc'), got 'lambda'"),
     ({"policy": "CnnPolicy"}, [], "policy must be one of ['MultiInputPolicy'] or a dotted import path"),
-    ({"policy_kwargs": {"net_arch": "huge"}}, [], "net_arch must be one of ['big', 'small'] or a dict"),
+    ({"policy_kwargs": {"net_arch": "huge"}}, [], "net_arch must be one of ['big', 'small'], a list of hidden sizes or a dict"),
     ({"policy_kwargs": "dict(net_arch='big')"}, [], "policy_kwargs must be a mapping, got \"dict("),
     ({"policy_kwargs": {"width": 3}}, [],
      "unknown policy_kwargs ['width'] for GCDQNPolicy; valid: ['encoding'"),
