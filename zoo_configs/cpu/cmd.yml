@@ -1,6 +1,7 @@
 # Contrastive Metric Distillation at CPU scale.
-# CPU scale: each experiment of zoo_configs/cmd.yml (same sections) on 400k env steps, ~10-15 minutes
-# per run (the MRN energy is the costly part) on one CPU thread (`sb3-stitch train --num-threads 1`,
+# CPU scale: each experiment of zoo_configs/cmd.yml (same sections) on 400k env steps, about 6 minutes
+# per run (measured: 64k steps of Quarters 4x4 in 55 s with another job on the second core; the MRN
+# energy is the costly part) on one CPU thread (`sb3-stitch train --num-threads 1`,
 # its default); it exercises the pipeline and shows early trends, not the paper's final numbers.
 # Every algorithm gets the same budget, so that CPU-scale runs compare at equal env steps.
 #
@@ -16,10 +17,11 @@
 # raw codes), a fixed temperature learning rate 3e-3 and, for critics with a target network, tau 0.05
 # (paper 0.005). With the paper's values nothing learns within this budget (GCDQN-TD on Quarters 4x4:
 # 3% train success after 400k steps); with these, GCDQN-TD reaches 1.00 train and 1.00 test success
-# there in ~2.5 minutes. The full-scale files keep the paper's values.
+# there in 76 s of training (README, `make run`). The full-scale files keep the paper's values.
 # Contrastive critics also measure the temperature's entropy on 64 of the batch's 256 observations
 # (temperature_batch_size; the paper: all of them): that step evaluates the state-action encoder once per
-# action, and on a CPU it cost more than the loss (36 -> 65 CRL updates/s).
+# action, and on a CPU it cost more than the loss (CRL: 47 -> 70 updates/s in session 2's
+# bench/train_throughput.py).
 
 default: &cpu
   n_envs: 64

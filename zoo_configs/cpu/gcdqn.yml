@@ -16,7 +16,7 @@
 # raw codes), a fixed temperature learning rate 3e-3 and, for critics with a target network, tau 0.05
 # (paper 0.005). With the paper's values nothing learns within this budget (GCDQN-TD on Quarters 4x4:
 # 3% train success after 400k steps); with these, GCDQN-TD reaches 1.00 train and 1.00 test success
-# there in ~2.5 minutes. The full-scale files keep the paper's values.
+# there in 76 s of training (README, `make run`). The full-scale files keep the paper's values.
 
 default: &cpu
   n_envs: 64
