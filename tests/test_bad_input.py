@@ -116,3 +116,18 @@ def test_net_arch_takes_sb3s_list_of_hidden_sizes():
     assert widths == [32, 16, 6]
     with pytest.raises(ValueError, match="net_arch as a list must hold positive layer widths"):
         GCDQN("MultiInputPolicy", env, policy_kwargs={"net_arch": [32, 0]}, buffer_size=100)
+
+
+@pytest.mark.parametrize("name", ["GCDQN", "CLearning", "CRL", "CMD"])
+def test_help_shows_every_constructor_parameter(name):
+    """Every parameter, forwarded ones included, is in the signature help() and IDEs read."""
+    import inspect
+
+    import sb3_stitch
+
+    parameters = inspect.signature(getattr(sb3_stitch, name)).parameters
+    for expected in ("policy", "env", "learning_rate", "buffer_size", "tau", "temperature_goals", "policy_kwargs",
+                     "seed", "device"):
+        assert expected in parameters, expected
+    assert parameters["learning_rate"].kind is inspect.Parameter.KEYWORD_ONLY
+    assert parameters["learning_rate"].default == 3e-4

@@ -9,7 +9,7 @@ import torch.nn.functional as F
 
 from sb3_stitch.clearning.policies import CLearningPolicy, MultiInputPolicy
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import TARGETS, CriticLoss, GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import TARGETS, CriticLoss, GoalConditionedAlgorithm, explicit_signature
 
 WEIGHTINGS = ("self_normalized", "ratio")
 # The positives each target trains on: TD bootstraps from the next state, MC reads future states directly.
@@ -24,6 +24,7 @@ def taken_action_values(values: th.Tensor, actions: th.Tensor) -> th.Tensor:
     return values.gather(2, index).squeeze(2)
 
 
+@explicit_signature
 class CLearning(GoalConditionedAlgorithm):
     """C-learning: a classifier C(s, a, g) = sigmoid(f(s, a, g)) of whether g is a future state of (s, a).
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 from typing import ClassVar
 
 from sb3_stitch.cmd.policies import CMDPolicy, MultiInputPolicy
+from sb3_stitch.common.off_policy import explicit_signature
 from sb3_stitch.crl.crl import CRL
 
 
+@explicit_signature
 class CMD(CRL):
     """CRL whose energy is minus the MRN quasimetric between the embeddings, ``e = -d(phi(s, a), psi(g))``.
 

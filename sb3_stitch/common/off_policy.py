@@ -8,6 +8,7 @@ update, Polyak target update), logging and the save parameters. An algorithm add
 
 from __future__ import annotations
 
+import inspect
 from abc import abstractmethod
 from typing import Any, ClassVar, NamedTuple
 
@@ -47,6 +48,24 @@ class CriticLoss(NamedTuple):
     loss: th.Tensor
     logs: dict[str, th.Tensor]
     random_goal_logits: th.Tensor | None = None
+
+
+def explicit_signature(cls: type) -> type:
+    """Give an algorithm class the full signature of its constructor chain.
+
+    The algorithms add a few parameters and forward the rest (``**kwargs``) to
+    :class:`GoalConditionedAlgorithm`; with the merged signature ``help(GCDQN)``, ``inspect.signature``
+    and IDEs show every parameter with its type and default, as for SB3's ``DQN``. Forwarded
+    parameters are keyword-only, which is how the constructors accept them.
+    """
+    init = next(vars(klass)["__init__"] for klass in cls.__mro__ if "__init__" in vars(klass))
+    own = inspect.signature(init).parameters
+    cls.__signature__ = inspect.Signature([
+        parameter if parameter.name in own and parameter.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
+        else parameter.replace(kind=inspect.Parameter.KEYWORD_ONLY)
+        for parameter in constructor_parameters(cls).values()
+    ])
+    return cls
 
 
 class GoalConditionedAlgorithm(OffPolicyAlgorithm):

@@ -9,7 +9,7 @@ import torch as th
 import torch.nn.functional as F
 
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import CriticLoss, GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import CriticLoss, GoalConditionedAlgorithm, explicit_signature
 from sb3_stitch.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 LOSSES = ("sigmoid_bce", "infonce")
@@ -45,6 +45,7 @@ def contrastive_loss(logits: th.Tensor, loss: str = "sigmoid_bce",
     return value
 
 
+@explicit_signature
 class CRL(GoalConditionedAlgorithm):
     """Contrastive RL: the critic ``exp(e(phi(s, a), psi(g)))`` learns the discounted goal occupancy.
 

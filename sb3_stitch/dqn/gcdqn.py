@@ -8,11 +8,12 @@ import torch as th
 import torch.nn.functional as F
 
 from sb3_stitch.common.buffers import GoalReplaySamples
-from sb3_stitch.common.off_policy import TARGETS, CriticLoss, GoalConditionedAlgorithm
+from sb3_stitch.common.off_policy import TARGETS, CriticLoss, GoalConditionedAlgorithm, explicit_signature
 from sb3_stitch.dqn.policies import GCDQNPolicy, MultiInputPolicy
 
 
 
+@explicit_signature
 class GCDQN(GoalConditionedAlgorithm):
     """Goal-conditioned DQN (the paper's DQN-TD / DQN-MC).
 
