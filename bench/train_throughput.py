@@ -222,7 +222,7 @@ def fp32_twin(label: str) -> str | None:
 
 
 def report(rows: dict[str, Figures]) -> None:
-    console = Console(width=160)
+    console = Console(width=200)
     table = Table(title=f"Training throughput, {TASK.task_id}, batch {BATCH_SIZE}, torch threads "
                         f"{th.get_num_threads()}", caption=STOCK_DIFFERENCES)
     for column in ("agent", "env steps/s of learn()", "collect transitions/s", "updates/s in train()",
