@@ -85,7 +85,7 @@ def main() -> None:
     for column in ("measure", "by hand", "on Ray", "Ray vs by hand"):
         table.add_column(column, justify="right")
     table.add_row("ray.init (once per sweep)", "", f"{init:.1f} s", "")
-    table.add_row("one trial, wall", f"{hand_one:.1f} s", f"{ray_one:.1f} s", f"+{ray_one - hand_one:.1f} s")
+    table.add_row("one trial, wall", f"{hand_one:.1f} s", f"{ray_one:.1f} s", f"{ray_one - hand_one:+.1f} s")
     steps = 2 * args.timesteps
     table.add_row("2 concurrent trials, env steps/s", f"{steps / hand_two:,.0f}", f"{steps / ray_two:,.0f}",
                   f"{hand_two / ray_two:.0%}")
