@@ -41,7 +41,6 @@ from sb3_stitch.config import (
 N_EVALUATIONS = 10  # evaluations during training when --eval-freq is not given (the last at the end)
 EVAL_SEED_OFFSET = 10_000  # evaluation layouts are drawn from a stream the training envs never use
 CHECKPOINT_INTERVAL_S = 600  # a checkpoint at least this often (wall time) unless --checkpoint-freq 0
-CHECKPOINT_DIR = "checkpoint"
 
 
 def algorithms_with(parameter: str) -> list[str]:
@@ -213,9 +212,18 @@ def whole_rollouts(steps: int, rollout: int, option: str, console: Console) -> i
     return rounded
 
 
-def rollout_size(model: Any) -> int:
-    """Env steps (all envs together) of one rollout: ``train_freq`` steps of every env."""
-    return int(model.train_freq.frequency) * int(model.n_envs)
+def rollout_size(train_freq: Any, n_envs: int) -> int:
+    """Env steps (all envs together) of one rollout: ``train_freq`` steps of every env.
+
+    ``train_freq`` as SB3 takes it: ``n``, ``(n, "step")`` (a list in a YAML config) or a ``TrainFreq``.
+    """
+    frequency = getattr(train_freq, "frequency", train_freq)
+    return int(frequency if isinstance(frequency, int) else frequency[0]) * int(n_envs)
+
+
+def checkpoint_settings(freq: int) -> dict[str, Any]:
+    """The ``checkpoint`` entry of ``config.yml``: env steps between checkpoints (0: none), wall-time bound."""
+    return {"freq": freq, "max_interval_s": CHECKPOINT_INTERVAL_S if freq else None}
 
 
 def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes: int, checkpoint_freq: int,
@@ -237,7 +245,7 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
         "algo_name": request.algo,
         "conf": {"file": str(request.conf), "section": request.section},
         "eval": {"freq": eval_freq, "episodes": eval_episodes, "seed": request.seed + EVAL_SEED_OFFSET},
-        "checkpoint": {"freq": checkpoint_freq, "max_interval_s": CHECKPOINT_INTERVAL_S if checkpoint_freq else None},
+        "checkpoint": checkpoint_settings(checkpoint_freq),
         "support": {"track_pairs": bool(track_pairs)},
         "device": str(model.device),
     }
@@ -292,7 +300,7 @@ def _session(request: TrainRequest, config: dict[str, Any], run_dir: Path, devic
     def record_progress(saved: Checkpoint) -> None:
         write_run_state(run_dir, RUNNING, saved.num_timesteps, request.n_timesteps)
 
-    checkpointer = CheckpointCallback(run_dir / CHECKPOINT_DIR, save_freq=freq or None,
+    checkpointer = CheckpointCallback(run_dir / runs.CHECKPOINT_DIR, save_freq=freq or None,
                                       max_interval=config["checkpoint"]["max_interval_s"], parts=parts,
                                       on_save=record_progress)
     return TrainingSession(model, request, config, run_dir, evaluation, support, checkpointer, checkpoint)
@@ -303,7 +311,7 @@ def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
     device = resolve_device(args.device, console)
     request = resolve(args)
     model = build_model(request, device)
-    rollout = rollout_size(model)
+    rollout = rollout_size(model.train_freq, model.n_envs)
     option = "--timesteps" if args.timesteps is not None else "n_timesteps"
     request.n_timesteps = whole_rollouts(request.n_timesteps, rollout, option, console)
     eval_freq = args.eval_freq or max(request.n_timesteps // N_EVALUATIONS, 1)
@@ -342,7 +350,7 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
         raise ConfigError(f"run {run_dir} is {state.describe()}: it cannot be resumed while it runs")
     device = resolve_device(args.device, console)
     request = request_from_config(config)
-    checkpoint = latest_checkpoint(Path(run_dir) / CHECKPOINT_DIR)
+    checkpoint = latest_checkpoint(Path(run_dir) / runs.CHECKPOINT_DIR)
     done = checkpoint.num_timesteps if checkpoint is not None else 0
     if checkpoint is None and state is not None and state.num_timesteps > 0:
         raise ConfigError(f"run {run_dir} is {state.describe()} but holds no complete checkpoint "
@@ -353,8 +361,7 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
         model = build_model(request, device)
         for name in (runs.EVALUATIONS_FILE, PROGRESS_FILE):
             (Path(run_dir) / name).unlink(missing_ok=True)
-    train_freq = config["hyperparams"]["train_freq"]  # SB3 takes n or (n, "step")
-    rollout = int(train_freq if isinstance(train_freq, int) else train_freq[0]) * request.n_envs
+    rollout = rollout_size(config["hyperparams"]["train_freq"], request.n_envs)
     if args.timesteps is not None:
         request.n_timesteps = whole_rollouts(args.timesteps, rollout, "--timesteps", console)
     if request.n_timesteps <= done and (state is None or state.is_complete):
@@ -364,7 +371,7 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
         raise ConfigError(f"--timesteps {request.n_timesteps:,} is below the {done:,} env steps the run has done")
     if args.checkpoint_freq is not None:
         freq = args.checkpoint_freq and whole_rollouts(args.checkpoint_freq, rollout, "--checkpoint-freq", console)
-        config["checkpoint"] = {"freq": freq, "max_interval_s": CHECKPOINT_INTERVAL_S if freq else None}
+        config["checkpoint"] = checkpoint_settings(freq)
     config["n_timesteps"] = request.n_timesteps
     runs.write_config(run_dir, config)
     return _session(request, config, Path(run_dir), device, model=model, checkpoint=checkpoint)
