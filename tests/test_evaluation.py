@@ -176,6 +176,49 @@ def test_evaluation_rows_are_tidy():
     assert by_key["gap", "success"] == 1.0
 
 
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_one_split_draws_the_episodes_it_draws_next_to_the_other(split):
+    """The planner acts on the layouts alone, so equal results mean equal episodes."""
+    both = evaluate_stitching(Planner(max_moves=2), FEW_TO_MANY, n_episodes=6, seed=5)
+    alone = evaluate_stitching(Planner(max_moves=2), FEW_TO_MANY, n_episodes=6, seed=5, splits=[split])
+    assert set(alone) == {split}  # no gap without both splits
+    np.testing.assert_equal(alone[split].as_dict(), both[split].as_dict())  # nan == nan here
+    rows = evaluation_rows(alone, timesteps=7)
+    assert {row["split"] for row in rows} == {split} and len(rows) == len(METRICS)
+
+
+@pytest.mark.parametrize("splits", [[], ["validation"], ["train", "dev"]])
+def test_unknown_or_no_splits_raise_naming_the_splits(splits):
+    with pytest.raises(ValueError, match=r"splits must be a non-empty subset of \('train', 'test'\)"):
+        evaluate_stitching(Idle(), tiny_task(), n_episodes=2, splits=splits)
+    with pytest.raises(ValueError, match="splits"):
+        StitchingEvalCallback(tiny_task(), splits=splits)
+
+
+def test_a_train_only_callback_never_touches_the_test_split(env, tmp_path, monkeypatch):
+    """Tuning runs evaluate the train split alone: no test rows, no gap, no best model by test success."""
+    seen = []
+    original = evaluation.rollout_split
+
+    def spy(model, config, *args, **kwargs):
+        seen.append(config)
+        return original(model, config, *args, **kwargs)
+
+    monkeypatch.setattr(evaluation, "rollout_split", spy)
+    model = GCDQN("MultiInputPolicy", env, **BRIEF_TRAINING)
+    logger = RecordingLogger()
+    model.set_logger(logger)
+    log_path = tmp_path / "evaluations.csv"
+    callback = StitchingEvalCallback(tiny_task(), eval_freq=20, n_eval_episodes=4, seed=0, log_path=log_path,
+                                     best_model_save_path=tmp_path / "best", splits=["train"])
+    model.learn(100, callback=callback)
+    rows = read_rows(log_path)
+    assert {row["split"] for row in rows} == {"train"} and len(rows) == 3 * len(METRICS)
+    assert seen == [tiny_task().config("train")] * 3
+    assert all(not key.startswith(("eval/test", "eval/gap")) for key, _ in logger.records)
+    assert not (tmp_path / "best").exists()
+
+
 @pytest.mark.parametrize("kwargs", [{"n_episodes": 0}, {"n_episodes": -3}])
 def test_bad_episode_counts_raise(kwargs):
     with pytest.raises(ValueError, match="n_episodes"):
@@ -253,7 +296,7 @@ def scripted_results(test_successes: list[float]):
     """Stand-in for evaluate_stitching: fixed results with the given test successes, in order."""
     queue = list(test_successes)
 
-    def fake(model, task, n_episodes, seed, deterministic):
+    def fake(model, task, n_episodes, seed, deterministic, splits):
         split = SplitResult(success=queue.pop(0), success_any=1.0, boxes_on_target=1.0,
                             first_success_step=3.0, n_episodes=n_episodes)
         train = SplitResult(1.0, 1.0, 1.0, 2.0, n_episodes)

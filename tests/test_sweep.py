@@ -69,6 +69,24 @@ def test_expansion_is_the_product_of_the_axes(conf, tmp_path):
     assert {t.algo_label for t in sweep.trials} == {"gcdqn_td", "crl"}
 
 
+@pytest.mark.parametrize("splits", [["train"], "train"])
+def test_a_train_only_sweep_evaluates_the_train_split_alone(conf, tmp_path, splits):
+    """Tuning sweeps set ``eval_splits: [train]`` in base (a list, or one name) and never see the test split."""
+    spec = tiny_spec(conf, algo=["gcdqn_td"], seed=[0])
+    spec["base"] = {"eval_freq": 400, "eval_episodes": 4, "checkpoint_freq": 0, "timesteps": 800,
+                    "eval_splits": splits, "no_progress_bar": True}
+    with pytest.raises(SpecError, match="no_progress_bar"):  # set by the sweep itself
+        expand(spec, out=tmp_path / "out")
+    del spec["base"]["no_progress_bar"]
+    (trial,) = expand(spec, out=tmp_path / "out").trials
+    assert trial.argv[trial.argv.index("--eval-splits") + 1] == "train"
+    assert main([*trial.argv, "--no-progress-bar"]) == 0
+    config = yaml.safe_load((trial.run_dir / "config.yml").read_text())
+    assert config["eval"]["splits"] == ["train"]
+    evaluations = pd.read_csv(trial.run_dir / "evaluations.csv")
+    assert set(evaluations["split"]) == {"train"} and sorted(set(evaluations["timesteps"])) == [400, 800]
+
+
 @pytest.mark.parametrize("change, message", [
     ({"colour": "red"}, r"unknown keys \['colour'\]"),
     ({"axes": {"task": ["no_stitching-g3-b1"]}}, r"missing \['algo'\]"),

@@ -21,12 +21,13 @@ from rich.console import Console
 from tqdm import TqdmExperimentalWarning
 
 from sb3_stitch.common.tracker import SupportTracker
-from envs import REGIMES, Task, env_id, make_task
+from envs import REGIMES, SPLITS, Task, env_id, make_task
 from sb3_stitch import ALGORITHMS, StitchingEvalCallback
 from sb3_stitch import runs
 from sb3_stitch.cli.options import non_negative_int, positive_int, report_error
 from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
+from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
 from sb3_stitch.common.off_policy import TARGETS, check_device
 from sb3_stitch.common.networks import PRECISIONS
@@ -83,6 +84,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                              f"None means {N_EVALUATIONS} evaluations per run")
     parser.add_argument("--eval-episodes", type=positive_int, default=200,
                         help="evaluation episodes per split")
+    parser.add_argument("--eval-splits", nargs="+", choices=SPLITS, default=list(SPLITS),
+                        help="splits evaluated during training; tuning runs evaluate train alone, so the test "
+                             "split is never seen while hyperparameters are chosen")
     parser.add_argument("--checkpoint-freq", type=non_negative_int, default=None,
                         help=f"env steps (all envs together, rounded up to whole rollouts) between "
                              f"checkpoints; None means at every evaluation and at least every "
@@ -227,7 +231,8 @@ def checkpoint_settings(freq: int) -> dict[str, Any]:
 
 
 def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes: int, checkpoint_freq: int,
-               track_pairs: bool, variant: str | None = None) -> dict[str, Any]:
+               track_pairs: bool, variant: str | None = None,
+               eval_splits: tuple[str, ...] = SPLITS) -> dict[str, Any]:
     """The ``config.yml`` of the run (the keys of docs/run_layout.md first), from the built model."""
     hyperparams = runs.resolved_hyperparams(model, request.hyperparams)
     return {
@@ -244,7 +249,8 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
         "hyperparams": hyperparams,
         "algo_name": request.algo,
         "conf": {"file": str(request.conf), "section": request.section},
-        "eval": {"freq": eval_freq, "episodes": eval_episodes, "seed": request.seed + EVAL_SEED_OFFSET},
+        "eval": {"freq": eval_freq, "episodes": eval_episodes, "seed": request.seed + EVAL_SEED_OFFSET,
+                 "splits": list(eval_splits)},
         "checkpoint": checkpoint_settings(checkpoint_freq),
         "support": {"track_pairs": bool(track_pairs)},
         "device": str(model.device),
@@ -288,7 +294,8 @@ def _session(request: TrainRequest, config: dict[str, Any], run_dir: Path, devic
     n_envs = request.n_envs
     evaluation = StitchingEvalCallback(request.task, eval_freq=max(config["eval"]["freq"] // n_envs, 1),
                                        n_eval_episodes=config["eval"]["episodes"], seed=config["eval"]["seed"],
-                                       log_path=run_dir / runs.EVALUATIONS_FILE)
+                                       log_path=run_dir / runs.EVALUATIONS_FILE,
+                                       splits=config["eval"].get("splits", SPLITS))
     support = SupportTracker(run_dir, track_pairs=config["support"]["track_pairs"])
     log = RunLogState(run_dir)
     parts = {"evaluation": evaluation, "support": support, "log": log}
@@ -319,7 +326,7 @@ def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
     if checkpoint_freq:
         checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq", console)
     config = run_config(request, model, eval_freq, args.eval_episodes, checkpoint_freq, args.track_pairs,
-                        args.variant)
+                        args.variant, check_splits(args.eval_splits))
     run_dir = runs.run_dir_of(args.run_dir, config["algo"], request.task, request.seed, args.variant)
     _prepare_run_dir(run_dir, args.overwrite)
     runs.write_config(run_dir, config)

@@ -10,6 +10,7 @@ import csv
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -64,26 +65,41 @@ def rollout_split(model: Predictor, config: EnvConfig, n_episodes: int, seed: in
     )
 
 
+def check_splits(splits: Sequence[str]) -> tuple[str, ...]:
+    """``splits`` as a tuple in the canonical order, checked: a non-empty subset of ``SPLITS``."""
+    unknown = [split for split in splits if split not in SPLITS]
+    if unknown or not splits:
+        raise ValueError(f"splits must be a non-empty subset of {SPLITS}, got {list(splits)!r}")
+    return tuple(split for split in SPLITS if split in splits)
+
+
 def evaluate_stitching(model: Predictor, task: Task, n_episodes: int = 200, seed: int = 0,
-                       deterministic: bool = False, progress_bar: bool = False) -> dict[str, Any]:
-    """Evaluate on the task's train and test splits.
+                       deterministic: bool = False, progress_bar: bool = False,
+                       splits: Sequence[str] = SPLITS) -> dict[str, Any]:
+    """Evaluate on the task's train and test splits (or on the ``splits`` given).
 
     Actions are sampled from the Boltzmann policy by default, as the paper evaluates. Returns
-    ``{"train": SplitResult, "test": SplitResult, "gap": train success - test success}``.
+    ``{"train": SplitResult, "test": SplitResult, "gap": train success - test success}``; ``gap`` only
+    when both splits are evaluated. Each split keeps its own seed (``seed + SPLITS.index(split)``), so
+    evaluating one split draws the same episodes as evaluating both. A tuning run evaluates the train
+    split alone, so that the test split is never seen while hyperparameters are chosen.
     """
     results: dict[str, Any] = {
-        split: rollout_split(model, task.config(split), n_episodes, seed + i, deterministic, progress_bar)
-        for i, split in enumerate(SPLITS)
+        split: rollout_split(model, task.config(split), n_episodes, seed + SPLITS.index(split), deterministic,
+                             progress_bar)
+        for split in check_splits(splits)
     }
-    results["gap"] = results["train"].success - results["test"].success
+    if all(split in results for split in SPLITS):
+        results["gap"] = results["train"].success - results["test"].success
     return results
 
 
 def evaluation_rows(results: dict[str, Any], timesteps: int) -> list[dict[str, Any]]:
     """Tidy rows (timesteps, split, metric, value) of one evaluation, as in ``evaluations.csv``."""
     rows = [{"timesteps": timesteps, "split": split, "metric": metric, "value": value}
-            for split in SPLITS for metric, value in results[split].as_dict().items()]
-    rows.append({"timesteps": timesteps, "split": "gap", "metric": "success", "value": results["gap"]})
+            for split in SPLITS if split in results for metric, value in results[split].as_dict().items()]
+    if "gap" in results:
+        rows.append({"timesteps": timesteps, "split": "gap", "metric": "success", "value": results["gap"]})
     return rows
 
 
@@ -99,14 +115,16 @@ class StitchingEvalCallback(BaseCallback):
 
     Logs ``eval/train/<metric>``, ``eval/test/<metric>`` and ``eval/gap`` to SB3's logger (so to
     tensorboard and CSV), appends tidy rows to ``log_path`` (``evaluations.csv``) and keeps the best
-    model by test success in ``best_model_save_path``. Its state (:meth:`state_dict`) goes into
+    model by test success in ``best_model_save_path`` (when the test split is among ``splits``). Its state (:meth:`state_dict`) goes into
     checkpoints, and restoring it truncates ``log_path`` to the rows written by then.
     """
 
     def __init__(self, task: Task, eval_freq: int = 10_000, n_eval_episodes: int = 200, seed: int = 0,
                  deterministic: bool = False, log_path: str | os.PathLike | None = None,
-                 best_model_save_path: str | os.PathLike | None = None, verbose: int = 0) -> None:
+                 best_model_save_path: str | os.PathLike | None = None, verbose: int = 0,
+                 splits: Sequence[str] = SPLITS) -> None:
         super().__init__(verbose)
+        self.splits = check_splits(splits)
         if eval_freq < 1:
             raise ValueError(f"eval_freq must be >= 1, got {eval_freq}")
         if n_eval_episodes < 1:
@@ -170,20 +188,25 @@ class StitchingEvalCallback(BaseCallback):
             keep_csv_rows(self.log_path, self._rows_written)
 
     def evaluate(self) -> dict[str, Any]:
-        results = evaluate_stitching(self.model, self.task, self.n_eval_episodes, self.seed, self.deterministic)
+        results = evaluate_stitching(self.model, self.task, self.n_eval_episodes, self.seed, self.deterministic,
+                                     splits=self.splits)
         results["timesteps"] = self.num_timesteps
         self.last_results = results
         self._evaluated_updates = getattr(self.model, "_n_updates", None)
-        for split in SPLITS:
+        for split in self.splits:
             for metric, value in results[split].as_dict().items():
                 self.logger.record(f"eval/{split}/{metric}", value)
-        self.logger.record("eval/gap", results["gap"])
+        if "gap" in results:
+            self.logger.record("eval/gap", results["gap"])
         if self.verbose:
-            print(f"Eval at {self.num_timesteps} steps: train success {results['train'].success:.3f}, "
-                  f"test success {results['test'].success:.3f}, gap {results['gap']:+.3f}")
+            figures = [f"{split} success {results[split].success:.3f}" for split in self.splits]
+            if "gap" in results:
+                figures.append(f"gap {results['gap']:+.3f}")
+            print(f"Eval at {self.num_timesteps} steps: {', '.join(figures)}")
         if self.log_path is not None:
             self._append_rows(evaluation_rows(results, self.num_timesteps))
-        if self.best_model_save_path is not None and results["test"].success > self.best_test_success:
+        if (self.best_model_save_path is not None and "test" in results
+                and results["test"].success > self.best_test_success):
             self.best_test_success = results["test"].success
             self.best_model_save_path.mkdir(parents=True, exist_ok=True)
             self.model.save(self.best_model_save_path / "best_model")

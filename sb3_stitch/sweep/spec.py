@@ -100,6 +100,8 @@ def _option_args(dest: str, value: Any, actions: Mapping[str, argparse.Action], 
         if not isinstance(value, bool):
             raise SpecError(f"{where}: {dest} is a flag: true or false, got {value!r}")
         return [flag] if value else []
+    if isinstance(value, list):  # an nargs="+" option, e.g. eval_splits: [train]
+        return [flag, *map(str, value)]
     return [flag, str(value)]
 
 
