@@ -87,6 +87,17 @@ def test_a_train_only_sweep_evaluates_the_train_split_alone(conf, tmp_path, spli
     assert set(evaluations["split"]) == {"train"} and sorted(set(evaluations["timesteps"])) == [400, 800]
 
 
+def test_conf_templates_name_the_algorithm_or_its_label(conf, tmp_path):
+    per_label = tmp_path / "gcdqn_mc.yml"
+    per_label.write_text(conf.read_text())
+    spec = tiny_spec(conf, algo=["gcdqn_mc"], seed=[0], conf=[str(tmp_path / "{label}.yml")])
+    (trial,) = expand(spec, out=tmp_path / "out").trials
+    assert trial.argv[trial.argv.index("--conf") + 1] == str(per_label.resolve())
+    spec["axes"]["conf"] = [str(tmp_path / "{target}.yml")]
+    with pytest.raises(SpecError, match=r"conf: .*\{algo\}.*\{label\}"):
+        expand(spec, out=tmp_path / "out")
+
+
 @pytest.mark.parametrize("change, message", [
     ({"colour": "red"}, r"unknown keys \['colour'\]"),
     ({"axes": {"task": ["no_stitching-g3-b1"]}}, r"missing \['algo'\]"),

@@ -8,7 +8,8 @@ A spec (``zoo_configs/sweeps/*.yml``)::
       eval_freq: 200_000
     axes:                          # every combination is a trial
       algo: [gcdqn_td, crl]        # registry name, plus _td / _mc where the algorithm has a target
-      conf: ["zoo_configs/compare/{algo}.yml"]   # {algo}: the registry name (gcdqn, crl, ...)
+      conf: ["zoo_configs/compare/{algo}.yml"]   # {algo}: the registry name (gcdqn, crl, ...),
+                                   # {label}: the axis value (gcdqn_td, crl, ...)
       task: [few_to_many-g4-b3-m1] # task ids (envs.task_from_id)
       critic: [small]
       variant:                     # named overrides of hyperparameters or policy_kwargs
@@ -234,7 +235,12 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: lis
     if target is not None:
         argv += ["--target", target]
     if "conf" in combo:
-        argv += ["--conf", str(Path(str(combo["conf"]).format(algo=algo)).resolve())]
+        try:
+            conf = str(combo["conf"]).format(algo=algo, label=label)
+        except (KeyError, IndexError, ValueError) as error:
+            raise SpecError(f"{where}.conf: {combo['conf']!r} is not a valid template ({error!r}); it may use "
+                            f"{{algo}} (e.g. gcdqn) and {{label}} (e.g. gcdqn_td)") from None
+        argv += ["--conf", str(Path(conf).resolve())]
     if "critic" in combo:
         argv += ["--critic", str(combo["critic"])]
     if "timesteps" in combo:

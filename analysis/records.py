@@ -1,0 +1,196 @@
+"""Compact run records: what a finished run leaves behind for the results, without models or buffers.
+
+A run directory holds megabytes to gigabytes (``model.zip``, checkpoints with replay buffers, the
+support index, tensorboard events). The results of docs/results.md need far less, and must survive a
+fresh machine, so they are committed as records: per run, a folder with
+
+- ``config.yml``, ``evaluations.csv`` and ``run_state.json``, copied unchanged (so a record is a run
+  directory without a model, and :func:`analysis.runs.load_runs` reads it as one);
+- ``record.json``: figures measured once, at export time, from the model and the training support:
+  greedy success per split, the support's size and coverage, the closed / open label of the test split,
+  and the off-support statistics of the test rollouts;
+- ``episodes.csv``: one row per rolled-out episode (split, success, off-support fraction, first step
+  off support), for the off-support figures.
+
+``python -m analysis.records RUN_ROOT --out docs/results/<experiment>`` exports every complete run
+under ``RUN_ROOT``, keeping its path below the root.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch as th
+from tqdm import tqdm
+
+from analysis.measures import closed_vs_open, coverage, off_support
+from analysis.runs import find_run_dirs, incomplete_runs, load_model, read_config
+from envs import SPLITS
+from envs.tasks import task_from_id
+from sb3_stitch.common.evaluation import check_splits, evaluate_stitching
+from sb3_stitch.common.rollouts import rollout
+from sb3_stitch.common.run_state import STATE_FILE
+from sb3_stitch.common.support import SupportIndex
+from sb3_stitch.runs import CONFIG_FILE, EVALUATIONS_FILE, SUPPORT_FILE
+
+RECORD_FILE = "record.json"
+EPISODES_FILE = "episodes.csv"
+COPIED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, STATE_FILE)
+DEFAULT_EPISODES = 200  # per split, as the training-time evaluation of the results
+DEFAULT_SEED = 20_000  # a layout stream that neither training (seed) nor its evaluation (seed + 10,000) uses
+
+
+def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED
+                ) -> tuple[dict[str, Any], pd.DataFrame]:
+    """The record figures of one run (``record.json``) and its per-episode table (``episodes.csv``).
+
+    Boltzmann rollouts (the paper's metric) give the per-episode table and the off-support figures;
+    greedy success comes from a second evaluation with ``deterministic=True`` on the same layouts.
+    Split ``i`` of ``SPLITS`` uses seed ``seed + i`` in both. Only the splits the run evaluated during
+    training (``eval.splits`` of its config) are measured: a tuning run's record never sees the test split.
+    """
+    run_dir = Path(run_dir)
+    config = read_config(run_dir)
+    task = task_from_id(config["task_id"])
+    splits = check_splits(config.get("eval", {}).get("splits", SPLITS))
+    model = load_model(run_dir)
+    support = SupportIndex.load(run_dir / SUPPORT_FILE)
+    episodes, per_split, closed = [], {}, None
+    for split in splits:
+        offset = SPLITS.index(split)
+        with th.random.fork_rng():
+            th.manual_seed(seed + offset)
+            rollouts = rollout(model, task.config(split), n_episodes, seed + offset)
+        off = off_support(rollouts, support)
+        episodes.append(pd.DataFrame({
+            "split": split, "episode": np.arange(n_episodes), "success": rollouts.success.astype(int),
+            "off_support_fraction": off.off_fraction.round(4), "first_off_step": off.first_off_step}))
+        per_split[split] = {
+            "success": float(rollouts.success.mean()),
+            "left_support": float((~off.stayed).mean()),
+            "off_support_fraction": float(off.off_fraction.mean()),
+            "success_stayed": off.success_stayed, "success_left": off.success_left,
+        }
+        if split == "test":
+            closed = closed_vs_open(rollouts.init_grids, support)
+    greedy = evaluate_stitching(model, task, n_episodes, seed, deterministic=True, splits=splits)
+    for split in splits:
+        per_split[split]["greedy_success"] = greedy[split].success
+    covered = coverage(support, task.config("train"))
+    record = {
+        "run": {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
+        "episodes_per_split": n_episodes, "seed": seed,
+        "support": {"n_states": len(support), "coverage": covered.fraction, "n_reachable": covered.n_reachable},
+        "test_setup": None if closed is None else {"label": closed.label,
+                                                   "closed_fraction": closed.closed_fraction},
+        "splits": per_split,
+    }
+    return _json_ready(record), pd.concat(episodes, ignore_index=True)
+
+
+def _json_ready(value: Any) -> Any:
+    """``value`` with numpy scalars as Python numbers and NaN as None (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {key: _json_ready(item) for key, item in value.items()}
+    if isinstance(value, (float, np.floating)):
+        return None if np.isnan(value) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def export_record(run_dir: str | Path, record_dir: str | Path, n_episodes: int = DEFAULT_EPISODES,
+                  seed: int = DEFAULT_SEED) -> Path:
+    """Write the record of the complete run ``run_dir`` into ``record_dir`` (replacing an older one)."""
+    run_dir, record_dir = Path(run_dir), Path(record_dir)
+    status = dict(incomplete_runs([run_dir]))
+    if run_dir in status:
+        raise ValueError(f"{run_dir} is {status[run_dir]}: only complete runs are recorded")
+    record, episodes = measure_run(run_dir, n_episodes, seed)
+    if record_dir.exists():
+        shutil.rmtree(record_dir)
+    record_dir.mkdir(parents=True)
+    for name in COPIED_FILES:
+        shutil.copy2(run_dir / name, record_dir / name)
+    (record_dir / RECORD_FILE).write_text(json.dumps(record, indent=1) + "\n")
+    episodes.to_csv(record_dir / EPISODES_FILE, index=False)
+    return record_dir
+
+
+def export_records(root: str | Path, out: str | Path, n_episodes: int = DEFAULT_EPISODES,
+                   seed: int = DEFAULT_SEED, skip_existing: bool = False) -> list[Path]:
+    """Record every complete run under ``root`` into ``out``, keeping its path below ``root``.
+
+    Incomplete runs are listed on stderr and left out; ``skip_existing`` keeps records already written
+    (a sweep's records can be exported as its runs finish).
+    """
+    root, out = Path(root), Path(out)
+    run_dirs = find_run_dirs(root)
+    left_out = dict(incomplete_runs(run_dirs))
+    for run_dir, status in left_out.items():
+        print(f"not recorded: {run_dir} is {status}", file=sys.stderr)
+    written = []
+    for run_dir in tqdm([d for d in run_dirs if d not in left_out], desc="records", unit="run"):
+        target = out / run_dir.relative_to(root)
+        if skip_existing and (target / RECORD_FILE).is_file():
+            continue
+        written.append(export_record(run_dir, target, n_episodes, seed))
+    return written
+
+
+def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
+    """The ``record.json`` figures of every record under ``paths``: one row per (record, split).
+
+    Columns: the run's identity (``algo``, ``task``, ``variant``, ``seed``), ``split``, the per-split
+    figures, the support's size and coverage, the test set-up's label and closed fraction, and
+    ``record_dir``.
+    """
+    rows = []
+    for record_dir in find_run_dirs(paths):
+        path = record_dir / RECORD_FILE
+        if not path.is_file():
+            raise FileNotFoundError(f"{record_dir} is not a record: missing {path} (export it with "
+                                    f"python -m analysis.records)")
+        record = json.loads(path.read_text())
+        run, setup = record["run"], record["test_setup"] or {}
+        for split, figures in record["splits"].items():
+            rows.append({"algo": run["algo"], "task": run["task_id"], "variant": run["variant"],
+                         "seed": run["seed"], "split": split, **figures,
+                         "support_states": record["support"]["n_states"],
+                         "support_coverage": record["support"]["coverage"],
+                         "test_label": setup.get("label"),
+                         "test_closed_fraction": setup.get("closed_fraction"),
+                         "record_dir": str(record_dir)})
+    return pd.DataFrame(rows).astype({"success_stayed": float, "success_left": float})
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m analysis.records", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("root", type=Path, help="root of run directories (e.g. a sweep's --out)")
+    parser.add_argument("--out", type=Path, required=True, help="root of the records (e.g. docs/results/<name>)")
+    parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="rollout episodes per split")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of the rollouts")
+    parser.add_argument("--skip-existing", action="store_true", help="keep records already written")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be a positive integer, got {args.episodes}")
+    try:
+        written = export_records(args.root, args.out, args.episodes, args.seed, args.skip_existing)
+    except (FileNotFoundError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"{len(written)} record(s) written under {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

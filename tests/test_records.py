@@ -1,0 +1,115 @@
+"""Run records (``analysis.records``): what is committed of a finished run, and that it reads back.
+
+Two tiny runs are trained once per module through ``sb3-stitch train``: one evaluated on both splits,
+one (a tuning run) on the train split alone.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from algo_fixtures import TINY_CONFIG
+from analysis.records import (COPIED_FILES, EPISODES_FILE, RECORD_FILE, export_record, export_records,
+                              load_records, main)
+from analysis.runs import load_runs
+from sb3_stitch.cli import main as cli_main
+from sb3_stitch.common.run_state import INTERRUPTED, write_run_state
+
+EPISODES = 12
+
+
+@pytest.fixture(scope="module")
+def runs_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("records")
+    conf = root / "tiny.yml"
+    conf.write_text(yaml.safe_dump({"default": TINY_CONFIG}))
+    common = ["train", "--conf", str(conf), "--task", "few_to_many", "--grid-size", "3", "--n-boxes", "2",
+              "--run-dir", str(root / "runs"), "--eval-freq", "200", "--eval-episodes", "4", "--no-progress-bar"]
+    assert cli_main(common) == 0
+    assert cli_main([*common, "--variant", "tuning", "--eval-splits", "train"]) == 0
+    return root / "runs"
+
+
+def run_of(root: Path, variant: str | None = None) -> Path:
+    base = root / "gcdqn_td" / "few_to_many-g3-b2-m1"
+    return (base / variant if variant else base) / "seed_0"
+
+
+def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp_path):
+    run_dir = run_of(runs_root)
+    record_dir = export_record(run_dir, tmp_path / "record", n_episodes=EPISODES)
+    assert sorted(p.name for p in record_dir.iterdir()) == sorted([*COPIED_FILES, RECORD_FILE, EPISODES_FILE])
+    for name in COPIED_FILES:
+        assert (record_dir / name).read_bytes() == (run_dir / name).read_bytes()
+    record = json.loads((record_dir / RECORD_FILE).read_text())
+    episodes = pd.read_csv(record_dir / EPISODES_FILE)
+    assert len(episodes) == 2 * EPISODES and set(episodes["split"]) == {"train", "test"}
+    for split, figures in record["splits"].items():
+        rows = episodes[episodes["split"] == split]
+        assert figures["success"] == pytest.approx(rows["success"].mean())
+        assert figures["left_support"] == pytest.approx((rows["first_off_step"] >= 0).mean())
+        assert figures["off_support_fraction"] == pytest.approx(rows["off_support_fraction"].mean(), abs=1e-4)
+        assert 0.0 <= figures["greedy_success"] <= 1.0
+        # An episode that never left the support has no first off-support step and no off-support state.
+        stayed = rows["first_off_step"] < 0
+        assert (rows.loc[stayed, "off_support_fraction"] == 0).all()
+        assert (rows.loc[~stayed, "off_support_fraction"] > 0).all()
+    assert record["test_setup"]["label"] in ("closed", "open")
+    assert 0 < record["support"]["coverage"] <= 1 and record["support"]["n_states"] > 0
+    assert record["run"] == {"algo": "gcdqn_td", "task_id": "few_to_many-g3-b2-m1", "variant": None, "seed": 0,
+                             "n_timesteps": 400}
+
+
+def test_a_record_reads_back_as_a_complete_run(runs_root, tmp_path):
+    run_dir = run_of(runs_root)
+    record_dir = export_record(run_dir, tmp_path / "record", n_episodes=EPISODES)
+    from_run = load_runs(run_dir).drop(columns="run_dir")
+    from_record = load_runs(record_dir).drop(columns="run_dir")
+    pd.testing.assert_frame_equal(from_run, from_record)
+    assert from_record["complete"].all()
+
+
+def test_a_tuning_record_never_measures_the_test_split(runs_root, tmp_path):
+    record_dir = export_record(run_of(runs_root, "tuning"), tmp_path / "record", n_episodes=EPISODES)
+    record = json.loads((record_dir / RECORD_FILE).read_text())
+    assert list(record["splits"]) == ["train"] and record["test_setup"] is None
+    assert set(pd.read_csv(record_dir / EPISODES_FILE)["split"]) == {"train"}
+    table = load_records(record_dir)
+    assert list(table["split"]) == ["train"] and table["test_label"].isna().all()
+
+
+def test_export_keeps_paths_and_skips_existing_records(runs_root, tmp_path):
+    out = tmp_path / "records"
+    written = export_records(runs_root, out, n_episodes=EPISODES)
+    assert sorted(p.relative_to(out).as_posix() for p in written) == [
+        "gcdqn_td/few_to_many-g3-b2-m1/seed_0", "gcdqn_td/few_to_many-g3-b2-m1/tuning/seed_0"]
+    assert export_records(runs_root, out, n_episodes=EPISODES, skip_existing=True) == []
+    table = load_records(out)
+    assert sorted(table["variant"].fillna("-").unique()) == ["-", "tuning"]
+    assert len(table) == 3  # two splits of the first run, the train split of the tuning run
+    np.testing.assert_array_equal(table["seed"], 0)
+
+
+def test_incomplete_runs_are_refused_and_left_out(runs_root, tmp_path, capsys):
+    copy = tmp_path / "runs" / "gcdqn_td" / "few_to_many-g3-b2-m1" / "seed_0"
+    copy.parent.mkdir(parents=True)
+    shutil.copytree(run_of(runs_root), copy)
+    write_run_state(copy, INTERRUPTED, 200, 400)
+    with pytest.raises(ValueError, match="interrupted at 200 / 400 env steps: only complete runs"):
+        export_record(copy, tmp_path / "record")
+    assert export_records(tmp_path / "runs", tmp_path / "out") == []
+    assert "not recorded" in capsys.readouterr().err
+
+
+def test_the_command_line_reports_a_missing_root(tmp_path, capsys):
+    assert main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "out")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([str(tmp_path), "--out", str(tmp_path / "out"), "--episodes", "0"])
