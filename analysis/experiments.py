@@ -1,0 +1,123 @@
+"""The tables of docs/results.md, computed from committed run records (:mod:`analysis.records`) alone.
+
+- :func:`tuning_table`: a tuning study (train split only), one row per (agent, setting), with the
+  setting each agent keeps;
+- :func:`experiment_table`: an experiment's final IQM [95% CI] per agent on train, test and the gap,
+  greedy success next to it, and whether the training curve had stopped rising;
+- :func:`replace_block`: put a generated table between ``<!-- results:NAME -->`` markers of a
+  markdown file, so rebuilding the tables never touches the prose around them.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from analysis.records import load_records
+from analysis.runs import final_values, load_runs
+from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning_curves, summarize
+
+# A training curve counts as converged when its IQM at the end is at most this much above its IQM at
+# the evaluation closest to 80% of the budget (the protocol: "no longer rising over the last 20%").
+CONVERGENCE_TOLERANCE = 0.02
+CONVERGENCE_POINT = 0.8
+
+
+def with_variant_label(df: pd.DataFrame, column: str = "algo") -> pd.DataFrame:
+    """``algo`` as ``load_runs`` labels it (``crl[l2]`` for a named variant) in a records table."""
+    named = df["variant"].notna() & (df["variant"] != "default")
+    return df.assign(**{column: np.where(named, df[column] + "[" + df["variant"].fillna("") + "]", df[column])})
+
+
+def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
+    """One row per tuning trial: final train success, its mean over evaluations, and the choice.
+
+    Each agent keeps the setting with the highest final train success; ties go to the higher mean over
+    the evaluations (the faster learner), then to the first setting in the table. Only the train split
+    exists in a tuning record, so the test split cannot influence the choice.
+    """
+    df = load_runs(records)
+    if (df["split"] != "train").any():
+        raise ValueError("tuning records must hold the train split only (train --eval-splits train); found "
+                         f"splits {sorted(df['split'].unique())}")
+    success = df[df["metric"] == "success"]
+    rows = []
+    for _, run in success.groupby("run_dir", sort=False):
+        run = run.sort_values("timesteps")
+        agent, _, setting = run["algo"].iloc[0].partition("[")  # load_runs labels variants algo[variant]
+        rows.append({"agent": agent, "setting": setting.rstrip("]") or "default",
+                     "final_train_success": run["value"].iloc[-1], "mean_train_success": run["value"].mean(),
+                     "timesteps": int(run["timesteps"].iloc[-1])})
+    table = pd.DataFrame(rows).sort_values(["agent", "setting"], kind="stable").reset_index(drop=True)
+    order = table.sort_values(["final_train_success", "mean_train_success"], ascending=False, kind="stable")
+    chosen = order.groupby("agent", sort=False).head(1).index
+    return table.assign(chosen=table.index.isin(chosen))
+
+
+def converged(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> pd.DataFrame:
+    """Per agent: train-success IQM at 80% of the budget and at the end, and whether it stopped rising."""
+    curves = learning_curves(df, splits=("train",), reps=reps, seed=seed)
+    rows = []
+    for algo, curve in curves.groupby("algo", sort=True):
+        curve = curve.sort_values("timesteps")
+        end = curve["timesteps"].iloc[-1]
+        at = curve.iloc[int(np.argmin(np.abs(curve["timesteps"].to_numpy() - CONVERGENCE_POINT * end)))]
+        final = curve["iqm"].iloc[-1]
+        rows.append({"algo": algo, "train_at_80": at["iqm"], "train_final": final,
+                     "converged": bool(final - at["iqm"] <= CONVERGENCE_TOLERANCE)})
+    return pd.DataFrame(rows)
+
+
+def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEFAULT_REPS,
+                     seed: int = DEFAULT_SEED) -> pd.DataFrame:
+    """Final success per agent: IQM [95% stratified bootstrap CI] on train, test and the gap, greedy too.
+
+    Boltzmann success (the paper's metric) is the last training-time evaluation of ``evaluations.csv``;
+    greedy success is the records' ``greedy_success`` (same number of episodes, measured at export).
+    """
+    df = load_runs(records)
+    summary = summarize(final_values(df[df["metric"] == "success"]), reps=reps, seed=seed)
+    cells = summary.assign(cell=summary.apply(format_interval, axis=1))
+    wide = cells.pivot(index="algo", columns="split", values="cell")[["train", "test", "gap"]]
+    table = wide.join(summary.groupby("algo")["n_seeds"].min())
+    greedy = with_variant_label(load_records(records))
+    greedy_iqm = summarize(greedy.rename(columns={"greedy_success": "value"}).assign(critic="-", metric="-"),
+                           by=["algo", "split"], reps=reps, seed=seed)
+    for split in ("train", "test"):
+        rows = greedy_iqm[greedy_iqm["split"] == split].set_index("algo")
+        table[f"greedy {split}"] = rows["iqm"].reindex(table.index).round(3)
+    table = table.join(converged(df, reps, seed).set_index("algo")[["train_at_80", "converged"]])
+    table["train_at_80"] = table["train_at_80"].round(3)
+    return table.reset_index()
+
+
+def markdown(table: pd.DataFrame) -> str:
+    """A pipe table for docs (numbers as they are formatted in ``table``)."""
+    header = "| " + " | ".join(map(str, table.columns)) + " |"
+    rule = "|" + "|".join("---" for _ in table.columns) + "|"
+    body = ["| " + " | ".join(_cell(value) for value in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join([header, rule, *body])
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (float, np.floating)):
+        return "n/a" if np.isnan(value) else f"{value:.3f}"
+    return str(value)
+
+
+def replace_block(text: str, name: str, content: str) -> str:
+    """``text`` with the lines between ``<!-- results:name -->`` and ``<!-- /results:name -->`` replaced.
+
+    Raises ValueError when the markers are missing, so a renamed section is noticed, not skipped.
+    """
+    pattern = re.compile(rf"(<!-- results:{re.escape(name)} -->\n).*?(<!-- /results:{re.escape(name)} -->)",
+                         re.DOTALL)
+    if not pattern.search(text):
+        raise ValueError(f"no '<!-- results:{name} -->' ... '<!-- /results:{name} -->' block in the document")
+    return pattern.sub(lambda match: match.group(1) + content.rstrip("\n") + "\n" + match.group(2), text)

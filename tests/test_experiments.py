@@ -1,0 +1,116 @@
+"""The tables of docs/results.md (``analysis.experiments``): the tuning choice, the experiment table
+computed from records, and the marker blocks that rebuilding rewrites."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from algo_fixtures import TINY_CONFIG
+from analysis.experiments import (converged, experiment_table, markdown, replace_block, tuning_table,
+                                  with_variant_label)
+from analysis.records import export_records
+from analysis.runs import load_runs
+from analysis.stats import iqm
+from sb3_stitch.cli import main as cli_main
+from sb3_stitch.common.run_state import COMPLETE, write_run_state
+from sb3_stitch.runs import write_config
+
+TASK = "few_to_many-g4-b3-m1"
+
+
+def fake_record(root: Path, algo: str, variant: str, curve: dict[str, list[float]], seed: int = 0) -> Path:
+    """A record directory with the given success per split at 100, 200, ... env steps."""
+    run_dir = root / algo / TASK / variant / f"seed_{seed}"
+    run_dir.mkdir(parents=True)
+    steps = 100 * len(next(iter(curve.values())))
+    write_config(run_dir, {"algo": algo, "task_id": TASK, "critic": "small", "variant": variant, "seed": seed,
+                           "n_timesteps": steps})
+    rows = [{"timesteps": 100 * (i + 1), "split": split, "metric": "success", "value": value}
+            for split, values in curve.items() for i, value in enumerate(values)]
+    pd.DataFrame(rows).to_csv(run_dir / "evaluations.csv", index=False)
+    write_run_state(run_dir, COMPLETE, steps, steps)
+    return run_dir
+
+
+def test_each_agent_keeps_its_best_final_train_success_ties_to_the_faster_learner(tmp_path):
+    fake_record(tmp_path, "crl", "lr1e-3_dot", {"train": [0.0, 0.2, 0.5]})
+    fake_record(tmp_path, "crl", "lr1e-3_l2", {"train": [0.4, 0.5, 0.5]})  # ties on final, higher mean
+    fake_record(tmp_path, "crl", "lr3e-4_l2", {"train": [0.0, 0.0, 0.1]})
+    fake_record(tmp_path, "gcdqn_td", "lr1e-3_tau0.05", {"train": [0.0, 0.0, 0.0]})
+    fake_record(tmp_path, "gcdqn_td", "lr3e-4_tau0.05", {"train": [0.0, 0.0, 0.0]})  # all tied: the first
+    table = tuning_table(tmp_path)
+    assert list(table.columns) == ["agent", "setting", "final_train_success", "mean_train_success", "timesteps",
+                                   "chosen"]
+    chosen = table[table["chosen"]].set_index("agent")["setting"].to_dict()
+    assert chosen == {"crl": "lr1e-3_l2", "gcdqn_td": "lr1e-3_tau0.05"}
+    row = table[(table["agent"] == "crl") & (table["setting"] == "lr1e-3_dot")].iloc[0]
+    assert row["final_train_success"] == 0.5 and row["mean_train_success"] == pytest.approx(0.7 / 3)
+
+
+def test_a_tuning_study_that_saw_the_test_split_is_refused(tmp_path):
+    fake_record(tmp_path, "crl", "lr1e-3_dot", {"train": [0.5], "test": [0.4]})
+    with pytest.raises(ValueError, match="train split only"):
+        tuning_table(tmp_path)
+
+
+def test_convergence_compares_the_end_with_80_percent_of_the_budget(tmp_path):
+    for seed in range(3):
+        fake_record(tmp_path, "rising", "default", {"train": [0.1 * i for i in range(11)]}, seed)
+        fake_record(tmp_path, "flat", "default", {"train": [min(0.2 * i, 0.9) for i in range(11)]}, seed)
+    table = converged(load_runs(tmp_path), reps=50).set_index("algo")
+    assert not table.loc["rising", "converged"] and table.loc["flat", "converged"]
+    assert table.loc["rising", "train_at_80"] == pytest.approx(0.8)  # the evaluation at 800 of 1,000 steps
+
+
+def test_variant_labels_match_those_of_load_runs():
+    df = pd.DataFrame({"algo": ["crl", "crl", "crl"], "variant": ["l2", None, "default"]})
+    assert list(with_variant_label(df)["algo"]) == ["crl[l2]", "crl", "crl"]
+
+
+@pytest.fixture(scope="module")
+def records(tmp_path_factory) -> Path:
+    """Records of three seeds of a tiny GCDQN-TD run on Few-to-Many 3x3."""
+    root = tmp_path_factory.mktemp("experiment")
+    conf = root / "tiny.yml"
+    conf.write_text(yaml.safe_dump({"default": TINY_CONFIG}))
+    for seed in range(3):
+        assert cli_main(["train", "--conf", str(conf), "--task", "few_to_many", "--grid-size", "3", "--n-boxes",
+                         "2", "--run-dir", str(root / "runs"), "--eval-freq", "100", "--eval-episodes", "8",
+                         "--seed", str(seed), "--no-progress-bar"]) == 0
+    export_records(root / "runs", root / "records", n_episodes=8)
+    return root / "records"
+
+
+def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence(records):
+    table = experiment_table(records, reps=200)
+    assert list(table.columns) == ["algo", "train", "test", "gap", "n_seeds", "greedy train", "greedy test",
+                                   "train_at_80", "converged"]
+    (row,) = table.itertuples(index=False)
+    assert row.algo == "gcdqn_td" and row.n_seeds == 3
+    df = load_runs(records)
+    final = df[(df["timesteps"] == df["timesteps"].max()) & (df["metric"] == "success")]
+    for split in ("train", "test", "gap"):
+        expected = iqm(final.loc[final["split"] == split, "value"].to_numpy())
+        assert getattr(row, split).startswith(f"{expected:.3f} [")
+    assert 0.0 <= row._5 <= 1.0 and 0.0 <= row._6 <= 1.0  # greedy train / test IQM
+
+
+def test_markdown_tables_format_numbers_flags_and_missing_values():
+    table = pd.DataFrame({"agent": ["a", "b"], "x": [0.12345, np.nan], "ok": [True, False]})
+    assert markdown(table).splitlines() == ["| agent | x | ok |", "|---|---|---|", "| a | 0.123 | yes |",
+                                            "| b | n/a | no |"]
+
+
+def test_blocks_are_replaced_between_their_markers_only():
+    text = "intro\n<!-- results:a -->\nold\n<!-- /results:a -->\nmiddle\n<!-- results:b -->\n<!-- /results:b -->\n"
+    updated = replace_block(replace_block(text, "a", "new table\n"), "b", "other")
+    assert updated == ("intro\n<!-- results:a -->\nnew table\n<!-- /results:a -->\nmiddle\n"
+                       "<!-- results:b -->\nother\n<!-- /results:b -->\n")
+    assert replace_block(updated, "a", "new table") == updated  # rebuilding twice changes nothing
+    with pytest.raises(ValueError, match="no '<!-- results:c -->'"):
+        replace_block(text, "c", "x")
