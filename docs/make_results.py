@@ -7,7 +7,7 @@ Each experiment's records were exported from its sweep's runs with
 
 - writes the tables into docs/results.md between ``<!-- results:NAME -->`` markers (the prose around
   them is left alone), and as CSV next to the records;
-- draws the figures into ``docs/results/<sweep>/figures/`` (PNG + PDF).
+- draws the figures into ``docs/results/<sweep>/figures/<block>/`` (PNG + PDF).
 
 An experiment whose records are not there yet is reported and skipped.
 """
@@ -28,16 +28,21 @@ DOCS = Path(__file__).resolve().parent
 RESULTS = DOCS / "results"
 DOCUMENT = DOCS / "results.md"
 
-TUNING = "tuning_few_to_many"
-MC_VS_TD = "mc_vs_td_few_to_many_4x4"
-ENERGY = "crl_energy_few_to_many_4x4"
-PROBE_5X5 = "few_to_many_5x5_probe"
+TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
+EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
+TASK_4X4 = "few_to_many-g4-b3-m1"
+TASK_5X5 = "few_to_many-g5-b3-m1"
+
+
+def records_of(pattern: str) -> list[Path]:
+    """The record directories (``<algo>/<task>/<variant>``) of the experiments' sweep matching ``pattern``."""
+    return sorted((RESULTS / EXPERIMENTS).glob(pattern))
 
 
 def figures(name: str, roots: list[Path]) -> list[Path]:
     """Learning curves, train vs test (with x = y) and the gap bars of one experiment's records."""
     df = load_runs(roots)
-    out = RESULTS / name / "figures"
+    out = RESULTS / EXPERIMENTS / "figures" / name
     summary = final_summary(df[df["metric"] == "success"])
     curves = learning_curves(df)
     plots.plot_learning_curves(df, curves=curves, path=out / "learning_curves")
@@ -47,48 +52,52 @@ def figures(name: str, roots: list[Path]) -> list[Path]:
 
 
 def tuning_block() -> str:
+    """The tuning study's table (and ``tuning.csv``)."""
     table = tuning_table(RESULTS / TUNING)
     table.to_csv(RESULTS / TUNING / "tuning.csv", index=False)
     shown = table.assign(chosen=table["chosen"].map({True: "**chosen**", False: ""}))
-    return markdown(shown.drop(columns="timesteps"))
+    return markdown(shown.drop(columns="timesteps").rename(columns={
+        "final_train_success": "final train success", "mean_train_success": "mean over evaluations"}))
 
 
 def experiment_block(name: str, roots: list[Path]) -> str:
+    """An experiment's table (and ``<name>_summary.csv``) and its figures in ``figures/<name>/``."""
     table = experiment_table(roots)
-    table.to_csv(RESULTS / name / "summary.csv", index=False)
+    table.to_csv(RESULTS / EXPERIMENTS / f"{name}_summary.csv", index=False)
     figures(name, roots)
     return markdown(table.rename(columns={"algo": "agent", "train": "train success", "test": "test success",
                                           "gap": "gap (train - test)", "n_seeds": "seeds",
                                           "train_at_80": "train at 80%"}))
 
 
-def curve_block(name: str) -> str:
-    """The learning curve of a probe, as a small table (IQM over its seeds at every evaluation)."""
-    df = load_runs(RESULTS / name)
-    curves = learning_curves(df, splits=("train",))
-    figures_dir = RESULTS / name / "figures"
-    plots.plot_learning_curves(df[df["split"].isin(["train", "test"])], path=figures_dir / "learning_curves")
-    wide = curves.pivot_table(index="timesteps", columns="algo", values="iqm").reset_index()
-    return markdown(wide.rename(columns={"timesteps": "env steps"}))
+def curve_block(name: str, roots: list[Path]) -> str:
+    """A probe's training curve as a table: train success per evaluation, per seed and its IQM."""
+    df = load_runs(roots)
+    plots.plot_learning_curves(df, path=RESULTS / EXPERIMENTS / "figures" / name / "learning_curves")
+    train = df[(df["split"] == "train") & (df["metric"] == "success")]
+    wide = train.pivot_table(index="timesteps", columns="seed", values="value").add_prefix("seed ")
+    wide["IQM"] = learning_curves(df, splits=("train",)).set_index("timesteps")["iqm"]
+    return markdown(wide.reset_index().rename(columns={"timesteps": "env steps"}))
 
 
 BLOCKS = {
-    "tuning": (TUNING, tuning_block),
-    "mc_vs_td": (MC_VS_TD, lambda: experiment_block(MC_VS_TD, [RESULTS / MC_VS_TD])),
-    "energy": (ENERGY, lambda: experiment_block(ENERGY, [RESULTS / ENERGY, *sorted((RESULTS / MC_VS_TD / "crl")
-                                                                                     .glob("*"))])),
-    "probe_5x5": (PROBE_5X5, lambda: curve_block(PROBE_5X5)),
+    "tuning": (lambda: [RESULTS / TUNING], tuning_block),
+    "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
+                 lambda roots: experiment_block("mc_vs_td", roots)),
+    "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots)),
+    "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
 }
 
 
 def main() -> int:
     text = DOCUMENT.read_text()
-    for block, (records, build) in BLOCKS.items():
-        if not (RESULTS / records).is_dir():
-            print(f"skipped {block}: no records in {RESULTS / records}", file=sys.stderr)
+    for block, (find, build) in BLOCKS.items():
+        roots = [root for root in find() if root.is_dir()]
+        if not roots:
+            print(f"skipped {block}: no records yet", file=sys.stderr)
             continue
-        text = replace_block(text, block, build())
-        print(f"rebuilt {block} from {RESULTS / records}")
+        text = replace_block(text, block, build(roots) if block != "tuning" else build())
+        print(f"rebuilt {block} from {len(roots)} record folder(s)")
     DOCUMENT.write_text(text)
     return 0
 

@@ -54,12 +54,24 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     comparison = load_spec(CONFIG_DIR / "sweeps" / "comparison.yml", out="out")
     assert len(comparison.trials) == 6 * 2 * 3
     assert comparison.trials[0].run_dir == Path("out/gcdqn_td/quarters-g4-b1/default/seed_0")
-    few_to_many = load_spec(CONFIG_DIR / "sweeps" / "few_to_many_1m.yml", out="out")
-    assert sorted(t.run_dir.relative_to("out").as_posix() for t in few_to_many.trials) == sorted(
-        f"{algo}/few_to_many-g4-b3-m1/{variant}/seed_{seed}"
-        for algo, variant in (("gcdqn_td", "default"), ("crl", "default"), ("crl", "l2")) for seed in (0, 1))
-    l2 = next(t for t in few_to_many.trials if t.variant == "l2")
-    assert "policy_kwargs.energy=l2" in l2.argv and "--timesteps" in l2.argv
+    experiments = load_spec(CONFIG_DIR / "sweeps" / "few_to_many_cpu.yml", out="out")
+    names = sorted(t.run_dir.relative_to("out").as_posix() for t in experiments.trials)
+    expected = [*(f"{algo}/few_to_many-g4-b3-m1/default/seed_{seed}"
+                  for algo in ("crl", "clearning_td", "clearning_mc", "gcdqn_td", "gcdqn_mc") for seed in range(5)),
+                *(f"crl/few_to_many-g4-b3-m1/dot/seed_{seed}" for seed in range(5)),
+                *(f"gcdqn_td/few_to_many-g5-b3-m1/default/seed_{seed}" for seed in range(2))]
+    assert names == sorted(expected)
+    dot = next(t for t in experiments.trials if t.variant == "dot")
+    assert "policy_kwargs.energy=dot" in dot.argv
+    assert dot.argv[dot.argv.index("--conf") + 1].endswith("zoo_configs/cpu/tuned/crl.yml")
+    probe = experiments.trials[-1]
+    assert probe.task_id == "few_to_many-g5-b3-m1" and probe.argv[probe.argv.index("--timesteps") + 1] == "1600000"
+    tuning = load_spec(CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml", out="out")
+    assert len(tuning.trials) == 5 * 4  # the same number of trials for every agent
+    for trial in tuning.trials:  # the test split is never evaluated while tuning
+        at = trial.argv.index("--eval-splits")
+        assert trial.argv[at + 1] == "train" and "test" not in trial.argv[at + 1:]
+    assert len(load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5.yml", out="out").trials) == 25
 
 
 def test_expansion_is_the_product_of_the_axes(conf, tmp_path):

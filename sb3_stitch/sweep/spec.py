@@ -2,7 +2,7 @@
 
 A spec (``zoo_configs/sweeps/*.yml``)::
 
-    name: few_to_many_1m
+    name: few_to_many_cpu
     base:                          # train options shared by every trial (long names, - or _)
       timesteps: 1_000_000
       eval_freq: 200_000

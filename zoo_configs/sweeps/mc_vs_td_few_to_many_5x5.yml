@@ -1,17 +1,17 @@
-# Issue 12, experiment 1 (paper: "Are MC methods performing stitching, or is TD learning necessary?",
-# figure mc_vs_td): Few-to-Many 5x5, 3 boxes, 1 on target in training, none at test; 5 agents x 5 seeds.
-# The configs are the 4x4 comparison's (tuned for DQN-TD only); the issue's equal-effort tuning study
-# replaces them with zoo_configs/cpu/tuned/<algo>.yml before the results count.
-#   sb3-stitch sweep zoo_configs/sweeps/mc_vs_td_few_to_many_5x5.yml --dry-run
-# Cost estimate (one thread per trial, from bench/train_throughput.py and the 4x4 runs): about 160
-# CPU-minutes at 1M steps, i.e. about 80 minutes on 2 cores.
+# Issue 12 at the paper's own scale (paper: "Are MC methods performing stitching, or is TD learning
+# necessary?", figure mc_vs_td): Few-to-Many 5x5, 3 boxes, 1 on target in training, none at test;
+# 5 agents x 5 seeds with the paper's settings (zoo_configs/<algo>.yml: 1024 envs, 500M env steps,
+# ~1M updates). This is the run a GPU cluster answers; on a 2-core CPU no agent learns even the
+# training task within hours (docs/results.md, "Compute"), so docs/results.md answers the question on
+# Few-to-Many 4x4 (zoo_configs/sweeps/few_to_many_cpu.yml).
+#   sb3-stitch sweep zoo_configs/sweeps/mc_vs_td_few_to_many_5x5.yml --address HOST:PORT --gpus-per-trial 1
+#   python -m analysis.records runs/mc_vs_td_few_to_many_5x5 --out docs/results/mc_vs_td_few_to_many_5x5
 name: mc_vs_td_few_to_many_5x5
 base:
-  timesteps: 1_000_000
-  eval_freq: 200_000
+  eval_freq: 50_000_000
   eval_episodes: 200
 axes:
   algo: [gcdqn_td, gcdqn_mc, clearning_td, clearning_mc, crl]
-  conf: ["zoo_configs/compare/{algo}.yml"]
+  conf: ["zoo_configs/{algo}.yml"]
   task: [few_to_many-g5-b3-m1]
   seed: [0, 1, 2, 3, 4]
