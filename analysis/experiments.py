@@ -95,6 +95,30 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     return table.reset_index()
 
 
+SUPPORT_COLUMNS = {
+    "support_coverage": "train support coverage",
+    "test_closed_fraction": "test episodes closed",
+    "left_support": "test episodes leaving support",
+    "success_stayed": "test success, stayed",
+    "success_left": "test success, left",
+}
+
+
+def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
+    """Per agent, the mean over seeds of the records' support figures on the test split.
+
+    Coverage is the share of the training task's reachable states the run visited; an episode is
+    closed when an optimal solution stays on those states; ``left support`` counts test rollouts that
+    visit a state never seen in training, and the two success rates split the rollouts by that.
+    """
+    table = with_variant_label(load_records(records))
+    test = table[table["split"] == "test"]
+    if test.empty:
+        raise ValueError("the records hold no test split (tuning records have none)")
+    summary = test.groupby("algo")[list(SUPPORT_COLUMNS)].mean().round(3)
+    return summary.rename(columns=SUPPORT_COLUMNS).reset_index()
+
+
 def markdown(table: pd.DataFrame) -> str:
     """A pipe table for docs (numbers as they are formatted in ``table``)."""
     header = "| " + " | ".join(map(str, table.columns)) + " |"

@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import experiment_table, markdown, replace_block, tuning_table
+from analysis.experiments import experiment_table, markdown, replace_block, support_table, tuning_table
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves
 
@@ -84,6 +84,7 @@ BLOCKS = {
     "tuning": (lambda: [RESULTS / TUNING], tuning_block),
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
                  lambda roots: experiment_block("mc_vs_td", roots)),
+    "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: markdown(support_table(roots))),
     "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots)),
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
 }

@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.experiments import (converged, experiment_table, markdown, replace_block, tuning_table,
-                                  with_variant_label)
+from analysis.experiments import (SUPPORT_COLUMNS, converged, experiment_table, markdown, replace_block,
+                                  support_table, tuning_table, with_variant_label)
 from analysis.records import export_records
 from analysis.runs import load_runs
 from analysis.stats import iqm
@@ -98,6 +98,20 @@ def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence
         expected = iqm(final.loc[final["split"] == split, "value"].to_numpy())
         assert getattr(row, split).startswith(f"{expected:.3f} [")
     assert 0.0 <= row._5 <= 1.0 and 0.0 <= row._6 <= 1.0  # greedy train / test IQM
+
+
+def test_the_support_table_averages_the_test_figures_over_seeds(records):
+    table = support_table(records)
+    assert list(table.columns) == ["algo", *SUPPORT_COLUMNS.values()]
+    (row,) = table.to_dict("records")
+    assert 0 < row["train support coverage"] <= 1 and 0 <= row["test episodes closed"] <= 1
+    assert 0 <= row["test episodes leaving support"] <= 1
+
+
+def test_the_support_table_needs_a_test_split(tmp_path):
+    fake_record(tmp_path, "crl", "lr1e-3_dot", {"train": [0.5]})
+    with pytest.raises(FileNotFoundError, match="record.json"):
+        support_table(tmp_path)
 
 
 def test_markdown_tables_format_numbers_flags_and_missing_values():
