@@ -67,6 +67,33 @@ def test_convergence_compares_the_end_with_80_percent_of_the_budget(tmp_path):
     assert table.loc["rising", "train_at_80"] == pytest.approx(0.8)  # the evaluation at 800 of 1,000 steps
 
 
+SETTING_KEYS = {"lr": "learning_rate", "tau": "tau", "templr": "temperature_lr"}
+
+
+def parse_setting(setting: str) -> dict[str, object]:
+    """``lr3e-4_tau0.005`` -> {learning_rate: 3e-4, tau: 0.005}; ``lr1e-3_l2`` -> {..., energy: l2}."""
+    values: dict[str, object] = {}
+    for part in setting.split("_"):
+        if part in ("dot", "l2"):
+            values["energy"] = part
+            continue
+        prefix = next(p for p in sorted(SETTING_KEYS, key=len, reverse=True) if part.startswith(p))
+        values[SETTING_KEYS[prefix]] = float(part[len(prefix):])
+    return values
+
+
+def test_the_tuned_configs_are_the_choices_of_the_committed_tuning_study():
+    from sb3_stitch.config import CONFIG_DIR, load_config_file
+
+    table = tuning_table(Path(__file__).resolve().parents[1] / "docs" / "results" / "tuning_few_to_many")
+    assert table.groupby("agent")["setting"].count().eq(4).all()  # equal effort: 4 trials each
+    for row in table[table["chosen"]].itertuples():
+        section = load_config_file(CONFIG_DIR / "cpu" / "tuned" / f"{row.agent}.yml")["default"]
+        flat = {**section, **section["policy_kwargs"]}
+        for key, value in parse_setting(row.setting).items():
+            assert flat[key] == value, (row.agent, key)
+
+
 def test_variant_labels_match_those_of_load_runs():
     df = pd.DataFrame({"algo": ["crl", "crl", "crl"], "variant": ["l2", None, "default"]})
     assert list(with_variant_label(df)["algo"]) == ["crl[l2]", "crl", "crl"]

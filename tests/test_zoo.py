@@ -221,9 +221,13 @@ def check_paper_values(path: Path, section: dict) -> None:
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[str(p.relative_to(CONFIG_DIR)) for p in CONFIGS])
 def test_every_config_section_is_valid_and_builds_its_model(path):
-    algo_class = ALGORITHMS[path.stem]
+    # Files are named by algorithm (gcdqn.yml) or, in cpu/tuned/, by agent label (gcdqn_td.yml).
+    algo, _, target = path.stem.rpartition("_") if path.stem not in ALGORITHMS else (path.stem, "", "")
+    algo_class = ALGORITHMS[algo]
     for name, section in load_config_file(path).items():
         check_section(algo_class, section, f"{path} [{name}]")
+        if target:
+            assert section["target"] == target
         if path.parent.relative_to(CONFIG_DIR).parts in SCALE_FOLDERS:
             check_paper_values(path, section)
         task_id = "quarters-g4-b1" if name == "default" else SECTION_ENV.fullmatch(name)["task"]
