@@ -23,6 +23,7 @@ import seaborn as sns
 from matplotlib import MatplotlibDeprecationWarning
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import EngFormatter
 
 from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves
@@ -125,6 +126,7 @@ def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.D
             ax.fill_between(curve["timesteps"], curve["ci_low"], curve["ci_high"], color=color, alpha=0.2,
                             linewidth=0)
         ax.set(title=task, xlabel="environment steps", ylabel=f"{metric} (IQM)")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 400k, 1.2M: long step counts overlap
     axes[-1].legend(fontsize="small", loc="best")
     fig.tight_layout()
     return _finish(fig, path)
@@ -133,7 +135,7 @@ def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.D
 def plot_train_vs_test(df: pd.DataFrame, metric: str = "success", summary: pd.DataFrame | None = None,
                        path: str | Path | None = None, reps: int = DEFAULT_REPS,
                        seed: int = DEFAULT_SEED) -> Figure:
-    """Final train vs test IQM per algorithm (colour) and critic size (marker), with the x = y line.
+    """Final train vs test IQM per algorithm (colour) and critic size (marker), 95% CIs, the x = y line.
 
     The paper's scaling figure: a point's distance below the diagonal is its generalization gap, so a
     bigger critic that moves a point towards the line narrows the gap. One panel per task.
@@ -146,17 +148,23 @@ def plot_train_vs_test(df: pd.DataFrame, metric: str = "success", summary: pd.Da
     _check_runs(df, metric, tuple(SPLIT_STYLES))
     if summary is None:
         summary = final_summary(df, reps=reps, seed=seed)
-    points = (summary[(summary["metric"] == metric) & summary["split"].isin(SPLIT_STYLES)]
-              .pivot_table(index=["task", "algo", "critic"], columns="split", values="iqm").reset_index())
+    rows = summary[(summary["metric"] == metric) & summary["split"].isin(SPLIT_STYLES)]
+    points = rows.pivot_table(index=["task", "algo", "critic"], columns="split", values="iqm").reset_index()
     missing = [split for split in SPLIT_STYLES if split not in points.columns]
     if missing:
         raise ValueError(f"df holds no final {metric!r} on the split(s) {missing}")
     points = points.dropna(subset=list(SPLIT_STYLES))
+    bounds = rows.pivot_table(index=["task", "algo", "critic"], columns="split", values=["ci_low", "ci_high"])
     tasks = sorted(points["task"].unique())
     palette = _palette(points["algo"])
     critics = sorted(points["critic"].unique())
     fig, axes = _panels(len(tasks))
     for ax, task in zip(axes, tasks):
+        for point in points[points["task"] == task].itertuples(index=False):  # 95% CIs behind the markers
+            ci = bounds.loc[(point.task, point.algo, point.critic)]
+            ax.errorbar(point.train, point.test, color=palette[point.algo], alpha=0.5, linewidth=1, zorder=1,
+                        xerr=[[point.train - ci["ci_low", "train"]], [ci["ci_high", "train"] - point.train]],
+                        yerr=[[point.test - ci["ci_low", "test"]], [ci["ci_high", "test"] - point.test]])
         sns.scatterplot(points[points["task"] == task], x="train", y="test", hue="algo", style="critic",
                         hue_order=list(palette), style_order=critics, palette=palette, s=80, ax=ax,
                         legend=ax is axes[-1])

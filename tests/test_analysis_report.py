@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from matplotlib.collections import PathCollection
 from matplotlib.container import ErrorbarContainer
 
 from analysis import plots, report
@@ -188,7 +189,7 @@ def test_several_critic_sizes_get_their_own_curves_and_markers(runs):
     df = load_runs(runs)
     assert "crl [big] train" in data_lines(plots.plot_learning_curves(df, reps=50).axes[0])
     ax = plots.plot_train_vs_test(df, reps=50).axes[0]
-    (points,) = ax.collections
+    (points,) = [c for c in ax.collections if isinstance(c, PathCollection)]  # the error bars are others
     assert len(points.get_offsets()) == 3  # crl small, crl big, gcdqn_td small
     assert {"small", "big"} <= set(ax.get_legend_handles_labels()[1])
 
@@ -199,12 +200,19 @@ def test_train_vs_test_scatter_has_one_point_per_algo_and_the_identity_line(runs
     ax = plots.plot_train_vs_test(df, summary=summary).axes[0]
     identity = data_lines(ax)[plots.IDENTITY_LABEL]
     np.testing.assert_array_equal(identity.get_xdata(), identity.get_ydata())
-    (points,) = ax.collections
+    (points,) = [c for c in ax.collections if isinstance(c, PathCollection)]  # the error bars are others
     offsets = np.asarray(points.get_offsets())
     assert len(offsets) == len(ALGOS)
     expected = summary[(summary["metric"] == "success") & (summary["split"] == "train")]["iqm"]
     np.testing.assert_allclose(sorted(offsets[:, 0]), sorted(expected))
     assert ax.get_xlabel() == "train success (IQM)" and ax.get_ylabel() == "test success (IQM)"
+    # Each point carries its 95% CIs: the horizontal bar spans the train interval, the vertical the test one.
+    bars = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+    assert len(bars) == len(ALGOS)
+    for split, axis, which in (("train", 0, 0), ("test", 1, 1)):
+        spans = sorted(tuple(bar.lines[2][which].get_segments()[0][:, axis]) for bar in bars)
+        rows = summary[(summary["metric"] == "success") & (summary["split"] == split)]
+        np.testing.assert_allclose(spans, sorted(zip(rows["ci_low"], rows["ci_high"])))
 
 
 def test_gap_bars_have_one_bar_and_error_bar_per_algo(runs):
