@@ -127,7 +127,8 @@ def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.D
                             linewidth=0)
         ax.set(title=task, xlabel="environment steps", ylabel=f"{metric} (IQM)")
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 400k, 1.2M: long step counts overlap
-    axes[-1].legend(fontsize="small", loc="best")
+    # Beside the last panel: with ten curves a legend inside hides some of them.
+    axes[-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     fig.tight_layout()
     return _finish(fig, path)
 
