@@ -60,9 +60,12 @@ def tuning_block() -> str:
         "final_train_success": "final train success", "mean_train_success": "mean over evaluations"}))
 
 
-def experiment_block(name: str, roots: list[Path]) -> str:
-    """An experiment's table (and ``<name>_summary.csv``) and its figures in ``figures/<name>/``."""
-    table = experiment_table(roots)
+def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None = None) -> str:
+    """An experiment's table (and ``<name>_summary.csv``) and its figures in ``figures/<name>/``.
+
+    ``labels`` renames agents in the table, e.g. to say which energy experiment 1's CRL used.
+    """
+    table = experiment_table(roots).replace({"algo": labels or {}})
     table.to_csv(RESULTS / EXPERIMENTS / f"{name}_summary.csv", index=False)
     figures(name, roots)
     return markdown(table.rename(columns={"algo": "agent", "train": "train success", "test": "test success",
@@ -85,7 +88,7 @@ BLOCKS = {
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
                  lambda roots: experiment_block("mc_vs_td", roots)),
     "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: markdown(support_table(roots))),
-    "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots)),
+    "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
 }
 
