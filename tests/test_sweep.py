@@ -72,6 +72,9 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
         at = trial.argv.index("--eval-splits")
         assert trial.argv[at + 1] == "train" and "test" not in trial.argv[at + 1:]
     assert len(load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5.yml", out="out").trials) == 25
+    five = load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5_cpu.yml", out="out").trials
+    assert len(five) == 5 * 5 + 5 and {t.task_id for t in five} == {"few_to_many-g5-b3-m1"}
+    assert {t.argv[t.argv.index("--timesteps") + 1] for t in five} == {"2000000"}
 
 
 def test_expansion_is_the_product_of_the_axes(conf, tmp_path):
