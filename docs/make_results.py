@@ -30,19 +30,25 @@ DOCUMENT = DOCS / "results.md"
 
 TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
 EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
+EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
 
 
-def records_of(pattern: str) -> list[Path]:
-    """The record directories (``<algo>/<task>/<variant>``) of the experiments' sweep matching ``pattern``."""
-    return sorted((RESULTS / EXPERIMENTS).glob(pattern))
+def records_of(pattern: str, sweep: str = EXPERIMENTS) -> list[Path]:
+    """The record directories (``<algo>/<task>/<variant>``) of a sweep's records matching ``pattern``."""
+    return sorted((RESULTS / sweep).glob(pattern))
+
+
+def sweep_dir(roots: list[Path]) -> Path:
+    """The folder of the sweep whose records ``roots`` are (``docs/results/<sweep>``)."""
+    return RESULTS / roots[0].relative_to(RESULTS).parts[0]
 
 
 def figures(name: str, roots: list[Path]) -> list[Path]:
     """Learning curves, train vs test (with x = y) and the gap bars of one experiment's records."""
     df = load_runs(roots)
-    out = RESULTS / EXPERIMENTS / "figures" / name
+    out = sweep_dir(roots) / "figures" / name
     summary = final_summary(df[df["metric"] == "success"])
     curves = learning_curves(df)
     plots.plot_learning_curves(df, curves=curves, path=out / "learning_curves")
@@ -66,7 +72,7 @@ def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None
     ``labels`` renames agents in the table, e.g. to say which energy experiment 1's CRL used.
     """
     table = experiment_table(roots).replace({"algo": labels or {}})
-    table.to_csv(RESULTS / EXPERIMENTS / f"{name}_summary.csv", index=False)
+    table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
     figures(name, roots)
     return markdown(table.rename(columns={"algo": "agent", "train": "train success", "test": "test success",
                                           "gap": "gap (train - test)", "n_seeds": "seeds",
@@ -76,7 +82,7 @@ def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None
 def curve_block(name: str, roots: list[Path]) -> str:
     """A probe's training curve as a table: train success per evaluation, per seed and its IQM."""
     df = load_runs(roots)
-    plots.plot_learning_curves(df, path=RESULTS / EXPERIMENTS / "figures" / name / "learning_curves")
+    plots.plot_learning_curves(df, path=sweep_dir(roots) / "figures" / name / "learning_curves")
     train = df[(df["split"] == "train") & (df["metric"] == "success")]
     wide = train.pivot_table(index="timesteps", columns="seed", values="value").add_prefix("seed ")
     wide["IQM"] = learning_curves(df, splits=("train",)).set_index("timesteps")["iqm"]
@@ -89,6 +95,8 @@ BLOCKS = {
                  lambda roots: experiment_block("mc_vs_td", roots)),
     "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: markdown(support_table(roots))),
     "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
+    "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
+                     lambda roots: experiment_block("mc_vs_td_5x5", roots)),
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
 }
 
