@@ -36,12 +36,16 @@ PANEL_SIZE = (4.5, 3.6)
 
 
 def save_figure(fig: Figure, path: str | Path) -> list[Path]:
-    """Save ``fig`` as ``<path>.png`` and ``<path>.pdf`` (any suffix of ``path`` is replaced)."""
+    """Save ``fig`` as ``<path>.png`` and ``<path>.pdf`` (any suffix of ``path`` is replaced).
+
+    No creation date is written, so redrawing unchanged data leaves committed figures byte-identical.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     saved = [path.with_suffix(f".{fmt}") for fmt in FIGURE_FORMATS]
     for target in saved:
-        fig.savefig(target, bbox_inches="tight", dpi=150)
+        metadata = {"CreationDate": None} if target.suffix == ".pdf" else None
+        fig.savefig(target, bbox_inches="tight", dpi=150, metadata=metadata)
     return saved
 
 
