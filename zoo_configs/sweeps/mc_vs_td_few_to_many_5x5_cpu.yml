@@ -8,6 +8,9 @@
 # run it over sessions with --resume (records of finished runs committed as they come).
 #   sb3-stitch sweep zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml --out runs/mc_vs_td_few_to_many_5x5_cpu [--resume]
 #   python -m analysis.records runs/mc_vs_td_few_to_many_5x5_cpu --out docs/results/mc_vs_td_few_to_many_5x5_cpu --skip-existing
+# On a fresh machine, first copy the committed records into the out folder
+# (cp -r docs/results/mc_vs_td_few_to_many_5x5_cpu/* runs/mc_vs_td_few_to_many_5x5_cpu/): their
+# run_state.json says complete, so the sweep skips those trials instead of training them again.
 name: mc_vs_td_few_to_many_5x5_cpu
 base:
   eval_freq: 200_000
