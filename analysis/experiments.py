@@ -4,6 +4,7 @@
   setting each agent keeps;
 - :func:`experiment_table`: an experiment's final IQM [95% CI] per agent on train, test and the gap,
   greedy success next to it, and whether the training curve had stopped rising;
+- :func:`support_table`: the records' support figures on the test split, per agent;
 - :func:`replace_block`: put a generated table between ``<!-- results:NAME -->`` markers of a
   markdown file, so rebuilding the tables never touches the prose around them.
 """
@@ -25,12 +26,6 @@ from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning
 # the evaluation closest to 80% of the budget (the protocol: "no longer rising over the last 20%").
 CONVERGENCE_TOLERANCE = 0.02
 CONVERGENCE_POINT = 0.8
-
-
-def with_variant_label(df: pd.DataFrame, column: str = "algo") -> pd.DataFrame:
-    """``algo`` as ``load_runs`` labels it (``crl[l2]`` for a named variant) in a records table."""
-    named = df["variant"].notna() & (df["variant"] != "default")
-    return df.assign(**{column: np.where(named, df[column] + "[" + df["variant"].fillna("") + "]", df[column])})
 
 
 def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
@@ -84,7 +79,7 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     cells = summary.assign(cell=summary.apply(format_interval, axis=1))
     wide = cells.pivot(index="algo", columns="split", values="cell")[["train", "test", "gap"]]
     table = wide.join(summary.groupby("algo")["n_seeds"].min())
-    greedy = with_variant_label(load_records(records))
+    greedy = load_records(records)
     greedy_iqm = summarize(greedy.rename(columns={"greedy_success": "value"}).assign(critic="-", metric="-"),
                            by=["algo", "split"], reps=reps, seed=seed)
     for split in ("train", "test"):
@@ -111,28 +106,12 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     closed when an optimal solution stays on those states; ``left support`` counts test rollouts that
     visit a state never seen in training, and the two success rates split the rollouts by that.
     """
-    table = with_variant_label(load_records(records))
+    table = load_records(records)
     test = table[table["split"] == "test"]
     if test.empty:
         raise ValueError("the records hold no test split (tuning records have none)")
     summary = test.groupby("algo")[list(SUPPORT_COLUMNS)].mean().round(3)
     return summary.rename(columns=SUPPORT_COLUMNS).reset_index()
-
-
-def markdown(table: pd.DataFrame) -> str:
-    """A pipe table for docs (numbers as they are formatted in ``table``)."""
-    header = "| " + " | ".join(map(str, table.columns)) + " |"
-    rule = "|" + "|".join("---" for _ in table.columns) + "|"
-    body = ["| " + " | ".join(_cell(value) for value in row) + " |" for row in table.itertuples(index=False)]
-    return "\n".join([header, rule, *body])
-
-
-def _cell(value: object) -> str:
-    if isinstance(value, (bool, np.bool_)):
-        return "yes" if value else "no"
-    if isinstance(value, (float, np.floating)):
-        return "n/a" if np.isnan(value) else f"{value:.3f}"
-    return str(value)
 
 
 def replace_block(text: str, name: str, content: str) -> str:

@@ -32,7 +32,7 @@ import torch as th
 from tqdm import tqdm
 
 from analysis.measures import closed_vs_open, coverage, off_support
-from analysis.runs import find_run_dirs, incomplete_runs, load_model, read_config
+from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.tasks import task_from_id
 from sb3_stitch.common.evaluation import check_splits, evaluate_stitching
@@ -149,7 +149,8 @@ def export_records(root: str | Path, out: str | Path, n_episodes: int = DEFAULT_
 def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     """The ``record.json`` figures of every record under ``paths``: one row per (record, split).
 
-    Columns: the run's identity (``algo``, ``task``, ``variant``, ``seed``), ``split``, the per-split
+    Columns: the run's identity (``algo`` labelled as :func:`analysis.runs.load_runs` labels it, e.g.
+    ``crl[dot]`` for a named variant; ``task``, ``variant``, ``seed``), ``split``, the per-split
     figures, the support's size and coverage, the test set-up's label and closed fraction, and
     ``record_dir``.
     """
@@ -162,7 +163,7 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         record = json.loads(path.read_text())
         run, setup = record["run"], record["test_setup"] or {}
         for split, figures in record["splits"].items():
-            rows.append({"algo": run["algo"], "task": run["task_id"], "variant": run["variant"],
+            rows.append({"algo": algo_label(run), "task": run["task_id"], "variant": run["variant"],
                          "seed": run["seed"], "split": split, **figures,
                          "support_states": record["support"]["n_states"],
                          "support_coverage": record["support"]["coverage"],

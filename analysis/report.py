@@ -27,7 +27,7 @@ from tqdm import tqdm
 from analysis import plots
 from analysis.runs import SUPPORT_FILE, find_run_dirs, incomplete_runs, load_model, load_runs, read_config
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
-                            print_table, save_table, success_overview)
+                            markdown_table, print_table, save_table, success_overview)
 from envs.tasks import task_from_id
 from sb3_stitch.common.checkpoints import MODEL_FILE
 
@@ -95,18 +95,6 @@ class Report:
 def slug(name: str) -> str:
     """A file-name-safe version of a label such as ``"gcdqn_td [big]"`` (no dots: suffixes are added)."""
     return re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")
-
-
-def markdown_table(table: pd.DataFrame, digits: int = 3) -> str:
-    """A DataFrame as a GitHub markdown table (floats rounded to ``digits``)."""
-    def cell(value: Any) -> str:
-        if isinstance(value, (float, np.floating)):
-            return "n/a" if np.isnan(value) else f"{value:.{digits}f}"
-        return str(value).replace("|", "\\|")
-
-    lines = ["| " + " | ".join(map(str, table.columns)) + " |", "|" + "---|" * len(table.columns)]
-    lines += ["| " + " | ".join(cell(value) for value in row) + " |" for row in table.itertuples(index=False)]
-    return "\n".join(lines)
 
 
 def _evaluation_sections(report: Report, df: pd.DataFrame, reps: int, seed: int, console: Console) -> None:

@@ -282,6 +282,20 @@ def print_table(table: pd.DataFrame, title: str | None = None, console: Console 
     (console or Console()).print(rich_table)
 
 
+def markdown_table(table: pd.DataFrame, digits: int = 3) -> str:
+    """A DataFrame as a GitHub markdown table: floats rounded to ``digits``, NaN as n/a, flags as yes / no."""
+    def cell(value: object) -> str:
+        if isinstance(value, (bool, np.bool_)):
+            return "yes" if value else "no"
+        if isinstance(value, (float, np.floating)):
+            return "n/a" if np.isnan(value) else f"{value:.{digits}f}"
+        return str(value).replace("|", "\\|")
+
+    lines = ["| " + " | ".join(map(str, table.columns)) + " |", "|" + "---|" * len(table.columns)]
+    lines += ["| " + " | ".join(cell(value) for value in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join(lines)
+
+
 def print_summary(table: pd.DataFrame, title: str | None = None, console: Console | None = None) -> None:
     """Print a summary table (from :func:`summarize`) on the terminal, IQM and CI in one column."""
     print_table(format_summary(table), title, console)

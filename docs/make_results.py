@@ -20,9 +20,9 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import experiment_table, markdown, replace_block, support_table, tuning_table
+from analysis.experiments import experiment_table, replace_block, support_table, tuning_table
 from analysis.runs import load_runs
-from analysis.stats import final_summary, learning_curves
+from analysis.stats import final_summary, learning_curves, markdown_table
 
 DOCS = Path(__file__).resolve().parent
 RESULTS = DOCS / "results"
@@ -57,12 +57,12 @@ def figures(name: str, roots: list[Path]) -> list[Path]:
     return [out / f"{figure}.png" for figure in ("learning_curves", "train_vs_test", "gap")]
 
 
-def tuning_block() -> str:
+def tuning_block(roots: list[Path]) -> str:
     """The tuning study's table (and ``tuning.csv``)."""
-    table = tuning_table(RESULTS / TUNING)
-    table.to_csv(RESULTS / TUNING / "tuning.csv", index=False)
+    table = tuning_table(roots)
+    table.to_csv(sweep_dir(roots) / "tuning.csv", index=False)
     shown = table.assign(chosen=table["chosen"].map({True: "**chosen**", False: ""}))
-    return markdown(shown.drop(columns="timesteps").rename(columns={
+    return markdown_table(shown.drop(columns="timesteps").rename(columns={
         "final_train_success": "final train success", "mean_train_success": "mean over evaluations"}))
 
 
@@ -74,9 +74,9 @@ def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None
     table = experiment_table(roots).replace({"algo": labels or {}})
     table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
     figures(name, roots)
-    return markdown(table.rename(columns={"algo": "agent", "train": "train success", "test": "test success",
-                                          "gap": "gap (train - test)", "n_seeds": "seeds",
-                                          "train_at_80": "train at 80%"}))
+    return markdown_table(table.rename(columns={
+        "algo": "agent", "train": "train success", "test": "test success", "gap": "gap (train - test)",
+        "n_seeds": "seeds", "train_at_80": "train at 80%"}))
 
 
 def curve_block(name: str, roots: list[Path]) -> str:
@@ -86,14 +86,14 @@ def curve_block(name: str, roots: list[Path]) -> str:
     train = df[(df["split"] == "train") & (df["metric"] == "success")]
     wide = train.pivot_table(index="timesteps", columns="seed", values="value").add_prefix("seed ")
     wide["IQM"] = learning_curves(df, splits=("train",)).set_index("timesteps")["iqm"]
-    return markdown(wide.reset_index().rename(columns={"timesteps": "env steps"}))
+    return markdown_table(wide.reset_index().rename(columns={"timesteps": "env steps"}))
 
 
 BLOCKS = {
     "tuning": (lambda: [RESULTS / TUNING], tuning_block),
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
                  lambda roots: experiment_block("mc_vs_td", roots)),
-    "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: markdown(support_table(roots))),
+    "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: markdown_table(support_table(roots))),
     "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
     "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
                      lambda roots: experiment_block("mc_vs_td_5x5", roots)),
@@ -108,7 +108,7 @@ def main() -> int:
         if not roots:
             print(f"skipped {block}: no records yet", file=sys.stderr)
             continue
-        text = replace_block(text, block, build(roots) if block != "tuning" else build())
+        text = replace_block(text, block, build(roots))
         print(f"rebuilt {block} from {len(roots)} record folder(s)")
     DOCUMENT.write_text(text)
     return 0

@@ -11,11 +11,11 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.experiments import (SUPPORT_COLUMNS, converged, experiment_table, markdown, replace_block,
-                                  support_table, tuning_table, with_variant_label)
+from analysis.experiments import (SUPPORT_COLUMNS, converged, experiment_table, replace_block, support_table,
+                                  tuning_table)
 from analysis.records import export_records
 from analysis.runs import load_runs
-from analysis.stats import iqm
+from analysis.stats import iqm, markdown_table
 from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.run_state import COMPLETE, write_run_state
 from sb3_stitch.runs import write_config
@@ -94,11 +94,6 @@ def test_the_tuned_configs_are_the_choices_of_the_committed_tuning_study():
             assert flat[key] == value, (row.agent, key)
 
 
-def test_variant_labels_match_those_of_load_runs():
-    df = pd.DataFrame({"algo": ["crl", "crl", "crl"], "variant": ["l2", None, "default"]})
-    assert list(with_variant_label(df)["algo"]) == ["crl[l2]", "crl", "crl"]
-
-
 @pytest.fixture(scope="module")
 def records(tmp_path_factory) -> Path:
     """Records of three seeds of a tiny GCDQN-TD run on Few-to-Many 3x3."""
@@ -143,7 +138,7 @@ def test_the_support_table_needs_a_test_split(tmp_path):
 
 def test_markdown_tables_format_numbers_flags_and_missing_values():
     table = pd.DataFrame({"agent": ["a", "b"], "x": [0.12345, np.nan], "ok": [True, False]})
-    assert markdown(table).splitlines() == ["| agent | x | ok |", "|---|---|---|", "| a | 0.123 | yes |",
+    assert markdown_table(table).splitlines() == ["| agent | x | ok |", "|---|---|---|", "| a | 0.123 | yes |",
                                             "| b | n/a | no |"]
 
 

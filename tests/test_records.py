@@ -93,6 +93,9 @@ def test_export_keeps_paths_and_skips_existing_records(runs_root, tmp_path):
     assert export_records(runs_root, out, n_episodes=EPISODES, skip_existing=True) == []
     table = load_records(out)
     assert sorted(table["variant"].fillna("-").unique()) == ["-", "tuning"]
+    # Agents are labelled as load_runs labels them: a named variant in brackets, none for the default.
+    assert sorted(table["algo"].unique()) == sorted(load_runs(out)["algo"].unique()) == [
+        "gcdqn_td", "gcdqn_td[tuning]"]
     assert len(table) == 3  # two splits of the first run, the train split of the tuning run
     np.testing.assert_array_equal(table["seed"], 0)
 

@@ -20,7 +20,7 @@ from sb3_stitch import runs
 from sb3_stitch.cli.options import positive_int, report_error
 from sb3_stitch.cli.tables import print_results
 from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
-from sb3_stitch.common.evaluation import evaluate_stitching, rollout_split
+from sb3_stitch.common.evaluation import evaluate_stitching
 from sb3_stitch.common.rollouts import rollout
 
 BOTH = "both"
@@ -68,15 +68,8 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
     except (FileNotFoundError, ValueError) as error:
         return report_error("eval", error)
     announce_source(model, console)
-    if args.split == BOTH:
-        results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic,
-                                     progress_bar=True)
-    else:
-        # The same seed per split as evaluate_stitching, so both commands draw the same episodes.
-        seed = args.seed + SPLITS.index(args.split)
-        result = rollout_split(model, task.config(args.split), args.episodes, seed, args.deterministic,
-                               progress_bar=True)
-        results = {args.split: result}
+    results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic, progress_bar=True,
+                                 splits=SPLITS if args.split == BOTH else [args.split])
     print_results(results, f"{config['algo']} on {config['task_id']} (seed {config['seed']}): "
                            f"{args.episodes} episodes per split", console)
     return 0

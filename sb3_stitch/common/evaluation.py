@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -115,8 +115,9 @@ class StitchingEvalCallback(BaseCallback):
 
     Logs ``eval/train/<metric>``, ``eval/test/<metric>`` and ``eval/gap`` to SB3's logger (so to
     tensorboard and CSV), appends tidy rows to ``log_path`` (``evaluations.csv``) and keeps the best
-    model by test success in ``best_model_save_path`` (when the test split is among ``splits``). Its state (:meth:`state_dict`) goes into
-    checkpoints, and restoring it truncates ``log_path`` to the rows written by then.
+    model by test success in ``best_model_save_path`` (when the test split is among ``splits``). Its
+    state (:meth:`state_dict`) goes into checkpoints, and restoring it truncates ``log_path`` to the
+    rows written by then.
     """
 
     def __init__(self, task: Task, eval_freq: int = 10_000, n_eval_episodes: int = 200, seed: int = 0,
