@@ -4,7 +4,8 @@
   setting each agent keeps;
 - :func:`experiment_table`: an experiment's final IQM [95% CI] per agent on train, test and the gap,
   greedy success next to it, and whether the training curve had stopped rising;
-- :func:`support_table`: the records' support figures on the test split, per agent;
+- :func:`support_table`: where test rollouts leave the training support, per task and agent, and how
+  that splits successes from failures;
 - :func:`replace_block`: put a generated table between ``<!-- results:NAME -->`` markers of a
   markdown file, so rebuilding the tables never touches the prose around them.
 """
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis.records import load_records
+from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, load_runs
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning_curves, summarize
 
@@ -54,64 +55,93 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
 
 
 def converged(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> pd.DataFrame:
-    """Per agent: train-success IQM at 80% of the budget and at the end, and whether it stopped rising."""
+    """Per (task, agent): train-success IQM at 80% of the budget and at the end, and whether it stopped rising."""
     curves = learning_curves(df, splits=("train",), reps=reps, seed=seed)
     rows = []
-    for algo, curve in curves.groupby("algo", sort=True):
+    for (task, algo), curve in curves.groupby(["task", "algo"], sort=True):
         curve = curve.sort_values("timesteps")
         end = curve["timesteps"].iloc[-1]
         at = curve.iloc[int(np.argmin(np.abs(curve["timesteps"].to_numpy() - CONVERGENCE_POINT * end)))]
         final = curve["iqm"].iloc[-1]
-        rows.append({"algo": algo, "train_at_80": at["iqm"], "train_final": final,
+        rows.append({"task": task, "algo": algo, "train_at_80": at["iqm"], "train_final": final,
                      "converged": bool(final - at["iqm"] <= CONVERGENCE_TOLERANCE)})
     return pd.DataFrame(rows)
 
 
 def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEFAULT_REPS,
                      seed: int = DEFAULT_SEED) -> pd.DataFrame:
-    """Final success per agent: IQM [95% stratified bootstrap CI] on train, test and the gap, greedy too.
+    """Final success per (task, agent): IQM [95% stratified bootstrap CI] on train, test and the gap, greedy too.
 
     Boltzmann success (the paper's metric) is the last training-time evaluation of ``evaluations.csv``;
     greedy success is the records' ``greedy_success`` (same number of episodes, measured at export).
     """
+    keys = ["task", "algo"]
     df = load_runs(records)
     summary = summarize(final_values(df[df["metric"] == "success"]), reps=reps, seed=seed)
     cells = summary.assign(cell=summary.apply(format_interval, axis=1))
-    wide = cells.pivot(index="algo", columns="split", values="cell")[["train", "test", "gap"]]
-    table = wide.join(summary.groupby("algo")["n_seeds"].min())
-    greedy = load_records(records)
-    greedy_iqm = summarize(greedy.rename(columns={"greedy_success": "value"}).assign(critic="-", metric="-"),
-                           by=["algo", "split"], reps=reps, seed=seed)
+    wide = cells.pivot(index=keys, columns="split", values="cell")[["train", "test", "gap"]]
+    table = wide.join(summary.groupby(keys)["n_seeds"].min())
+    greedy = load_records(records).rename(columns={"greedy_success": "value"})
+    greedy_iqm = summarize(greedy.assign(critic="-", metric="-"), by=[*keys, "split"], reps=reps, seed=seed)
     for split in ("train", "test"):
-        rows = greedy_iqm[greedy_iqm["split"] == split].set_index("algo")
+        rows = greedy_iqm[greedy_iqm["split"] == split].set_index(keys)
         table[f"greedy {split}"] = rows["iqm"].reindex(table.index).round(3)
-    table = table.join(converged(df, reps, seed).set_index("algo")[["train_at_80", "converged"]])
+    table = table.join(converged(df, reps, seed).set_index(keys)[["train_at_80", "converged"]])
     table["train_at_80"] = table["train_at_80"].round(3)
     return table.reset_index()
 
 
 SUPPORT_COLUMNS = {
     "support_coverage": "train support coverage",
+    "test_label": "test set-up",
     "test_closed_fraction": "test episodes closed",
+    "success": "test success",
     "left_support": "test episodes leaving support",
+    "failures_left": "failures that left support",
+    "successes_left": "successes that left support",
     "success_stayed": "test success, stayed",
     "success_left": "test success, left",
+    "first_off_step": "first off-support step of failures (median)",
 }
 
 
 def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
-    """Per agent, the mean over seeds of the records' support figures on the test split.
+    """Per (task, agent), where the test rollouts of the records leave the training support.
 
-    Coverage is the share of the training task's reachable states the run visited; an episode is
-    closed when an optimal solution stays on those states; ``left support`` counts test rollouts that
-    visit a state never seen in training, and the two success rates split the rollouts by that.
+    The paper's explanation of failed exact stitching, as a measurement: a failure either stays on states
+    seen in training (the critic did not compose known pieces) or leaves them (the rollout drifted into
+    an unseen state, the "open" failure mode). Columns (``SUPPORT_COLUMNS``): the support's coverage of
+    the training task (mean over seeds); the test set-up's label (the seeds' majority: closed when an
+    optimal solution of nearly every test episode stays on the run's support) and its closed fraction;
+    then, over the test episodes of all seeds pooled, the success rate, the share that visit a state
+    never seen in training, that share among failures and among successes, the success rate of the
+    episodes that stayed and that left, and the median first off-support step of the failures that left
+    (steps counted from 0).
     """
-    table = load_records(records)
-    test = table[table["split"] == "test"]
+    figures = load_records(records)
+    test = figures[figures["split"] == "test"]
     if test.empty:
         raise ValueError("the records hold no test split (tuning records have none)")
-    summary = test.groupby("algo")[list(SUPPORT_COLUMNS)].mean().round(3)
-    return summary.rename(columns=SUPPORT_COLUMNS).reset_index()
+    episodes = load_episodes(records)
+    episodes = episodes[episodes["split"] == "test"]
+    rows = []
+    for (task, algo), group in episodes.groupby(["task", "algo"], sort=True):
+        runs = test[(test["task"] == task) & (test["algo"] == algo)]
+        success, left = group["success"].astype(bool), group["left_support"]
+        rows.append({
+            "task": task, "algo": algo,
+            "support_coverage": runs["support_coverage"].mean(),
+            "test_label": runs["test_label"].mode().iloc[0],
+            "test_closed_fraction": runs["test_closed_fraction"].mean(),
+            "success": success.mean(), "left_support": left.mean(),
+            "failures_left": left[~success].mean(), "successes_left": left[success].mean(),
+            "success_stayed": success[~left].mean(), "success_left": success[left].mean(),
+            "first_off_step": group.loc[left & ~success, "first_off_step"].median(),
+        })
+    table = pd.DataFrame(rows)
+    numbers = [column for column in SUPPORT_COLUMNS if column != "test_label"]
+    table[numbers] = table[numbers].astype(float).round(3)
+    return table.rename(columns=SUPPORT_COLUMNS)
 
 
 def replace_block(text: str, name: str, content: str) -> str:

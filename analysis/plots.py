@@ -28,10 +28,15 @@ from matplotlib.ticker import EngFormatter
 from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves
 from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES
+from envs.tasks import task_from_id
 
 FIGURE_FORMATS = ("png", "pdf")
 SPLIT_STYLES = {"train": "-", "test": "--"}
 IDENTITY_LABEL = "x = y"
+# The outcomes of a test episode, by success and by whether it visited a state never seen in training.
+OUTCOMES = {(True, False): "success, on support", (True, True): "success, left support",
+            (False, False): "failure, on support", (False, True): "failure, left support"}
+OUTCOME_COLORS = dict(zip(OUTCOMES.values(), ("#4c9f70", "#a6d8b4", "#8c8c8c", "#d1495b")))
 PANEL_SIZE = (4.5, 3.6)
 
 
@@ -224,19 +229,105 @@ def spearman_title(x: pd.Series, y: pd.Series) -> str:
 def plot_off_support_vs_success(table: pd.DataFrame, path: str | Path | None = None) -> Figure:
     """Test success vs the fraction of visited states outside the training support, per algorithm.
 
-    ``table`` has one row per run or per episode with columns ``algo, off_support_fraction, success``.
-    The title gives Spearman's rho over all rows: a negative rho says failures come with leaving the
-    support, i.e. the paper's "open" failure mode rather than a failure to stitch known states.
+    ``table`` has one row per run or per episode with columns ``algo, off_support_fraction, success``
+    and, optionally, ``task`` (one marker per task, e.g. per box count). The title gives Spearman's rho
+    over all rows: a negative rho says failures come with leaving the support, i.e. the paper's "open"
+    failure mode rather than a failure to stitch known states.
     """
     _require(table, ("algo", "off_support_fraction", "success"), "table")
     palette = _palette(table["algo"])
+    style = "task" if "task" in table.columns else None
     fig, axes = _panels(1)
     ax = axes[0]
     sns.scatterplot(table, x="off_support_fraction", y="success", hue="algo", hue_order=list(palette),
-                    palette=palette, alpha=0.6, ax=ax)
+                    palette=palette, style=style, style_order=sorted(table[style].unique()) if style else None,
+                    alpha=0.6, s=60, ax=ax)
     ax.set(title=spearman_title(table["off_support_fraction"], table["success"]),
            xlabel="off-support fraction of visited states", ylabel="test success", xlim=(-0.05, 1.05),
            ylim=(-0.05, 1.05))
+    if style:
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def n_boxes(task_id: str) -> int:
+    """The number of boxes of a task id (``quarters-g6-b3`` -> 3)."""
+    return int(dict(task_from_id(task_id).params)["n_boxes"])
+
+
+def _by_box_count(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with an ``n_boxes`` column, checking its tasks differ in the box count alone."""
+    table = table.assign(n_boxes=table["task"].map(n_boxes))
+    others = table["task"].str.replace(r"-b\d+", "", regex=True).unique()
+    if len(others) != 1:
+        raise ValueError(f"the tasks must differ only in their box count, got {sorted(table['task'].unique())}")
+    return table
+
+
+def plot_success_by_box_count(summary: pd.DataFrame, metric: str = "success",
+                              path: str | Path | None = None) -> Figure:
+    """Final train and test IQM (95% CI error bars) per box count, one panel per algorithm.
+
+    The paper's exact-stitching figure: the gap between a box count's two bars is the generalization
+    gap, and how both fall with more boxes is how far stitching scales.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        ``final_summary(df)`` of runs on tasks that differ only in their number of boxes.
+    """
+    _require(summary, ("algo", "task", "split", "metric", "iqm", "ci_low", "ci_high"), "summary")
+    rows = _by_box_count(summary[(summary["metric"] == metric) & summary["split"].isin(SPLIT_STYLES)])
+    if rows.empty:
+        raise ValueError(f"summary holds no final {metric!r} on the train or test split")
+    algos, counts = sorted(rows["algo"].unique()), sorted(rows["n_boxes"].unique())
+    palette = dict(zip(SPLIT_STYLES, sns.color_palette("colorblind", 2)))
+    fig, axes = _panels(len(algos))
+    width = 0.4
+    for ax, algo in zip(axes, algos):
+        for i, split in enumerate(SPLIT_STYLES):
+            bars = rows[(rows["algo"] == algo) & (rows["split"] == split)].set_index("n_boxes").reindex(counts)
+            x = np.arange(len(counts)) - width / 2 + i * width
+            errors = np.stack([bars["iqm"] - bars["ci_low"], bars["ci_high"] - bars["iqm"]])
+            ax.bar(x, bars["iqm"], width=width, yerr=errors, capsize=3, color=palette[split], label=split)
+        ax.set_xticks(range(len(counts)), [str(count) for count in counts])
+        ax.set(title=algo, xlabel="boxes", ylabel=f"{metric} (IQM)", ylim=(0, 1.05))
+    axes[-1].legend(fontsize="small", loc="upper right")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_failure_causes(episodes: pd.DataFrame, path: str | Path | None = None) -> Figure:
+    """Test episodes by outcome per box count, one panel per algorithm: the measured ood_example.
+
+    Each bar splits the pooled test episodes of a box count into successes and failures that stayed on
+    the training support or left it (``OUTCOMES``). Red is the paper's explanation of failed exact
+    stitching (rollouts drift into states never seen in training); grey is a failure on known states.
+
+    Parameters
+    ----------
+    episodes : pandas.DataFrame
+        Test-split rows of :func:`analysis.records.load_episodes` (``algo, task, success,
+        left_support``) on tasks that differ only in their number of boxes.
+    """
+    _require(episodes, ("algo", "task", "success", "left_support"), "episodes")
+    table = _by_box_count(episodes)
+    outcome = [OUTCOMES[key] for key in zip(table["success"].astype(bool), table["left_support"].astype(bool))]
+    shares = (table.assign(outcome=outcome).groupby(["algo", "n_boxes"])["outcome"]
+              .value_counts(normalize=True).unstack(fill_value=0.0).reindex(columns=list(OUTCOMES.values()),
+                                                                            fill_value=0.0))
+    algos, counts = sorted(table["algo"].unique()), sorted(table["n_boxes"].unique())
+    fig, axes = _panels(len(algos))
+    for ax, algo in zip(axes, algos):
+        panel = shares.loc[algo].reindex(counts, fill_value=0.0)
+        bottom = np.zeros(len(counts))
+        for name in OUTCOMES.values():
+            ax.bar(range(len(counts)), panel[name], bottom=bottom, color=OUTCOME_COLORS[name], label=name)
+            bottom += panel[name].to_numpy()
+        ax.set_xticks(range(len(counts)), [str(count) for count in counts])
+        ax.set(title=algo, xlabel="boxes", ylabel="share of test episodes", ylim=(0, 1.0))
+    axes[-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     fig.tight_layout()
     return _finish(fig, path)
 

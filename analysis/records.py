@@ -173,6 +173,28 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     return pd.DataFrame(rows).astype({"success_stayed": float, "success_left": float})
 
 
+def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
+    """The ``episodes.csv`` rows of every record under ``paths``, with the run's identity.
+
+    Columns: ``algo`` (labelled as :func:`load_records` labels it), ``task``, ``variant``, ``seed``, then
+    the episode columns (``split, episode, success, off_support_fraction, first_off_step``; a first step
+    of -1 means the episode never left the support) and ``left_support``.
+    """
+    tables = []
+    for record_dir in find_run_dirs(paths):
+        path = record_dir / EPISODES_FILE
+        if not path.is_file():
+            raise FileNotFoundError(f"{record_dir} is not a record: missing {path} (export it with "
+                                    f"python -m analysis.records)")
+        run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
+        episodes = pd.read_csv(path)
+        tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
+                                      seed=run["seed"], left_support=episodes["first_off_step"] >= 0))
+    table = pd.concat(tables, ignore_index=True)
+    return table[["algo", "task", "variant", "seed", *(c for c in table.columns
+                                                        if c not in ("algo", "task", "variant", "seed"))]]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m analysis.records", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)

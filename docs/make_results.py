@@ -45,6 +45,11 @@ def sweep_dir(roots: list[Path]) -> Path:
     return RESULTS / roots[0].relative_to(RESULTS).parts[0]
 
 
+def one_task_less(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` without its ``task`` column when every row has the same task (the section names it)."""
+    return table.drop(columns="task") if table["task"].nunique() == 1 else table
+
+
 def figures(name: str, roots: list[Path]) -> list[Path]:
     """Learning curves, train vs test (with x = y) and the gap bars of one experiment's records."""
     df = load_runs(roots)
@@ -74,7 +79,7 @@ def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None
     table = experiment_table(roots).replace({"algo": labels or {}})
     table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
     figures(name, roots)
-    return markdown_table(table.rename(columns={
+    return markdown_table(one_task_less(table).rename(columns={
         "algo": "agent", "train": "train success", "test": "test success", "gap": "gap (train - test)",
         "n_seeds": "seeds", "train_at_80": "train at 80%"}))
 
@@ -93,7 +98,8 @@ BLOCKS = {
     "tuning": (lambda: [RESULTS / TUNING], tuning_block),
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
                  lambda roots: experiment_block("mc_vs_td", roots)),
-    "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: markdown_table(support_table(roots))),
+    "support": (lambda: records_of(f"*/{TASK_4X4}/default"),
+                lambda roots: markdown_table(one_task_less(support_table(roots)).rename(columns={"algo": "agent"}))),
     "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
     "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
                      lambda roots: experiment_block("mc_vs_td_5x5", roots)),

@@ -246,6 +246,48 @@ def test_off_support_scatter_titles_spearman_rho():
         plots.plot_off_support_vs_success(table.drop(columns="off_support_fraction"))
     constant = plots.plot_off_support_vs_success(table.assign(success=0.0)).axes[0]
     assert constant.get_title() == "Spearman ρ = n/a"
+    by_task = plots.plot_off_support_vs_success(table.assign(task=["quarters-g6-b1", "quarters-g6-b2"] * 3))
+    labels = [text.get_text() for text in by_task.axes[0].get_legend().get_texts()]
+    assert "quarters-g6-b1" in labels and "quarters-g6-b2" in labels  # one marker per task
+
+
+def box_count_summary():
+    """A final summary of two algorithms on Quarters 6x6 with 1, 2 and 4 boxes (test = train / 2)."""
+    rows = []
+    for algo in ("crl", "gcdqn_td"):
+        for boxes in (1, 2, 4):
+            train = 1.0 / boxes
+            for split, value in (("train", train), ("test", train / 2)):
+                rows.append({"algo": algo, "task": f"quarters-g6-b{boxes}", "critic": "small", "split": split,
+                             "metric": "success", "iqm": value, "ci_low": value - 0.05, "ci_high": value + 0.05})
+    return pd.DataFrame(rows)
+
+
+def test_box_count_bars_give_train_and_test_per_box_count_and_algorithm():
+    fig = plots.plot_success_by_box_count(box_count_summary())
+    assert [ax.get_title() for ax in fig.axes] == ["crl", "gcdqn_td"]
+    ax = fig.axes[0]
+    assert [tick.get_text() for tick in ax.get_xticklabels()] == ["1", "2", "4"]
+    heights = [patch.get_height() for patch in ax.patches]
+    np.testing.assert_allclose(heights, [1.0, 0.5, 0.25, 0.5, 0.25, 0.125])  # train bars, then test bars
+    with pytest.raises(ValueError, match="differ only in their box count"):
+        plots.plot_success_by_box_count(box_count_summary().replace({"task": {"quarters-g6-b4": "quarters-g4-b4"}}))
+
+
+def test_failure_causes_stack_the_four_outcomes_of_each_box_count():
+    # One box: 2 successes on support, 1 success that left, 1 failure that left. Three boxes: 2 failures
+    # on support, 2 that left.
+    episodes = pd.DataFrame({"algo": "gcdqn_td", "task": ["quarters-g6-b1"] * 4 + ["quarters-g6-b3"] * 4,
+                             "success": [1, 1, 1, 0, 0, 0, 0, 0],
+                             "left_support": [False, False, True, True, False, False, True, True]})
+    (ax,) = plots.plot_failure_causes(episodes).axes
+    by_outcome = {}
+    for container, name in zip(ax.containers, plots.OUTCOMES.values()):
+        by_outcome[name] = [patch.get_height() for patch in container]
+    assert by_outcome == {"success, on support": [0.5, 0.0], "success, left support": [0.25, 0.0],
+                          "failure, on support": [0.0, 0.5], "failure, left support": [0.25, 0.5]}
+    with pytest.raises(ValueError, match="left_support"):
+        plots.plot_failure_causes(episodes.drop(columns="left_support"))
 
 
 def grid_observations(agent_cells, box_cells, n_cells=16):

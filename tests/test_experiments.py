@@ -3,6 +3,7 @@ computed from records, and the marker blocks that rebuilding rewrites."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -110,8 +111,8 @@ def records(tmp_path_factory) -> Path:
 
 def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence(records):
     table = experiment_table(records, reps=200)
-    assert list(table.columns) == ["algo", "train", "test", "gap", "n_seeds", "greedy train", "greedy test",
-                                   "train_at_80", "converged"]
+    assert list(table.columns) == ["task", "algo", "train", "test", "gap", "n_seeds", "greedy train",
+                                   "greedy test", "train_at_80", "converged"]
     (row,) = table.itertuples(index=False)
     assert row.algo == "gcdqn_td" and row.n_seeds == 3
     df = load_runs(records)
@@ -119,15 +120,55 @@ def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence
     for split in ("train", "test", "gap"):
         expected = iqm(final.loc[final["split"] == split, "value"].to_numpy())
         assert getattr(row, split).startswith(f"{expected:.3f} [")
-    assert 0.0 <= row._5 <= 1.0 and 0.0 <= row._6 <= 1.0  # greedy train / test IQM
+    assert row.task == "few_to_many-g3-b2-m1"
+    assert 0.0 <= row._6 <= 1.0 and 0.0 <= row._7 <= 1.0  # greedy train / test IQM
 
 
-def test_the_support_table_averages_the_test_figures_over_seeds(records):
+def test_the_support_table_of_trained_runs_holds_valid_shares(records):
     table = support_table(records)
-    assert list(table.columns) == ["algo", *SUPPORT_COLUMNS.values()]
+    assert list(table.columns) == ["task", "algo", *SUPPORT_COLUMNS.values()]
     (row,) = table.to_dict("records")
     assert 0 < row["train support coverage"] <= 1 and 0 <= row["test episodes closed"] <= 1
+    assert row["test set-up"] in ("closed", "open")
     assert 0 <= row["test episodes leaving support"] <= 1
+
+
+def with_episodes(run_dir: Path, test_episodes: list[tuple[int, int]], coverage: float, label: str,
+                  closed_fraction: float) -> None:
+    """Give a fake record its ``record.json`` and a test-split ``episodes.csv`` of (success, first off step)."""
+    config = yaml.safe_load((run_dir / "config.yml").read_text())
+    run = {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")}
+    success = np.array([s for s, _ in test_episodes])
+    (run_dir / "record.json").write_text(json.dumps({
+        "run": run, "support": {"n_states": 10, "coverage": coverage, "n_reachable": 10},
+        "test_setup": {"label": label, "closed_fraction": closed_fraction},
+        "splits": {"test": {"success": success.mean(), "left_support": 0.0, "off_support_fraction": 0.0,
+                            "success_stayed": None, "success_left": None, "greedy_success": 0.0}}}))
+    pd.DataFrame({"split": "test", "episode": range(len(test_episodes)), "success": success,
+                  "off_support_fraction": [0.0 if off < 0 else 0.5 for _, off in test_episodes],
+                  "first_off_step": [off for _, off in test_episodes]}).to_csv(run_dir / "episodes.csv", index=False)
+
+
+def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_path):
+    # Seed 0: 2 successes on support, 1 failure that left at step 4. Seed 1: a success that left at
+    # step 9, failures on support and leaving at step 6. Pooled: 6 episodes, 3 successes, 3 left.
+    first = fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5]}, seed=0)
+    with_episodes(first, [(1, -1), (1, -1), (0, 4)], coverage=1.0, label="closed", closed_fraction=1.0)
+    second = fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5]}, seed=1)
+    with_episodes(second, [(1, 9), (0, -1), (0, 6)], coverage=0.5, label="open", closed_fraction=0.8)
+    with_episodes(fake_record(tmp_path, "crl", "default", {"train": [0.4], "test": [0.0]}),
+                  [(0, -1)], coverage=1.0, label="open", closed_fraction=0.8)
+    table = support_table(tmp_path).set_index("algo")
+    row = table.loc["gcdqn_td"]
+    assert row["train support coverage"] == 0.75 and row["test episodes closed"] == 0.9
+    assert row["test success"] == 0.5 and row["test episodes leaving support"] == 0.5
+    assert row["failures that left support"] == pytest.approx(2 / 3, abs=1e-3)
+    assert row["successes that left support"] == pytest.approx(1 / 3, abs=1e-3)
+    assert row["test success, stayed"] == pytest.approx(2 / 3, abs=1e-3)
+    assert row["test success, left"] == pytest.approx(1 / 3, abs=1e-3)
+    assert row["first off-support step of failures (median)"] == 5.0
+    # No episode of crl left the support: the shares among those that left are undefined, not zero.
+    assert np.isnan(table.loc["crl", "test success, left"]) and table.loc["crl", "test set-up"] == "open"
 
 
 def test_the_support_table_needs_a_test_split(tmp_path):

@@ -17,7 +17,7 @@ import yaml
 
 from algo_fixtures import TINY_CONFIG
 from analysis.records import (COPIED_FILES, EPISODES_FILE, RECORD_FILE, export_record, export_records,
-                              load_records, main)
+                              load_episodes, load_records, main)
 from analysis.runs import load_runs
 from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.run_state import INTERRUPTED, write_run_state
@@ -98,6 +98,19 @@ def test_export_keeps_paths_and_skips_existing_records(runs_root, tmp_path):
         "gcdqn_td", "gcdqn_td[tuning]"]
     assert len(table) == 3  # two splits of the first run, the train split of the tuning run
     np.testing.assert_array_equal(table["seed"], 0)
+
+
+def test_episodes_read_back_with_the_run_identity(runs_root, tmp_path):
+    out = tmp_path / "records"
+    export_records(runs_root, out, n_episodes=EPISODES)
+    episodes = load_episodes(out)
+    assert list(episodes.columns[:4]) == ["algo", "task", "variant", "seed"]
+    assert len(episodes) == 3 * EPISODES  # both splits of the first run, the train split of the tuning run
+    tuning = episodes[episodes["algo"] == "gcdqn_td[tuning]"]
+    assert set(tuning["split"]) == {"train"} and set(episodes["task"]) == {"few_to_many-g3-b2-m1"}
+    np.testing.assert_array_equal(episodes["left_support"], episodes["first_off_step"] >= 0)
+    with pytest.raises(FileNotFoundError, match="episodes.csv"):
+        load_episodes(runs_root)  # run directories are not records
 
 
 def test_incomplete_runs_are_refused_and_left_out(runs_root, tmp_path, capsys):
