@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import torch as th
 from tqdm import tqdm
 
 from analysis.measures import closed_vs_open, coverage, off_support
@@ -65,10 +64,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     support = SupportIndex.load(run_dir / SUPPORT_FILE)
     episodes, per_split, closed = [], {}, None
     for split in splits:
-        offset = SPLITS.index(split)
-        with th.random.fork_rng():
-            th.manual_seed(seed + offset)
-            rollouts = rollout(model, task.config(split), n_episodes, seed + offset)
+        rollouts = rollout(model, task.config(split), n_episodes, seed + SPLITS.index(split))
         off = off_support(rollouts, support)
         episodes.append(pd.DataFrame({
             "split": split, "episode": np.arange(n_episodes), "success": rollouts.success.astype(int),

@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import torch as th
 from matplotlib.figure import Figure
 from rich.console import Console
 from rich.markup import escape
@@ -153,9 +152,8 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     support = api.load_support(run_dir / SUPPORT_FILE)
     episodes, observations = [], {}
     for offset, split in enumerate(ROLLOUT_SPLITS):
-        with th.random.fork_rng():  # the Boltzmann policy samples from torch: seeded, as --seed promises
-            th.manual_seed(seed + offset)
-            rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
+        # rollout seeds the Boltzmann policy's torch sampling too, as --seed promises.
+        rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
         off_fraction = api.off_support(rollouts, support).off_fraction
         episodes.append(pd.DataFrame({"split": split, "episode": np.arange(len(rollouts.success)),
                                       "success": np.asarray(rollouts.success, dtype=float),

@@ -21,6 +21,7 @@ import pandas as pd
 
 from analysis import plots
 from analysis.experiments import experiment_table, replace_block, support_table, tuning_table
+from analysis.records import load_episodes
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
 
@@ -31,8 +32,12 @@ DOCUMENT = DOCS / "results.md"
 TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
 EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
 EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
+TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml
+PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes (docs/results.md gives the commands)
+EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
+QUARTERS_6X6 = "quarters-g6-b*"
 
 
 def records_of(pattern: str, sweep: str = EXPERIMENTS) -> list[Path]:
@@ -50,8 +55,12 @@ def one_task_less(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns="task") if table["task"].nunique() == 1 else table
 
 
-def figures(name: str, roots: list[Path]) -> list[Path]:
-    """Learning curves, train vs test (with x = y) and the gap bars of one experiment's records."""
+def figures(name: str, roots: list[Path], by_box_count: bool = False) -> list[Path]:
+    """Learning curves, train vs test (with x = y) and the gap bars of one experiment's records.
+
+    ``by_box_count`` adds the paper's exact-stitching bars (train and test per box count), for an
+    experiment whose tasks differ only in their number of boxes.
+    """
     df = load_runs(roots)
     out = sweep_dir(roots) / "figures" / name
     summary = final_summary(df[df["metric"] == "success"])
@@ -59,7 +68,11 @@ def figures(name: str, roots: list[Path]) -> list[Path]:
     plots.plot_learning_curves(df, curves=curves, path=out / "learning_curves")
     plots.plot_train_vs_test(df, summary=summary, path=out / "train_vs_test")
     plots.plot_generalization_gap(df, summary=summary, path=out / "gap")
-    return [out / f"{figure}.png" for figure in ("learning_curves", "train_vs_test", "gap")]
+    drawn = ["learning_curves", "train_vs_test", "gap"]
+    if by_box_count:
+        plots.plot_success_by_box_count(summary, path=out / "by_box_count")
+        drawn.append("by_box_count")
+    return [out / f"{figure}.png" for figure in drawn]
 
 
 def tuning_block(roots: list[Path]) -> str:
@@ -71,27 +84,53 @@ def tuning_block(roots: list[Path]) -> str:
         "final_train_success": "final train success", "mean_train_success": "mean over evaluations"}))
 
 
-def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None = None) -> str:
+def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None = None,
+                     by_box_count: bool = False) -> str:
     """An experiment's table (and ``<name>_summary.csv``) and its figures in ``figures/<name>/``.
 
-    ``labels`` renames agents in the table, e.g. to say which energy experiment 1's CRL used.
+    ``labels`` renames agents in the table, e.g. to say which energy experiment 1's CRL used;
+    ``by_box_count``: see :func:`figures`.
     """
     table = experiment_table(roots).replace({"algo": labels or {}})
     table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
-    figures(name, roots)
+    figures(name, roots, by_box_count)
     return markdown_table(one_task_less(table).rename(columns={
         "algo": "agent", "train": "train success", "test": "test success", "gap": "gap (train - test)",
         "n_seeds": "seeds", "train_at_80": "train at 80%"}))
 
 
-def curve_block(name: str, roots: list[Path]) -> str:
-    """A probe's training curve as a table: train success per evaluation, per seed and its IQM."""
+def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train",)) -> str:
+    """A probe's training curves as a table: success per evaluation, one column per run and split.
+
+    Columns are named by what varies among the runs (task, seed, split); with one task, several seeds
+    and one split, the IQM over seeds is added.
+    """
     df = load_runs(roots)
     plots.plot_learning_curves(df, path=sweep_dir(roots) / "figures" / name / "learning_curves")
-    train = df[(df["split"] == "train") & (df["metric"] == "success")]
-    wide = train.pivot_table(index="timesteps", columns="seed", values="value").add_prefix("seed ")
-    wide["IQM"] = learning_curves(df, splits=("train",)).set_index("timesteps")["iqm"]
+    rows = df[df["split"].isin(splits) & (df["metric"] == "success")]
+    rows = rows.assign(seed="seed " + rows["seed"].astype(str))
+    varying = [column for column in ("task", "seed", "split") if rows[column].nunique() > 1] or ["seed"]
+    wide = rows.pivot_table(index="timesteps", columns=varying, values="value")
+    wide.columns = [" ".join(key) if isinstance(key, tuple) else key for key in wide.columns]
+    if varying == ["seed"] and len(splits) == 1:
+        wide["IQM"] = learning_curves(df, splits=splits).set_index("timesteps")["iqm"]
     return markdown_table(wide.reset_index().rename(columns={"timesteps": "env steps"}))
+
+
+def exact_support_block(roots: list[Path]) -> str:
+    """Issue 13's experiment 2: where test rollouts leave the support, per box count and agent.
+
+    Writes ``exact_support.csv`` and the figures ``failure_causes`` (test episodes by outcome per box
+    count) and ``off_support_vs_success`` (per run: mean off-support fraction against test success).
+    """
+    table = support_table(roots)
+    out = sweep_dir(roots)
+    table.to_csv(out / "exact_support.csv", index=False)
+    test = load_episodes(roots).query("split == 'test'")
+    plots.plot_failure_causes(test, path=out / "figures" / "exact_support" / "failure_causes")
+    per_run = test.groupby(["task", "algo", "seed"], as_index=False)[["off_support_fraction", "success"]].mean()
+    plots.plot_off_support_vs_success(per_run, path=out / "figures" / "exact_support" / "off_support_vs_success")
+    return markdown_table(table.rename(columns={"algo": "agent"}))
 
 
 BLOCKS = {
@@ -104,6 +143,12 @@ BLOCKS = {
     "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
                      lambda roots: experiment_block("mc_vs_td_5x5", roots)),
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
+    "tuning_quarters": (lambda: [RESULTS / TUNING_QUARTERS], tuning_block),
+    "probe_quarters": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
+                       lambda roots: curve_block("probe_quarters", roots, splits=("train", "test"))),
+    "exact": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
+              lambda roots: experiment_block("exact", roots, by_box_count=True)),
+    "exact_support": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT), exact_support_block),
 }
 
 

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch as th
 from rich.console import Console
 
 from envs import SPLITS, save_gif
@@ -81,11 +80,9 @@ def record_episode(model: Any, config: EnvConfig, seed: int, deterministic: bool
 
     Returns the grids of the episode (targets drawn in, the start included) and the step of its
     first success (None when unsolved); the episode stops there unless ``stop_at_success`` is False.
-    The policy's sampling is seeded with ``seed`` in a forked torch generator.
+    The policy's sampling is seeded with ``seed`` (by ``rollout``, in a forked torch generator).
     """
-    with th.random.fork_rng():
-        th.manual_seed(seed)
-        episode = rollout(model, config, 1, seed, deterministic)
+    episode = rollout(model, config, 1, seed, deterministic)
     first = int(episode.first_success[0])
     last = first if stop_at_success and first > 0 else int(episode.lengths[0])
     side = episode.grid_size

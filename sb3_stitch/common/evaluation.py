@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_stitch.common.rollouts import rollout
@@ -48,11 +47,10 @@ def rollout_split(model: Predictor, config: EnvConfig, n_episodes: int, seed: in
                   deterministic: bool = False, progress_bar: bool = False) -> SplitResult:
     """Play ``n_episodes`` episodes of ``config`` (without the training filter) to the horizon.
 
-    The policy's own sampling is seeded too (in a forked torch RNG, so training is not disturbed).
+    The policy's own sampling is seeded too (by :func:`~sb3_stitch.common.rollouts.rollout`, in a forked
+    torch RNG, so training is not disturbed).
     """
-    with th.random.fork_rng():
-        th.manual_seed(seed)
-        episodes = rollout(model, config, n_episodes, seed, deterministic, progress_bar)
+    episodes = rollout(model, config, n_episodes, seed, deterministic, progress_bar)
     solved = episodes.first_success > 0
     final = episodes.states[np.arange(n_episodes), episodes.lengths]
     boxes_on_target = (HAS_BOX[final] & HAS_BOX[episodes.goals]).sum(axis=1)

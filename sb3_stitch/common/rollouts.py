@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch as th
 from tqdm import tqdm
 
 from envs.config import EnvConfig
@@ -89,7 +90,9 @@ def rollout(policy: Policy, env_config: EnvConfig, n_episodes: int, seed: int,
     n_episodes : int
         Episodes, all played in parallel.
     seed : int
-        Seed of the start layouts (a stochastic policy's own randomness is not seeded here).
+        Seed of the start layouts and of a stochastic policy's torch sampling (the Boltzmann policy), in
+        a forked torch generator: the same call plays the same episodes, and the caller's torch stream
+        (e.g. training's) is left where it was.
     deterministic : bool
         Passed to ``predict``.
     progress_bar : bool
@@ -97,8 +100,15 @@ def rollout(policy: Policy, env_config: EnvConfig, n_episodes: int, seed: int,
     """
     if not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
         raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
-    config = env_config.for_evaluation()
-    core = config.make_core(int(n_episodes), seed)
+    with th.random.fork_rng():
+        th.manual_seed(seed)
+        return _play(policy, env_config.for_evaluation(), int(n_episodes), seed, deterministic, progress_bar)
+
+
+def _play(policy: Policy, config: EnvConfig, n_episodes: int, seed: int, deterministic: bool,
+          progress_bar: bool) -> Rollouts:
+    """The episodes of :func:`rollout`, once torch is seeded."""
+    core = config.make_core(n_episodes, seed)
     core.reset()
     horizon = config.episode_length
     states = np.zeros((n_episodes, horizon + 1, config.grid_size**2), dtype=np.uint8)

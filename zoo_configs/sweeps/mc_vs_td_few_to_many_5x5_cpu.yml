@@ -26,6 +26,11 @@ axes:
   variant:
     default: {}
     dot: {policy_kwargs: {energy: dot}}
-groups:
-  - {variant: [default]}
+groups:  # the most informative trials first, so that a session that stops part-way leaves them done:
+  # the best agent (it sets the budget), the MC critic that stitches on 4x4, C-learning TD, then the
+  # two MC critics that learned nothing on 4x4, and the dot energy last.
+  - {algo: [gcdqn_td], variant: [default]}
+  - {algo: [crl], variant: [default]}
+  - {algo: [clearning_td], variant: [default]}
+  - {algo: [gcdqn_mc, clearning_mc], variant: [default]}
   - {algo: [crl], variant: [dot]}
