@@ -12,7 +12,7 @@ critic: small
 variant: default
 seed: 0
 n_envs: 64
-n_timesteps: 2003200
+n_timesteps: 3001600
 hyperparams:
   policy: MultiInputPolicy
   target: td
@@ -45,14 +45,14 @@ conf:
   file: /work/main/zoo_configs/cpu/tuned/gcdqn_td.yml
   section: default
 eval:
-  freq: 200000
+  freq: 300000
   episodes: 200
   seed: 10000
   splits:
   - train
   - test
 checkpoint:
-  freq: 204800
+  freq: 300800
   max_interval_s: 600
 support:
   track_pairs: false
