@@ -98,9 +98,10 @@ SUPPORT_COLUMNS = {
     "success": "test success",
     "left_support": "test episodes leaving support",
     "failures_left": "failures that left support",
-    "successes_left": "successes that left support",
     "success_stayed": "test success, stayed",
     "success_left": "test success, left",
+    "off_fraction_successes": "off-support share of states, successes",
+    "off_fraction_failures": "off-support share of states, failures",
     "first_off_step": "first off-support step of failures (median)",
 }
 
@@ -114,9 +115,10 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     the training task (mean over seeds); the test set-up's label (the seeds' majority: closed when an
     optimal solution of nearly every test episode stays on the run's support) and its closed fraction;
     then, over the test episodes of all seeds pooled, the success rate, the share that visit a state
-    never seen in training, that share among failures and among successes, the success rate of the
-    episodes that stayed and that left, and the median first off-support step of the failures that left
-    (steps counted from 0).
+    never seen in training, that share among failures, the success rate of the episodes that stayed and
+    that left, the mean share of an episode's states that are off support for successes and for
+    failures (where every episode leaves, as in Quarters with several boxes, how far it strays is what
+    separates them), and the median first off-support step of the failures that left (from 0).
     """
     figures = load_records(records)
     test = figures[figures["split"] == "test"]
@@ -134,8 +136,10 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
             "test_label": runs["test_label"].mode().iloc[0],
             "test_closed_fraction": runs["test_closed_fraction"].mean(),
             "success": success.mean(), "left_support": left.mean(),
-            "failures_left": left[~success].mean(), "successes_left": left[success].mean(),
+            "failures_left": left[~success].mean(),
             "success_stayed": success[~left].mean(), "success_left": success[left].mean(),
+            "off_fraction_successes": group.loc[success, "off_support_fraction"].mean(),
+            "off_fraction_failures": group.loc[~success, "off_support_fraction"].mean(),
             "first_off_step": group.loc[left & ~success, "first_off_step"].median(),
         })
     table = pd.DataFrame(rows)

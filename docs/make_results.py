@@ -108,28 +108,30 @@ def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train"
     df = load_runs(roots)
     plots.plot_learning_curves(df, path=sweep_dir(roots) / "figures" / name / "learning_curves")
     rows = df[df["split"].isin(splits) & (df["metric"] == "success")]
-    rows = rows.assign(seed="seed " + rows["seed"].astype(str))
+    rows = rows.assign(seed="seed " + rows["seed"].astype(str),
+                       split=pd.Categorical(rows["split"], categories=list(splits)))  # train before test
     varying = [column for column in ("task", "seed", "split") if rows[column].nunique() > 1] or ["seed"]
-    wide = rows.pivot_table(index="timesteps", columns=varying, values="value")
+    wide = rows.pivot_table(index="timesteps", columns=varying, values="value", observed=True)
     wide.columns = [" ".join(key) if isinstance(key, tuple) else key for key in wide.columns]
     if varying == ["seed"] and len(splits) == 1:
         wide["IQM"] = learning_curves(df, splits=splits).set_index("timesteps")["iqm"]
     return markdown_table(wide.reset_index().rename(columns={"timesteps": "env steps"}))
 
 
-def exact_support_block(roots: list[Path]) -> str:
-    """Issue 13's experiment 2: where test rollouts leave the support, per box count and agent.
+def support_block(name: str, roots: list[Path]) -> str:
+    """Where test rollouts leave the training support, per box count and agent (issue 13's experiment 2).
 
-    Writes ``exact_support.csv`` and the figures ``failure_causes`` (test episodes by outcome per box
-    count) and ``off_support_vs_success`` (per run: mean off-support fraction against test success).
+    Writes ``<name>.csv`` and the figures ``failure_causes`` (test episodes by outcome per box count) and
+    ``off_support_vs_success`` (per run: mean off-support share of states against test success) into
+    ``figures/<name>/``.
     """
     table = support_table(roots)
     out = sweep_dir(roots)
-    table.to_csv(out / "exact_support.csv", index=False)
+    table.to_csv(out / f"{name}.csv", index=False)
     test = load_episodes(roots).query("split == 'test'")
-    plots.plot_failure_causes(test, path=out / "figures" / "exact_support" / "failure_causes")
+    plots.plot_failure_causes(test, path=out / "figures" / name / "failure_causes")
     per_run = test.groupby(["task", "algo", "seed"], as_index=False)[["off_support_fraction", "success"]].mean()
-    plots.plot_off_support_vs_success(per_run, path=out / "figures" / "exact_support" / "off_support_vs_success")
+    plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
     return markdown_table(table.rename(columns={"algo": "agent"}))
 
 
@@ -148,7 +150,10 @@ BLOCKS = {
                        lambda roots: curve_block("probe_quarters", roots, splits=("train", "test"))),
     "exact": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
               lambda roots: experiment_block("exact", roots, by_box_count=True)),
-    "exact_support": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT), exact_support_block),
+    "probe_quarters_support": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
+                               lambda roots: support_block("probe_quarters_support", roots)),
+    "exact_support": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
+                      lambda roots: support_block("exact_support", roots)),
 }
 
 

@@ -163,7 +163,9 @@ def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_
     assert row["train support coverage"] == 0.75 and row["test episodes closed"] == 0.9
     assert row["test success"] == 0.5 and row["test episodes leaving support"] == 0.5
     assert row["failures that left support"] == pytest.approx(2 / 3, abs=1e-3)
-    assert row["successes that left support"] == pytest.approx(1 / 3, abs=1e-3)
+    # Episodes that left have off-support fraction 0.5 (with_episodes): successes 1 of 3, failures 2 of 3.
+    assert row["off-support share of states, successes"] == pytest.approx(0.5 / 3, abs=1e-3)
+    assert row["off-support share of states, failures"] == pytest.approx(1 / 3, abs=1e-3)
     assert row["test success, stayed"] == pytest.approx(2 / 3, abs=1e-3)
     assert row["test success, left"] == pytest.approx(1 / 3, abs=1e-3)
     assert row["first off-support step of failures (median)"] == 5.0
