@@ -68,13 +68,19 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     assert probe.task_id == "few_to_many-g5-b3-m1" and probe.argv[probe.argv.index("--timesteps") + 1] == "1600000"
     tuning = load_spec(CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml", out="out")
     assert len(tuning.trials) == 5 * 4  # the same number of trials for every agent
-    for trial in tuning.trials:  # the test split is never evaluated while tuning
+    tuning_quarters = load_spec(CONFIG_DIR / "sweeps" / "tuning_quarters.yml", out="out")
+    assert len(tuning_quarters.trials) == 4 * 4 and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1"}
+    for trial in (*tuning.trials, *tuning_quarters.trials):  # the test split is never evaluated while tuning
         at = trial.argv.index("--eval-splits")
         assert trial.argv[at + 1] == "train" and "test" not in trial.argv[at + 1:]
     assert len(load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5.yml", out="out").trials) == 25
     five = load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5_cpu.yml", out="out").trials
     assert len(five) == 5 * 5 + 5 and {t.task_id for t in five} == {"few_to_many-g5-b3-m1"}
-    assert {t.argv[t.argv.index("--timesteps") + 1] for t in five} == {"2000000"}
+    assert {t.argv[t.argv.index("--timesteps") + 1] for t in five} == {"3000000"}
+    # The best agent first (it sets the budget), the dot energy last.
+    assert [t.algo_label for t in five[:6]] == ["gcdqn_td"] * 5 + ["crl"] and five[-1].variant == "dot"
+    paper_quarters = load_spec(CONFIG_DIR / "sweeps" / "quarters_6x6.yml", out="out").trials
+    assert len(paper_quarters) == 4 * 4 * 5
 
 
 def test_expansion_is_the_product_of_the_axes(conf, tmp_path):
