@@ -32,7 +32,8 @@ DOCUMENT = DOCS / "results.md"
 TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
 EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
 EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
-TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml
+TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml (Quarters 6x6, 1 box)
+TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarters_4x4.yml: the chosen settings
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes (docs/results.md gives the commands)
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
 TASK_4X4 = "few_to_many-g4-b3-m1"
@@ -146,6 +147,7 @@ BLOCKS = {
                      lambda roots: experiment_block("mc_vs_td_5x5", roots)),
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
     "tuning_quarters": (lambda: [RESULTS / TUNING_QUARTERS], tuning_block),
+    "tuning_quarters_4x4": (lambda: [RESULTS / TUNING_QUARTERS_4X4], tuning_block),
     "probe_quarters": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
                        lambda roots: curve_block("probe_quarters", roots, splits=("train", "test"))),
     "exact": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
