@@ -6,15 +6,19 @@
   greedy success next to it, and whether the training curve had stopped rising;
 - :func:`support_table`: where test rollouts leave the training support, per task and agent, and how
   that splits successes from failures;
+- :func:`tuned_section`: the config section an agent's tuning-study choice stands for, from which the
+  committed ``zoo_configs/cpu/tuned*/`` files are written (``docs/write_tuned_configs.py``);
 - :func:`replace_block`: put a generated table between ``<!-- results:NAME -->`` markers of a
   markdown file, so rebuilding the tables never touches the prose around them.
 """
 
 from __future__ import annotations
 
+import copy
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -22,6 +26,8 @@ import pandas as pd
 from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, load_runs
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning_curves, summarize
+from sb3_stitch import ALGORITHMS
+from sb3_stitch.config import CONFIG_DIR, DEFAULT_SECTION, load_config_file, read_yaml
 
 # A training curve counts as converged when its IQM at the end is at most this much above its IQM at
 # the evaluation closest to 80% of the budget (the protocol: "no longer rising over the last 20%").
@@ -55,7 +61,7 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
 
 
 def converged(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> pd.DataFrame:
-    """Per (task, agent): train-success IQM at 80% of the budget and at the end, and whether it stopped rising."""
+    """Per (task, agent): train-success IQM at 80% of the budget and at the end; has it stopped rising?"""
     curves = learning_curves(df, splits=("train",), reps=reps, seed=seed)
     rows = []
     for (task, algo), curve in curves.groupby(["task", "algo"], sort=True):
@@ -70,7 +76,7 @@ def converged(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SE
 
 def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEFAULT_REPS,
                      seed: int = DEFAULT_SEED) -> pd.DataFrame:
-    """Final success per (task, agent): IQM [95% stratified bootstrap CI] on train, test and the gap, greedy too.
+    """Final success per (task, agent): IQM [95% stratified bootstrap CI] on train, test, gap; greedy too.
 
     Boltzmann success (the paper's metric) is the last training-time evaluation of ``evaluations.csv``;
     greedy success is the records' ``greedy_success`` (same number of episodes, measured at export).
@@ -89,6 +95,40 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     table = table.join(converged(df, reps, seed).set_index(keys)[["train_at_80", "converged"]])
     table["train_at_80"] = table["train_at_80"].round(3)
     return table.reset_index()
+
+
+def _merged(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``overrides`` applied, nested mappings (policy_kwargs) key by key."""
+    merged = copy.deepcopy(base)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _merged(dict(merged[key]), value)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+def tuned_section(spec_path: str | Path, agent: str, setting: str) -> tuple[Path, dict[str, Any]]:
+    """The config file a tuning study's trial started from, and the section its ``setting`` makes of it.
+
+    The trial of ``agent`` (a sweep label: ``crl``, ``gcdqn_td``) with variant ``setting`` trained the
+    ``default`` section of the spec's ``conf`` with the variant's overrides and, for a ``_td`` / ``_mc``
+    label, that target: this is that section, so a tuned config is exactly what its trial trained.
+    """
+    spec = read_yaml(Path(spec_path))
+    algo, _, target = (agent, "", "") if agent in ALGORITHMS else agent.rpartition("_")
+    if algo not in ALGORITHMS:
+        raise ValueError(f"agent must be an algorithm of {sorted(ALGORITHMS)}, optionally with _td / _mc, "
+                         f"got {agent!r}")
+    variants = spec["axes"].get("variant", {})
+    if setting not in variants:
+        raise ValueError(f"setting {setting!r} is not a variant of {spec_path}; it has {sorted(variants)}")
+    (template,) = spec["axes"]["conf"]
+    conf = CONFIG_DIR.parent / template.format(algo=algo, label=agent)
+    section = load_config_file(conf)[DEFAULT_SECTION]
+    if target:
+        section["target"] = target
+    return conf, _merged(section, variants[setting] or {})
 
 
 SUPPORT_COLUMNS = {

@@ -1,8 +1,7 @@
-# crl with the setting its tuning study chose (docs/results.md, "Tuning study";
-# zoo_configs/sweeps/tuning_few_to_many.yml): lr1e-3_l2, final train success 0.270 on
-# Few-to-Many 4x4 after 300k env steps, scored on the train split only. Everything else is
-# zoo_configs/compare/crl.yml (64 envs, 64 transitions per update, one-hot input, MLP (256, 256)).
-# Used by zoo_configs/sweeps/few_to_many_cpu.yml for every result of issue 12.
+# crl with the setting its tuning study chose: lr1e-3_l2, final train success 0.270 after 300,800 env
+# steps, scored on the train split only (zoo_configs/sweeps/tuning_few_to_many.yml; docs/results.md).
+# Everything else is zoo_configs/compare/crl.yml. Written by docs/write_tuned_configs.py; used by
+# zoo_configs/sweeps/few_to_many_cpu.yml and mc_vs_td_few_to_many_5x5_cpu.yml.
 
 default:
   n_envs: 64
