@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
 from analysis.runs import final_values
 
@@ -278,7 +279,8 @@ def print_table(table: pd.DataFrame, title: str | None = None, console: Console 
         rich_table.add_column(str(column), justify="right" if numeric else "left", overflow="fold",
                               min_width=min(len(str(column)), 7))
     for row in table.itertuples(index=False):
-        rich_table.add_row(*(f"{value:.3f}" if isinstance(value, float) else str(value) for value in row))
+        # Text, not markup: a variant label such as crl[lr1e-3] would otherwise be read as a style tag.
+        rich_table.add_row(*(Text(f"{value:.3f}" if isinstance(value, float) else str(value)) for value in row))
     (console or Console()).print(rich_table)
 
 

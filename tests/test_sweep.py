@@ -233,3 +233,25 @@ def test_a_two_node_cluster_runs_trials_on_both_and_survives_a_killed_worker(con
     assert read_run_state(victim).num_timesteps == 2000
     evaluations = pd.read_csv(victim / "evaluations.csv")
     assert not evaluations.duplicated(["timesteps", "split", "metric"]).any()
+
+
+def test_a_train_only_sweep_gets_its_table_and_a_reason_for_the_missing_report(tmp_path):
+    from rich.console import Console
+
+    from sb3_stitch.cli.sweep import summarize_sweep
+    from sb3_stitch.common.run_state import COMPLETE, write_run_state
+    from sb3_stitch.runs import write_config
+
+    for variant, value in (("lr3e-4", 0.25), ("lr1e-3", 0.75)):
+        run_dir = tmp_path / "crl" / "quarters-g4-b1" / variant / "seed_0"
+        run_dir.mkdir(parents=True)
+        write_config(run_dir, {"algo": "crl", "task_id": "quarters-g4-b1", "critic": "small", "variant": variant,
+                               "seed": 0, "n_timesteps": 100})
+        pd.DataFrame([{"timesteps": 100, "split": "train", "metric": "success", "value": value}]).to_csv(
+            run_dir / "evaluations.csv", index=False)
+        write_run_state(run_dir, COMPLETE, 100, 100)
+    console = Console(record=True, width=200)
+    summarize_sweep(tmp_path, console)
+    text = console.export_text()
+    assert "crl[lr1e-3]" in text and "0.750" in text and "no summary" not in text
+    assert "no report:" in text and "'test' split" in text

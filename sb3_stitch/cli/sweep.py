@@ -54,7 +54,11 @@ def print_trials(sweep: Sweep, console: Console) -> None:
 
 
 def summarize_sweep(out: Path, console: Console) -> None:
-    """IQM [95% CI] of the complete runs, and the analysis report in ``<out>/report``."""
+    """IQM [95% CI] of the complete runs, and the analysis report in ``<out>/report``.
+
+    A sweep whose trials evaluated the train split alone (a tuning study) gets its table; the report,
+    which compares the splits, is skipped with the reason.
+    """
     from analysis.report import write_report
     from analysis.runs import load_runs
     from analysis.stats import final_summary, print_table, success_overview
@@ -62,10 +66,14 @@ def summarize_sweep(out: Path, console: Console) -> None:
     try:
         print_table(success_overview(final_summary(load_runs(out))), "final success (IQM [95% CI] over seeds)",
                     console)
+    except (ValueError, FileNotFoundError) as error:
+        console.print(f"no summary: {escape(str(error))}")
+        return
+    try:
         path = write_report(out, out / "report", console=Console(quiet=True))
         console.print(f"report written to {path}", markup=False, highlight=False, soft_wrap=True)
     except (ValueError, FileNotFoundError) as error:
-        console.print(f"no summary: {escape(str(error))}")
+        console.print(f"no report: {escape(str(error))}")
 
 
 def run_sweep_command(args: argparse.Namespace, console: Console | None = None) -> int:
