@@ -6,8 +6,9 @@
   greedy success next to it, and whether the training curve had stopped rising;
 - :func:`support_table`: where test rollouts leave the training support, per task and agent, and how
   that splits successes from failures;
-- :func:`tuned_section`: the config section an agent's tuning-study choice stands for, from which the
-  committed ``zoo_configs/cpu/tuned*/`` files are written (``docs/write_tuned_configs.py``);
+- :func:`choose_settings` and :func:`tuned_section`: each agent's choice over one or more tuning
+  studies, and the config section it stands for, from which the committed ``zoo_configs/cpu/tuned*/``
+  files are written (``docs/write_tuned_configs.py``);
 - :func:`replace_block`: put a generated table between ``<!-- results:NAME -->`` markers of a
   markdown file, so rebuilding the tables never touches the prose around them.
 """
@@ -95,6 +96,38 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     table = table.join(converged(df, reps, seed).set_index(keys)[["train_at_80", "converged"]])
     table["train_at_80"] = table["train_at_80"].round(3)
     return table.reset_index()
+
+
+# A study informs an agent's choice when the agent's best trial clears this train success: below it,
+# every trial is at chance level (Quarters 6x6 with 1 box: a random policy solves 1-5% of episodes) and
+# the choice would be a tie-break.
+INFORMATIVE_SUCCESS = 0.1
+
+
+def choose_settings(studies: Iterable[tuple[str | Path, str | Path]],
+                    informative: float = INFORMATIVE_SUCCESS) -> pd.DataFrame:
+    """Per agent, the chosen setting of the first of ``studies`` whose trials tell the agent's settings apart.
+
+    ``studies`` are (spec, records) pairs in order of preference, e.g. the experiment's own task first
+    and a cheaper proxy second. Every agent has the same trials in every study (equal effort); the
+    agent keeps :func:`tuning_table`'s choice in the first study where its best final train success
+    reaches ``informative``, else in the last study. Returns the chosen rows with ``spec`` and ``study``
+    (the records folder) added.
+    """
+    rows = []
+    studies = [(Path(spec), Path(records)) for spec, records in studies]
+    if not studies:
+        raise ValueError("studies must name at least one (spec, records) pair")
+    tables = [(spec, records, tuning_table(records)) for spec, records in studies]
+    for agent in sorted(tables[-1][2]["agent"].unique()):
+        for spec, records, table in tables:
+            trials = table[table["agent"] == agent]
+            if trials.empty:
+                raise ValueError(f"{records} has no trial of {agent}: every study must tune every agent")
+            if trials["final_train_success"].max() >= informative or records == tables[-1][1]:
+                rows.append(trials[trials["chosen"]].assign(spec=str(spec), study=str(records)))
+                break
+    return pd.concat(rows, ignore_index=True).drop(columns="chosen")
 
 
 def _merged(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:

@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import experiment_table, replace_block, support_table, tuning_table
+from analysis.experiments import choose_settings, experiment_table, replace_block, support_table, tuning_table
 from analysis.records import load_episodes
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
@@ -83,6 +83,14 @@ def tuning_block(roots: list[Path]) -> str:
     shown = table.assign(chosen=table["chosen"].map({True: "**chosen**", False: ""}))
     return markdown_table(shown.drop(columns="timesteps").rename(columns={
         "final_train_success": "final train success", "mean_train_success": "mean over evaluations"}))
+
+
+def choice_block(studies: list[str]) -> str:
+    """The settings an experiment uses: each agent's choice over its tuning studies (most preferred first)."""
+    pairs = [(DOCS.parent / "zoo_configs" / "sweeps" / f"{study}.yml", RESULTS / study) for study in studies]
+    table = choose_settings(pairs).assign(study=lambda t: t["study"].map(lambda path: Path(path).name))
+    return markdown_table(table[["agent", "setting", "study", "final_train_success"]].rename(
+        columns={"final_train_success": "final train success there"}))
 
 
 def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None = None,
@@ -148,6 +156,8 @@ BLOCKS = {
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
     "tuning_quarters": (lambda: [RESULTS / TUNING_QUARTERS], tuning_block),
     "tuning_quarters_4x4": (lambda: [RESULTS / TUNING_QUARTERS_4X4], tuning_block),
+    "tuned_quarters": (lambda: [RESULTS / TUNING_QUARTERS, RESULTS / TUNING_QUARTERS_4X4],
+                       lambda roots: choice_block([TUNING_QUARTERS, TUNING_QUARTERS_4X4])),
     "probe_quarters": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
                        lambda roots: curve_block("probe_quarters", roots, splits=("train", "test"))),
     "exact": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),

@@ -13,7 +13,7 @@ import yaml
 
 from algo_fixtures import TINY_CONFIG
 from analysis.experiments import (SUPPORT_COLUMNS, converged, experiment_table, replace_block, support_table,
-                                  tuning_table)
+                                  choose_settings, tuned_section, tuning_table)
 from analysis.records import export_records
 from analysis.runs import load_runs
 from analysis.stats import iqm, markdown_table
@@ -68,31 +68,58 @@ def test_convergence_compares_the_end_with_80_percent_of_the_budget(tmp_path):
     assert table.loc["rising", "train_at_80"] == pytest.approx(0.8)  # the evaluation at 800 of 1,000 steps
 
 
-SETTING_KEYS = {"lr": "learning_rate", "tau": "tau", "templr": "temperature_lr"}
+# Each tuned folder and the studies that chose it, most preferred first (docs/write_tuned_configs.py).
+TUNED = {"tuned": ["tuning_few_to_many"], "tuned_quarters": ["tuning_quarters", "tuning_quarters_4x4"]}
 
 
-def parse_setting(setting: str) -> dict[str, object]:
-    """``lr3e-4_tau0.005`` -> {learning_rate: 3e-4, tau: 0.005}; ``lr1e-3_l2`` -> {..., energy: l2}."""
-    values: dict[str, object] = {}
-    for part in setting.split("_"):
-        if part in ("dot", "l2"):
-            values["energy"] = part
-            continue
-        prefix = next(p for p in sorted(SETTING_KEYS, key=len, reverse=True) if part.startswith(p))
-        values[SETTING_KEYS[prefix]] = float(part[len(prefix):])
-    return values
-
-
-def test_the_tuned_configs_are_the_choices_of_the_committed_tuning_study():
+@pytest.mark.parametrize("folder", sorted(TUNED))
+def test_the_tuned_configs_are_what_the_chosen_trials_of_the_committed_studies_trained(folder):
     from sb3_stitch.config import CONFIG_DIR, load_config_file
 
-    table = tuning_table(Path(__file__).resolve().parents[1] / "docs" / "results" / "tuning_few_to_many")
-    assert table.groupby("agent")["setting"].count().eq(4).all()  # equal effort: 4 trials each
-    for row in table[table["chosen"]].itertuples():
-        section = load_config_file(CONFIG_DIR / "cpu" / "tuned" / f"{row.agent}.yml")["default"]
-        flat = {**section, **section["policy_kwargs"]}
-        for key, value in parse_setting(row.setting).items():
-            assert flat[key] == value, (row.agent, key)
+    root = Path(__file__).resolve().parents[1]
+    studies = [(CONFIG_DIR / "sweeps" / f"{study}.yml", root / "docs" / "results" / study) for study in TUNED[folder]]
+    for _, records in studies:  # equal effort: 4 trials for every agent in every study
+        assert tuning_table(records).groupby("agent")["setting"].count().eq(4).all()
+    chosen = choose_settings(studies)
+    assert sorted(path.stem for path in (CONFIG_DIR / "cpu" / folder).glob("*.yml")) == sorted(chosen["agent"])
+    for row in chosen.itertuples():
+        committed = load_config_file(CONFIG_DIR / "cpu" / folder / f"{row.agent}.yml")["default"]
+        _, trained = tuned_section(row.spec, row.agent, row.setting)
+        assert {**trained, "n_timesteps": committed["n_timesteps"]} == committed, row.agent
+
+
+def test_an_agent_keeps_the_choice_of_the_first_study_that_tells_its_settings_apart(tmp_path):
+    spec = tmp_path / "spec.yml"
+    spec.write_text("axes: {variant: {a: {}, b: {}}}\n")
+    own, proxy = tmp_path / "own", tmp_path / "proxy"
+    fake_record(own, "crl", "a", {"train": [0.02]})  # at chance on the experiment's task
+    fake_record(own, "crl", "b", {"train": [0.01]})
+    fake_record(own, "gcdqn_td", "a", {"train": [0.3]})  # informative there
+    fake_record(own, "gcdqn_td", "b", {"train": [0.5]})
+    fake_record(proxy, "crl", "a", {"train": [0.4]})
+    fake_record(proxy, "crl", "b", {"train": [0.6]})
+    fake_record(proxy, "gcdqn_td", "a", {"train": [1.0]})
+    fake_record(proxy, "gcdqn_td", "b", {"train": [0.9]})
+    chosen = choose_settings([(spec, own), (spec, proxy)]).set_index("agent")
+    assert chosen.loc["crl", "setting"] == "b" and chosen.loc["crl", "study"] == str(proxy)
+    assert chosen.loc["gcdqn_td", "setting"] == "b" and chosen.loc["gcdqn_td", "study"] == str(own)
+    # With the proxy alone, its choice stands even where nothing clears chance.
+    assert choose_settings([(spec, own)]).set_index("agent").loc["crl", "setting"] == "a"
+
+
+def test_a_tuned_section_is_the_trials_conf_with_its_overrides_and_target(tmp_path):
+    from sb3_stitch.config import CONFIG_DIR
+
+    spec = CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml"
+    conf, section = tuned_section(spec, "clearning_mc", "lr1e-3_templr3e-4")
+    assert conf == CONFIG_DIR / "compare" / "clearning.yml"
+    assert section["target"] == "mc" and section["learning_rate"] == 0.001
+    assert section["policy_kwargs"]["temperature_lr"] == 0.0003  # a nested override, key by key
+    assert section["policy_kwargs"]["encoding"] == "onehot"  # the rest of policy_kwargs kept
+    with pytest.raises(ValueError, match="not a variant"):
+        tuned_section(spec, "crl", "lr1e-2_dot")
+    with pytest.raises(ValueError, match="agent must be"):
+        tuned_section(spec, "sac", "lr1e-3_l2")
 
 
 @pytest.fixture(scope="module")

@@ -1,16 +1,14 @@
-# Issue 13's tuning study: the search of tuning_few_to_many.yml (4 trials per agent, the same grids),
-# for the agents of the exact-stitching experiment, on the experiment's own simplest task, Quarters
-# 6x6 with 1 box, scored on the training split only (eval_splits: [train], so the diagonal test
-# transfers are never seen while tuning).
-# Why a second study: on Few-to-Many 4x4 the MC critics learned nothing in any trial (their settings
-# there are tie-breaks), and exact stitching is a different data distribution (short adjacent-quarter
-# transfers); here every agent can show what its settings do.
-# Budget: 400k env steps (~6,250 updates), one seed; the DQN-TD probe (docs/results.md) reached 0.48
-# train success at 300k steps and 0.97 at 500k, so the agents separate within it.
+# Issue 13's tuning study on the experiment's own simplest task: the search of tuning_few_to_many.yml
+# (4 trials per agent, the same grids) for the agents of the exact-stitching experiment, on Quarters
+# 6x6 with 1 box, 400k env steps (~6,250 updates), one seed, scored on the training split only
+# (eval_splits: [train], so the diagonal test transfers are never seen while tuning).
+# Outcome (docs/results.md): only DQN-TD learns within the budget (0.835 at best); every trial of
+# C-learning (TD and MC) and CRL stays at chance (at most 0.055), so for them the choice comes from the
+# cheaper proxy, sweeps/tuning_quarters_4x4.yml (analysis.experiments.choose_settings).
 #   sb3-stitch sweep zoo_configs/sweeps/tuning_quarters.yml --out runs/tuning_quarters
 #   python -m analysis.records runs/tuning_quarters --out docs/results/tuning_quarters --skip-existing
 #   python docs/make_results.py      # the study's table (block tuning_quarters)
-# The chosen settings are zoo_configs/cpu/tuned_quarters/<agent>.yml.
+# The chosen settings are zoo_configs/cpu/tuned_quarters/<agent>.yml (docs/write_tuned_configs.py).
 # Cost (one thread per trial, two at a time): about 70 CPU-minutes, 35 minutes on 2 cores.
 name: tuning_quarters
 base:

@@ -1,0 +1,19 @@
+# clearning_td with the setting its tuning study chose: lr1e-3_tau0.05, final train success 0.940
+# after 300,800 env steps, scored on the train split only (zoo_configs/sweeps/tuning_quarters_4x4.yml;
+# docs/results.md). Everything else is zoo_configs/compare/clearning.yml. Written by
+# docs/write_tuned_configs.py; used by zoo_configs/sweeps/quarters_6x6_cpu.yml.
+
+default:
+  n_envs: 64
+  n_timesteps: 2000000
+  policy: MultiInputPolicy
+  buffer_size: 64000
+  learning_starts: 1000
+  batch_size: 256
+  learning_rate: 0.001
+  gamma: 0.99
+  train_freq: 100
+  gradient_steps: 100
+  target: td
+  tau: 0.05
+  policy_kwargs: {net_arch: small, encoding: onehot, target_entropy: 1.1, temperature_lr: 0.003}

@@ -1,0 +1,33 @@
+# Issue 13 at a CPU budget: exact stitching on Quarters 6x6 with 1-4 boxes (paper: "Do any of today's
+# methods do stitching?", figure all_three_setups_exact), DQN-TD and the MC baselines C-learning MC and
+# CRL, then C-learning TD; each agent with the settings of its Quarters tuning study
+# (zoo_configs/cpu/tuned_quarters/, sweeps/tuning_quarters.yml), 5 seeds, 2M env steps (31,250 updates)
+# for every agent and box count. Experiment 2 (off-support visits) is measured on these runs' records.
+# Budget: in the DQN-TD probe (docs/results.md) 1 box converges within 600k steps and 2 boxes by about
+# 1.6M; 3 and 4 boxes are still rising at 2M (0.81 and 0.61 train), so their rows are a CPU-budget
+# snapshot, answered at full scale by sweeps/quarters_6x6.yml.
+# Order: box count by box count (so a session that stops part-way leaves whole box counts done), DQN-TD
+# first within each; C-learning TD, which the issue asks for only if the budget allows, last.
+# Cost (one thread per trial, two at a time; 6x6 rates of the probe and the tuning study): per seed and
+# box count DQN ~10 min, C-learning ~20, CRL ~37; about 23 CPU-hours without C-learning TD, 29 with it:
+# run it over sessions with --resume, committing records as they come.
+#   sb3-stitch sweep zoo_configs/sweeps/quarters_6x6_cpu.yml --out runs/quarters_6x6_cpu [--resume]
+#   python -m analysis.records runs/quarters_6x6_cpu --out docs/results/quarters_6x6_cpu --skip-existing
+# On a fresh machine, first copy the committed records into the out folder
+# (cp -r docs/results/quarters_6x6_cpu/* runs/quarters_6x6_cpu/): the sweep skips complete trials.
+name: quarters_6x6_cpu
+base:
+  timesteps: 2_000_000
+  eval_freq: 200_000
+  eval_episodes: 200
+axes:
+  algo: [gcdqn_td, clearning_mc, crl, clearning_td]
+  conf: ["zoo_configs/cpu/tuned_quarters/{label}.yml"]
+  task: [quarters-g6-b1, quarters-g6-b2, quarters-g6-b3, quarters-g6-b4]
+  seed: [0, 1, 2, 3, 4]
+groups:
+  - {task: [quarters-g6-b1], algo: [gcdqn_td, clearning_mc, crl]}
+  - {task: [quarters-g6-b2], algo: [gcdqn_td, clearning_mc, crl]}
+  - {task: [quarters-g6-b3], algo: [gcdqn_td, clearning_mc, crl]}
+  - {task: [quarters-g6-b4], algo: [gcdqn_td, clearning_mc, crl]}
+  - {algo: [clearning_td]}
