@@ -15,11 +15,11 @@
 
 from __future__ import annotations
 
-import copy
+import argparse
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -27,8 +27,8 @@ import pandas as pd
 from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, load_runs
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning_curves, summarize
-from sb3_stitch import ALGORITHMS
-from sb3_stitch.config import CONFIG_DIR, DEFAULT_SECTION, load_config_file, read_yaml
+from sb3_stitch.cli.train import add_train_arguments, resolve_section
+from sb3_stitch.sweep.spec import load_spec
 
 # A training curve counts as converged when its IQM at the end is at most this much above its IQM at
 # the evaluation closest to 80% of the budget (the protocol: "no longer rising over the last 20%").
@@ -104,9 +104,26 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
 INFORMATIVE_SUCCESS = 0.1
 
 
+class TunedConfigs(NamedTuple):
+    """A folder of tuned configs (``zoo_configs/cpu/<folder>/``) and where its settings come from."""
+
+    studies: tuple[str, ...]  # tuning studies (zoo_configs/sweeps/<name>.yml, docs/results/<name>/), preferred first
+    timesteps: int  # the experiment's budget, the configs' n_timesteps
+    used_by: str  # the experiments' sweep specs
+
+
+# The committed tuned configs (docs/write_tuned_configs.py writes them, a test checks them).
+TUNED_CONFIGS = {
+    "tuned": TunedConfigs(("tuning_few_to_many",), 800_000,
+                          "zoo_configs/sweeps/few_to_many_cpu.yml and mc_vs_td_few_to_many_5x5_cpu.yml"),
+    "tuned_quarters": TunedConfigs(("tuning_quarters", "tuning_quarters_4x4"), 2_000_000,
+                                   "zoo_configs/sweeps/quarters_6x6_cpu.yml"),
+}
+
+
 def choose_settings(studies: Iterable[tuple[str | Path, str | Path]],
                     informative: float = INFORMATIVE_SUCCESS) -> pd.DataFrame:
-    """Per agent, the chosen setting of the first of ``studies`` whose trials tell the agent's settings apart.
+    """Per agent, the chosen setting of the first of ``studies`` whose trials tell its settings apart.
 
     ``studies`` are (spec, records) pairs in order of preference, e.g. the experiment's own task first
     and a cheaper proxy second. Every agent has the same trials in every study (equal effort); the
@@ -114,54 +131,37 @@ def choose_settings(studies: Iterable[tuple[str | Path, str | Path]],
     reaches ``informative``, else in the last study. Returns the chosen rows with ``spec`` and ``study``
     (the records folder) added.
     """
-    rows = []
-    studies = [(Path(spec), Path(records)) for spec, records in studies]
-    if not studies:
+    tables = [(Path(spec), Path(records), tuning_table(records)) for spec, records in studies]
+    if not tables:
         raise ValueError("studies must name at least one (spec, records) pair")
-    tables = [(spec, records, tuning_table(records)) for spec, records in studies]
-    for agent in sorted(tables[-1][2]["agent"].unique()):
-        for spec, records, table in tables:
+    agents = [set(table["agent"]) for _, _, table in tables]
+    if any(names != agents[0] for names in agents):
+        raise ValueError(f"every study must tune the same agents, got {[sorted(names) for names in agents]}")
+    rows = []
+    for agent in sorted(agents[0]):
+        for i, (spec, records, table) in enumerate(tables):
             trials = table[table["agent"] == agent]
-            if trials.empty:
-                raise ValueError(f"{records} has no trial of {agent}: every study must tune every agent")
-            if trials["final_train_success"].max() >= informative or records == tables[-1][1]:
+            if trials["final_train_success"].max() >= informative or i == len(tables) - 1:
                 rows.append(trials[trials["chosen"]].assign(spec=str(spec), study=str(records)))
                 break
     return pd.concat(rows, ignore_index=True).drop(columns="chosen")
 
 
-def _merged(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """``base`` with ``overrides`` applied, nested mappings (policy_kwargs) key by key."""
-    merged = copy.deepcopy(base)
-    for key, value in overrides.items():
-        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
-            merged[key] = _merged(dict(merged[key]), value)
-        else:
-            merged[key] = copy.deepcopy(value)
-    return merged
-
-
 def tuned_section(spec_path: str | Path, agent: str, setting: str) -> tuple[Path, dict[str, Any]]:
-    """The config file a tuning study's trial started from, and the section its ``setting`` makes of it.
+    """The config file a tuning study's trial started from, and the section that trial trained.
 
-    The trial of ``agent`` (a sweep label: ``crl``, ``gcdqn_td``) with variant ``setting`` trained the
-    ``default`` section of the spec's ``conf`` with the variant's overrides and, for a ``_td`` / ``_mc``
-    label, that target: this is that section, so a tuned config is exactly what its trial trained.
+    The trial of ``agent`` (a sweep label: ``crl``, ``gcdqn_td``) with variant ``setting`` is expanded
+    from the spec and resolved as ``sb3-stitch train`` resolves it (its conf's section for the task,
+    the target of the label, the variant's overrides), so a tuned config is exactly what its trial
+    trained, ``n_timesteps`` included (the caller sets the experiment's budget).
     """
-    spec = read_yaml(Path(spec_path))
-    algo, _, target = (agent, "", "") if agent in ALGORITHMS else agent.rpartition("_")
-    if algo not in ALGORITHMS:
-        raise ValueError(f"agent must be an algorithm of {sorted(ALGORITHMS)}, optionally with _td / _mc, "
-                         f"got {agent!r}")
-    variants = spec["axes"].get("variant", {})
-    if setting not in variants:
-        raise ValueError(f"setting {setting!r} is not a variant of {spec_path}; it has {sorted(variants)}")
-    (template,) = spec["axes"]["conf"]
-    conf = CONFIG_DIR.parent / template.format(algo=algo, label=agent)
-    section = load_config_file(conf)[DEFAULT_SECTION]
-    if target:
-        section["target"] = target
-    return conf, _merged(section, variants[setting] or {})
+    trials = [trial for trial in load_spec(spec_path).trials
+              if trial.algo_label == agent and trial.variant == setting]
+    if not trials:
+        raise ValueError(f"{spec_path} has no trial of agent {agent!r} with setting {setting!r}")
+    args = add_train_arguments(argparse.ArgumentParser()).parse_args(list(trials[0].argv[1:]))
+    _, conf, _, section = resolve_section(args)
+    return conf, section
 
 
 SUPPORT_COLUMNS = {
@@ -179,15 +179,22 @@ SUPPORT_COLUMNS = {
 }
 
 
+def _label(labels: pd.Series) -> str:
+    """The seeds' common closed / open label, or ``mixed`` when they disagree."""
+    return labels.iloc[0] if labels.nunique() == 1 else "mixed"
+
+
 def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     """Per (task, agent), where the test rollouts of the records leave the training support.
 
     The paper's explanation of failed exact stitching, as a measurement: a failure either stays on states
     seen in training (the critic did not compose known pieces) or leaves them (the rollout drifted into
     an unseen state, the "open" failure mode). Columns (``SUPPORT_COLUMNS``): the support's coverage of
-    the training task (mean over seeds); the test set-up's label (the seeds' majority: closed when an
-    optimal solution of nearly every test episode stays on the run's support) and its closed fraction;
-    then, over the test episodes of all seeds pooled, the success rate, the share that visit a state
+    the training task (mean over seeds); the test set-up's label (closed when an optimal solution of
+    nearly every test episode stays on the run's support; ``mixed`` when seeds disagree) and its closed
+    fraction;
+    then, over the test episodes of all seeds pooled (the records' rollouts of the final model, so
+    the success rate can differ slightly from the last training-time evaluation), the success rate, the share that visit a state
     never seen in training, that share among failures, the success rate of the episodes that stayed and
     that left, the mean share of an episode's states that are off support for successes and for
     failures (where every episode leaves, as in Quarters with several boxes, how far it strays is what
@@ -206,7 +213,7 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
         rows.append({
             "task": task, "algo": algo,
             "support_coverage": runs["support_coverage"].mean(),
-            "test_label": runs["test_label"].mode().iloc[0],
+            "test_label": _label(runs["test_label"]),
             "test_closed_fraction": runs["test_closed_fraction"].mean(),
             "success": success.mean(), "left_support": left.mean(),
             "failures_left": left[~success].mean(),

@@ -34,9 +34,8 @@ FIGURE_FORMATS = ("png", "pdf")
 SPLIT_STYLES = {"train": "-", "test": "--"}
 IDENTITY_LABEL = "x = y"
 # The outcomes of a test episode, by success and by whether it visited a state never seen in training.
-OUTCOMES = {(True, False): "success, on support", (True, True): "success, left support",
-            (False, False): "failure, on support", (False, True): "failure, left support"}
-OUTCOME_COLORS = dict(zip(OUTCOMES.values(), ("#4c9f70", "#a6d8b4", "#8c8c8c", "#d1495b")))
+OUTCOMES = ("success, on support", "success, left support", "failure, on support", "failure, left support")
+OUTCOME_COLORS = dict(zip(OUTCOMES, ("#4c9f70", "#a6d8b4", "#8c8c8c", "#d1495b")))
 PANEL_SIZE = (4.5, 3.6)
 
 
@@ -281,6 +280,9 @@ def plot_success_by_box_count(summary: pd.DataFrame, metric: str = "success",
     rows = _by_box_count(summary[(summary["metric"] == metric) & summary["split"].isin(SPLIT_STYLES)])
     if rows.empty:
         raise ValueError(f"summary holds no final {metric!r} on the train or test split")
+    if rows.duplicated(["algo", "n_boxes", "split"]).any():
+        raise ValueError("summary has several rows per (algo, box count, split), e.g. two critic sizes: "
+                         "draw one critic size at a time")
     algos, counts = sorted(rows["algo"].unique()), sorted(rows["n_boxes"].unique())
     palette = dict(zip(SPLIT_STYLES, sns.color_palette("colorblind", 2)))
     fig, axes = _panels(len(algos))
@@ -312,17 +314,19 @@ def plot_failure_causes(episodes: pd.DataFrame, path: str | Path | None = None) 
         left_support``) on tasks that differ only in their number of boxes.
     """
     _require(episodes, ("algo", "task", "success", "left_support"), "episodes")
+    if "split" in episodes.columns and (episodes["split"] != "test").any():
+        raise ValueError(f"episodes must be test-split rows, got the splits {sorted(episodes['split'].unique())}")
     table = _by_box_count(episodes)
-    outcome = [OUTCOMES[key] for key in zip(table["success"].astype(bool), table["left_support"].astype(bool))]
+    success, left = table["success"].astype(bool), table["left_support"].astype(bool)
+    outcome = np.select([success & ~left, success & left, ~success & ~left], OUTCOMES[:3], OUTCOMES[3])
     shares = (table.assign(outcome=outcome).groupby(["algo", "n_boxes"])["outcome"]
-              .value_counts(normalize=True).unstack(fill_value=0.0).reindex(columns=list(OUTCOMES.values()),
-                                                                            fill_value=0.0))
+              .value_counts(normalize=True).unstack(fill_value=0.0).reindex(columns=list(OUTCOMES), fill_value=0.0))
     algos, counts = sorted(table["algo"].unique()), sorted(table["n_boxes"].unique())
     fig, axes = _panels(len(algos))
     for ax, algo in zip(axes, algos):
         panel = shares.loc[algo].reindex(counts, fill_value=0.0)
         bottom = np.zeros(len(counts))
-        for name in OUTCOMES.values():
+        for name in OUTCOMES:
             ax.bar(range(len(counts)), panel[name], bottom=bottom, color=OUTCOME_COLORS[name], label=name)
             bottom += panel[name].to_numpy()
         ax.set_xticks(range(len(counts)), [str(count) for count in counts])

@@ -142,6 +142,17 @@ def export_records(root: str | Path, out: str | Path, n_episodes: int = DEFAULT_
     return written
 
 
+def _record_dirs(paths: str | Path | Sequence[str | Path]) -> list[Path]:
+    """The record folders under ``paths``, each checked to hold ``record.json`` and ``episodes.csv``."""
+    record_dirs = find_run_dirs(paths)
+    for record_dir in record_dirs:
+        for name in (RECORD_FILE, EPISODES_FILE):
+            if not (record_dir / name).is_file():
+                raise FileNotFoundError(f"{record_dir} is not a record: missing {record_dir / name} (export it "
+                                        f"with python -m analysis.records)")
+    return record_dirs
+
+
 def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     """The ``record.json`` figures of every record under ``paths``: one row per (record, split).
 
@@ -151,12 +162,8 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     ``record_dir``.
     """
     rows = []
-    for record_dir in find_run_dirs(paths):
-        path = record_dir / RECORD_FILE
-        if not path.is_file():
-            raise FileNotFoundError(f"{record_dir} is not a record: missing {path} (export it with "
-                                    f"python -m analysis.records)")
-        record = json.loads(path.read_text())
+    for record_dir in _record_dirs(paths):
+        record = json.loads((record_dir / RECORD_FILE).read_text())
         run, setup = record["run"], record["test_setup"] or {}
         for split, figures in record["splits"].items():
             rows.append({"algo": algo_label(run), "task": run["task_id"], "variant": run["variant"],
@@ -176,19 +183,15 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     the episode columns (``split, episode, success, off_support_fraction, first_off_step``; a first step
     of -1 means the episode never left the support) and ``left_support``.
     """
+    identity = ["algo", "task", "variant", "seed"]
     tables = []
-    for record_dir in find_run_dirs(paths):
-        path = record_dir / EPISODES_FILE
-        if not path.is_file():
-            raise FileNotFoundError(f"{record_dir} is not a record: missing {path} (export it with "
-                                    f"python -m analysis.records)")
+    for record_dir in _record_dirs(paths):
         run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
-        episodes = pd.read_csv(path)
+        episodes = pd.read_csv(record_dir / EPISODES_FILE)
         tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
                                       seed=run["seed"], left_support=episodes["first_off_step"] >= 0))
     table = pd.concat(tables, ignore_index=True)
-    return table[["algo", "task", "variant", "seed", *(c for c in table.columns
-                                                        if c not in ("algo", "task", "variant", "seed"))]]
+    return table[[*identity, *(column for column in table.columns if column not in identity)]]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -20,7 +20,8 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import choose_settings, experiment_table, replace_block, support_table, tuning_table
+from analysis.experiments import (TUNED_CONFIGS, choose_settings, experiment_table, replace_block, support_table,
+                                  tuning_table)
 from analysis.records import load_episodes
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
@@ -33,7 +34,7 @@ TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
 EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
 EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
 TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml (Quarters 6x6, 1 box)
-TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarters_4x4.yml: the chosen settings
+TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarters_4x4.yml (the proxy)
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes (docs/results.md gives the commands)
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
 TASK_4X4 = "few_to_many-g4-b3-m1"
@@ -85,9 +86,10 @@ def tuning_block(roots: list[Path]) -> str:
         "final_train_success": "final train success", "mean_train_success": "mean over evaluations"}))
 
 
-def choice_block(studies: list[str]) -> str:
-    """The settings an experiment uses: each agent's choice over its tuning studies (most preferred first)."""
-    pairs = [(DOCS.parent / "zoo_configs" / "sweeps" / f"{study}.yml", RESULTS / study) for study in studies]
+def choice_block(folder: str) -> str:
+    """The settings of ``zoo_configs/cpu/<folder>/``: each agent's choice over its tuning studies."""
+    pairs = [(DOCS.parent / "zoo_configs" / "sweeps" / f"{study}.yml", RESULTS / study)
+             for study in TUNED_CONFIGS[folder].studies]
     table = choose_settings(pairs).assign(study=lambda t: t["study"].map(lambda path: Path(path).name))
     return markdown_table(table[["agent", "setting", "study", "final_train_success"]].rename(
         columns={"final_train_success": "final train success there"}))
@@ -111,15 +113,15 @@ def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None
 def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train",)) -> str:
     """A probe's training curves as a table: success per evaluation, one column per run and split.
 
-    Columns are named by what varies among the runs (task, seed, split); with one task, several seeds
-    and one split, the IQM over seeds is added.
+    Columns are named by what varies among the runs (agent, task, seed, split), so no two runs share a
+    column; with one agent and task, several seeds and one split, the IQM over seeds is added.
     """
     df = load_runs(roots)
     plots.plot_learning_curves(df, path=sweep_dir(roots) / "figures" / name / "learning_curves")
     rows = df[df["split"].isin(splits) & (df["metric"] == "success")]
     rows = rows.assign(seed="seed " + rows["seed"].astype(str),
                        split=pd.Categorical(rows["split"], categories=list(splits)))  # train before test
-    varying = [column for column in ("task", "seed", "split") if rows[column].nunique() > 1] or ["seed"]
+    varying = [column for column in ("algo", "task", "seed", "split") if rows[column].nunique() > 1] or ["seed"]
     wide = rows.pivot_table(index="timesteps", columns=varying, values="value", observed=True)
     wide.columns = [" ".join(key) if isinstance(key, tuple) else key for key in wide.columns]
     if varying == ["seed"] and len(splits) == 1:
@@ -156,8 +158,8 @@ BLOCKS = {
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
     "tuning_quarters": (lambda: [RESULTS / TUNING_QUARTERS], tuning_block),
     "tuning_quarters_4x4": (lambda: [RESULTS / TUNING_QUARTERS_4X4], tuning_block),
-    "tuned_quarters": (lambda: [RESULTS / TUNING_QUARTERS, RESULTS / TUNING_QUARTERS_4X4],
-                       lambda roots: choice_block([TUNING_QUARTERS, TUNING_QUARTERS_4X4])),
+    "tuned_quarters": (lambda: [RESULTS / study for study in TUNED_CONFIGS["tuned_quarters"].studies],
+                       lambda roots: choice_block("tuned_quarters")),
     "probe_quarters": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
                        lambda roots: curve_block("probe_quarters", roots, splits=("train", "test"))),
     "exact": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),

@@ -272,6 +272,9 @@ def test_box_count_bars_give_train_and_test_per_box_count_and_algorithm():
     np.testing.assert_allclose(heights, [1.0, 0.5, 0.25, 0.5, 0.25, 0.125])  # train bars, then test bars
     with pytest.raises(ValueError, match="differ only in their box count"):
         plots.plot_success_by_box_count(box_count_summary().replace({"task": {"quarters-g6-b4": "quarters-g4-b4"}}))
+    two_critics = pd.concat([box_count_summary(), box_count_summary().assign(critic="big")])
+    with pytest.raises(ValueError, match="one critic size at a time"):
+        plots.plot_success_by_box_count(two_critics)
 
 
 def test_failure_causes_stack_the_four_outcomes_of_each_box_count():
@@ -282,12 +285,14 @@ def test_failure_causes_stack_the_four_outcomes_of_each_box_count():
                              "left_support": [False, False, True, True, False, False, True, True]})
     (ax,) = plots.plot_failure_causes(episodes).axes
     by_outcome = {}
-    for container, name in zip(ax.containers, plots.OUTCOMES.values()):
+    for container, name in zip(ax.containers, plots.OUTCOMES):
         by_outcome[name] = [patch.get_height() for patch in container]
     assert by_outcome == {"success, on support": [0.5, 0.0], "success, left support": [0.25, 0.0],
                           "failure, on support": [0.0, 0.5], "failure, left support": [0.25, 0.5]}
     with pytest.raises(ValueError, match="left_support"):
         plots.plot_failure_causes(episodes.drop(columns="left_support"))
+    with pytest.raises(ValueError, match="test-split rows"):
+        plots.plot_failure_causes(episodes.assign(split=["train"] + ["test"] * 7))
 
 
 def grid_observations(agent_cells, box_cells, n_cells=16):

@@ -157,6 +157,19 @@ def test_results_are_reproducible_and_leave_the_global_torch_rng_alone(env):
     assert any(first[split] != other[split] for split in ("train", "test"))
 
 
+def test_rollout_seeds_the_policys_torch_sampling_and_leaves_the_callers_stream(env):
+    model = GCDQN("MultiInputPolicy", env, **SMALL)
+    config = tiny_task().config("test")
+    torch.manual_seed(123)
+    state = torch.get_rng_state()
+    first = rollout(model, config, 20, seed=3)
+    assert torch.equal(torch.get_rng_state(), state)
+    torch.manual_seed(456)
+    second = rollout(model, config, 20, seed=3)
+    np.testing.assert_array_equal(first.actions, second.actions)
+    assert not np.array_equal(first.actions, rollout(model, config, 20, seed=4).actions)
+
+
 @pytest.mark.parametrize("deterministic", [False, True])
 def test_deterministic_is_passed_to_predict(deterministic):
     idle = Idle()

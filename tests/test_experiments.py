@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.experiments import (SUPPORT_COLUMNS, converged, experiment_table, replace_block, support_table,
+from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, converged, experiment_table, replace_block, support_table,
                                   choose_settings, tuned_section, tuning_table)
 from analysis.records import export_records
 from analysis.runs import load_runs
@@ -68,16 +68,13 @@ def test_convergence_compares_the_end_with_80_percent_of_the_budget(tmp_path):
     assert table.loc["rising", "train_at_80"] == pytest.approx(0.8)  # the evaluation at 800 of 1,000 steps
 
 
-# Each tuned folder and the studies that chose it, most preferred first (docs/write_tuned_configs.py).
-TUNED = {"tuned": ["tuning_few_to_many"], "tuned_quarters": ["tuning_quarters", "tuning_quarters_4x4"]}
-
-
-@pytest.mark.parametrize("folder", sorted(TUNED))
+@pytest.mark.parametrize("folder", sorted(TUNED_CONFIGS))
 def test_the_tuned_configs_are_what_the_chosen_trials_of_the_committed_studies_trained(folder):
     from sb3_stitch.config import CONFIG_DIR, load_config_file
 
     root = Path(__file__).resolve().parents[1]
-    studies = [(CONFIG_DIR / "sweeps" / f"{study}.yml", root / "docs" / "results" / study) for study in TUNED[folder]]
+    tuned = TUNED_CONFIGS[folder]
+    studies = [(CONFIG_DIR / "sweeps" / f"{study}.yml", root / "docs" / "results" / study) for study in tuned.studies]
     for _, records in studies:  # equal effort: 4 trials for every agent in every study
         assert tuning_table(records).groupby("agent")["setting"].count().eq(4).all()
     chosen = choose_settings(studies)
@@ -85,7 +82,7 @@ def test_the_tuned_configs_are_what_the_chosen_trials_of_the_committed_studies_t
     for row in chosen.itertuples():
         committed = load_config_file(CONFIG_DIR / "cpu" / folder / f"{row.agent}.yml")["default"]
         _, trained = tuned_section(row.spec, row.agent, row.setting)
-        assert {**trained, "n_timesteps": committed["n_timesteps"]} == committed, row.agent
+        assert {**trained, "n_timesteps": tuned.timesteps} == committed, row.agent
 
 
 def test_an_agent_keeps_the_choice_of_the_first_study_that_tells_its_settings_apart(tmp_path):
@@ -103,11 +100,14 @@ def test_an_agent_keeps_the_choice_of_the_first_study_that_tells_its_settings_ap
     chosen = choose_settings([(spec, own), (spec, proxy)]).set_index("agent")
     assert chosen.loc["crl", "setting"] == "b" and chosen.loc["crl", "study"] == str(proxy)
     assert chosen.loc["gcdqn_td", "setting"] == "b" and chosen.loc["gcdqn_td", "study"] == str(own)
-    # With the proxy alone, its choice stands even where nothing clears chance.
+    # A single study's choice stands even where nothing clears chance.
     assert choose_settings([(spec, own)]).set_index("agent").loc["crl", "setting"] == "a"
+    fake_record(tmp_path / "other", "crl", "a", {"train": [0.5]})
+    with pytest.raises(ValueError, match="the same agents"):
+        choose_settings([(spec, own), (spec, tmp_path / "other")])
 
 
-def test_a_tuned_section_is_the_trials_conf_with_its_overrides_and_target(tmp_path):
+def test_a_tuned_section_is_what_the_trial_trained_with_its_overrides_and_target():
     from sb3_stitch.config import CONFIG_DIR
 
     spec = CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml"
@@ -116,10 +116,10 @@ def test_a_tuned_section_is_the_trials_conf_with_its_overrides_and_target(tmp_pa
     assert section["target"] == "mc" and section["learning_rate"] == 0.001
     assert section["policy_kwargs"]["temperature_lr"] == 0.0003  # a nested override, key by key
     assert section["policy_kwargs"]["encoding"] == "onehot"  # the rest of policy_kwargs kept
-    with pytest.raises(ValueError, match="not a variant"):
-        tuned_section(spec, "crl", "lr1e-2_dot")
-    with pytest.raises(ValueError, match="agent must be"):
-        tuned_section(spec, "sac", "lr1e-3_l2")
+    assert section["n_timesteps"] == 300_000  # the study's budget until the caller sets the experiment's
+    for agent, setting in (("crl", "lr1e-2_dot"), ("crl_td", "lr1e-3_l2"), ("crl", "lr1e-3_tau0.05")):
+        with pytest.raises(ValueError, match="has no trial of agent"):
+            tuned_section(spec, agent, setting)
 
 
 @pytest.fixture(scope="module")
@@ -196,6 +196,7 @@ def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_
     assert row["test success, stayed"] == pytest.approx(2 / 3, abs=1e-3)
     assert row["test success, left"] == pytest.approx(1 / 3, abs=1e-3)
     assert row["first off-support step of failures (median)"] == 5.0
+    assert row["test set-up"] == "mixed"  # one seed closed, one open
     # No episode of crl left the support: the shares among those that left are undefined, not zero.
     assert np.isnan(table.loc["crl", "test success, left"]) and table.loc["crl", "test set-up"] == "open"
 

@@ -109,7 +109,7 @@ def test_episodes_read_back_with_the_run_identity(runs_root, tmp_path):
     tuning = episodes[episodes["algo"] == "gcdqn_td[tuning]"]
     assert set(tuning["split"]) == {"train"} and set(episodes["task"]) == {"few_to_many-g3-b2-m1"}
     np.testing.assert_array_equal(episodes["left_support"], episodes["first_off_step"] >= 0)
-    with pytest.raises(FileNotFoundError, match="episodes.csv"):
+    with pytest.raises(FileNotFoundError, match="is not a record"):
         load_episodes(runs_root)  # run directories are not records
 
 

@@ -137,8 +137,13 @@ class TrainRequest:
     seed: int
 
 
-def resolve(args: argparse.Namespace) -> TrainRequest:
-    """Turn the command line into a checked request (ConfigError / ValueError naming what is wrong)."""
+def resolve_section(args: argparse.Namespace) -> tuple[Task, Path, str, dict[str, Any]]:
+    """The task, config file, section name and checked section (rl-zoo keys included) a command trains.
+
+    Options (``--n-envs``, ``--timesteps``, ``--target``, ``--params``, ``--critic``, ``--precision``) are
+    applied to the file's section; ConfigError / ValueError name what is wrong. The section is what a
+    tuned config committed from this run must hold (``analysis.experiments.tuned_section``).
+    """
     task = make_task(args.task, grid_size=args.grid_size, n_boxes=args.n_boxes, n_on_target=args.n_on_target)
     algo_class = ALGORITHMS[args.algo]
     conf = args.conf if args.conf is not None else config_path(args.algo, args.scale, args.critic)
@@ -165,8 +170,14 @@ def resolve(args: argparse.Namespace) -> TrainRequest:
     check_section(algo_class, section, f"{conf} [{name}]")
     if "n_timesteps" not in section:
         raise ConfigError(f"{conf} [{name}]: n_timesteps is missing (set it there or pass --timesteps)")
+    return task, Path(conf), name, section
+
+
+def resolve(args: argparse.Namespace) -> TrainRequest:
+    """Turn the command line into a checked request (ConfigError / ValueError naming what is wrong)."""
+    task, conf, name, section = resolve_section(args)
     hyperparams = {"policy": section.get("policy", "MultiInputPolicy"), **model_kwargs(section)}
-    return TrainRequest(args.algo, algo_class, task, Path(conf), name, hyperparams,
+    return TrainRequest(args.algo, ALGORITHMS[args.algo], task, conf, name, hyperparams,
                         int(section.get("n_envs", 1)), int(section["n_timesteps"]), args.seed)
 
 
