@@ -28,6 +28,7 @@ from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, load_runs
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning_curves, summarize
 from sb3_stitch.cli.train import add_train_arguments, resolve_section
+from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.spec import load_spec
 
 # A training curve counts as converged when its IQM at the end is at most this much above its IQM at
@@ -107,9 +108,14 @@ INFORMATIVE_SUCCESS = 0.1
 class TunedConfigs(NamedTuple):
     """A folder of tuned configs (``zoo_configs/cpu/<folder>/``) and where its settings come from."""
 
-    studies: tuple[str, ...]  # tuning studies (zoo_configs/sweeps/<name>.yml, docs/results/<name>/), preferred first
+    studies: tuple[str, ...]  # zoo_configs/sweeps/<name>.yml with docs/results/<name>/, preferred first
     timesteps: int  # the experiment's budget, the configs' n_timesteps
     used_by: str  # the experiments' sweep specs
+
+    def study_paths(self) -> list[tuple[Path, Path]]:
+        """Each study's (spec, committed records), preferred first: what :func:`choose_settings` takes."""
+        return [(CONFIG_DIR / "sweeps" / f"{study}.yml", CONFIG_DIR.parent / "docs" / "results" / study)
+                for study in self.studies]
 
 
 # The committed tuned configs (docs/write_tuned_configs.py writes them, a test checks them).
@@ -192,13 +198,13 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     an unseen state, the "open" failure mode). Columns (``SUPPORT_COLUMNS``): the support's coverage of
     the training task (mean over seeds); the test set-up's label (closed when an optimal solution of
     nearly every test episode stays on the run's support; ``mixed`` when seeds disagree) and its closed
-    fraction;
-    then, over the test episodes of all seeds pooled (the records' rollouts of the final model, so
-    the success rate can differ slightly from the last training-time evaluation), the success rate, the share that visit a state
-    never seen in training, that share among failures, the success rate of the episodes that stayed and
-    that left, the mean share of an episode's states that are off support for successes and for
-    failures (where every episode leaves, as in Quarters with several boxes, how far it strays is what
-    separates them), and the median first off-support step of the failures that left (from 0).
+    fraction; then, over the test episodes of all seeds pooled (the records' rollouts of the final
+    model, so the success rate can differ slightly from the last training-time evaluation), the success
+    rate, the share that visit a state never seen in training, that share among failures, the success
+    rate of the episodes that stayed and that left, the mean share of an episode's states that are off
+    support for successes and for failures (where every episode leaves, as in Quarters with several
+    boxes, how far it strays is what separates them), and the median first off-support step of the
+    failures that left (from 0).
     """
     figures = load_records(records)
     test = figures[figures["split"] == "test"]

@@ -88,9 +88,7 @@ def tuning_block(roots: list[Path]) -> str:
 
 def choice_block(folder: str) -> str:
     """The settings of ``zoo_configs/cpu/<folder>/``: each agent's choice over its tuning studies."""
-    pairs = [(DOCS.parent / "zoo_configs" / "sweeps" / f"{study}.yml", RESULTS / study)
-             for study in TUNED_CONFIGS[folder].studies]
-    table = choose_settings(pairs).assign(study=lambda t: t["study"].map(lambda path: Path(path).name))
+    table = choose_settings(TUNED_CONFIGS[folder].study_paths()).assign(study=lambda t: t["study"].map(lambda path: Path(path).name))
     return markdown_table(table[["agent", "setting", "study", "final_train_success"]].rename(
         columns={"final_train_success": "final train success there"}))
 

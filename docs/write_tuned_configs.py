@@ -44,8 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     tuned = TUNED_CONFIGS[args.folder]
     out = CONFIG_DIR / "cpu" / args.folder
     out.mkdir(parents=True, exist_ok=True)
-    studies = [(CONFIG_DIR / "sweeps" / f"{study}.yml", ROOT / "docs" / "results" / study) for study in tuned.studies]
-    for row in choose_settings(studies).itertuples(index=False):
+    for row in choose_settings(tuned.study_paths()).itertuples(index=False):
         conf, section = tuned_section(row.spec, row.agent, row.setting)
         section["n_timesteps"] = tuned.timesteps
         body = yaml.safe_dump({DEFAULT_SECTION: section}, sort_keys=False, default_flow_style=None, width=110)

@@ -72,9 +72,9 @@ def test_convergence_compares_the_end_with_80_percent_of_the_budget(tmp_path):
 def test_the_tuned_configs_are_what_the_chosen_trials_of_the_committed_studies_trained(folder):
     from sb3_stitch.config import CONFIG_DIR, load_config_file
 
-    root = Path(__file__).resolve().parents[1]
     tuned = TUNED_CONFIGS[folder]
-    studies = [(CONFIG_DIR / "sweeps" / f"{study}.yml", root / "docs" / "results" / study) for study in tuned.studies]
+    studies = tuned.study_paths()
+    assert [records.name for _, records in studies] == list(tuned.studies)
     for _, records in studies:  # equal effort: 4 trials for every agent in every study
         assert tuning_table(records).groupby("agent")["setting"].count().eq(4).all()
     chosen = choose_settings(studies)
