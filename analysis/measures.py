@@ -17,6 +17,7 @@ from math import comb
 from typing import NamedTuple
 
 import numpy as np
+import pandas as pd
 from scipy.stats import spearmanr
 
 from envs.keys import box_counts, sorted_contains, state_keys, tagged_keys
@@ -200,6 +201,20 @@ def off_support(rollouts: Rollouts, support: SupportIndex) -> OffSupport:
     stayed = ~off.any(axis=1)
     return OffSupport(on, off_fraction, first_off, stayed, _rate(rollouts.success[stayed]),
                       _rate(rollouts.success[~stayed]))
+
+
+def episode_table(split: str, success: np.ndarray, off: OffSupport) -> pd.DataFrame:
+    """One row per rolled-out episode of ``split``: its success and where it left the support.
+
+    The per-episode table that run records (``episodes.csv``) and reports (``rollout_episodes.csv``)
+    both write, so the two read back the same way. Columns: ``split``, ``episode`` (from 0),
+    ``success`` (0/1), ``off_support_fraction`` (rounded to 4 decimals) and ``first_off_step``
+    (-1 if the episode stayed on support).
+    """
+    return pd.DataFrame({"split": split, "episode": np.arange(len(success)),
+                         "success": np.asarray(success).astype(int),
+                         "off_support_fraction": np.round(off.off_fraction, 4),
+                         "first_off_step": off.first_off_step})
 
 
 class PairNovelty(NamedTuple):

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from analysis.measures import closed_vs_open, coverage, off_support
+from analysis.measures import closed_vs_open, coverage, episode_table, off_support
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.tasks import task_from_id
@@ -66,9 +66,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     for split in splits:
         rollouts = rollout(model, task.config(split), n_episodes, seed + SPLITS.index(split))
         off = off_support(rollouts, support)
-        episodes.append(pd.DataFrame({
-            "split": split, "episode": np.arange(n_episodes), "success": rollouts.success.astype(int),
-            "off_support_fraction": off.off_fraction.round(4), "first_off_step": off.first_off_step}))
+        episodes.append(episode_table(split, rollouts.success, off))
         per_split[split] = {
             "success": float(rollouts.success.mean()),
             "left_support": float((~off.stayed).mean()),

@@ -24,11 +24,15 @@ from rich.markup import escape
 from tqdm import tqdm
 
 from analysis import plots
+from analysis.measures import closed_vs_open, episode_table, off_support
+from analysis.planner import optimal_lengths_from
 from analysis.runs import SUPPORT_FILE, find_run_dirs, incomplete_runs, load_model, load_runs, read_config
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             markdown_table, print_table, save_table, success_overview)
 from envs.tasks import task_from_id
 from sb3_stitch.common.checkpoints import MODEL_FILE
+from sb3_stitch.common.rollouts import rollout
+from sb3_stitch.common.support import SupportIndex
 
 DEFAULT_EPISODES = 20
 DEFAULT_VALUE_STATES = 500
@@ -50,7 +54,8 @@ class RolloutAPI:
     - ``rollout(policy, env_config, n_episodes, seed)``: :func:`sb3_stitch.common.rollouts.rollout`, whose
       ``Rollouts`` give ``states`` (E, T + 1, C), ``goals`` (E, C), ``success`` (E,), ``init_grids``
       and ``step_mask()``;
-    - ``off_support(rollouts, support)``: :func:`analysis.measures.off_support` (``off_fraction`` (E,));
+    - ``off_support(rollouts, support)``: :func:`analysis.measures.off_support` (``off_fraction`` and
+      ``first_off_step``, (E,) each);
     - ``closed_vs_open(init_grids, support)``: :func:`analysis.measures.closed_vs_open` (``label``,
       ``closed_fraction``);
     - ``optimal_distances(observations, goals)``: :func:`analysis.planner.optimal_lengths_from`.
@@ -65,11 +70,6 @@ class RolloutAPI:
 
 def rollout_api() -> RolloutAPI:
     """The functions the model-based sections call (a seam for tests that fake them)."""
-    from analysis.measures import closed_vs_open, off_support
-    from analysis.planner import optimal_lengths_from
-    from sb3_stitch.common.rollouts import rollout
-    from sb3_stitch.common.support import SupportIndex
-
     return RolloutAPI(SupportIndex.load, rollout, off_support, closed_vs_open, optimal_lengths_from)
 
 
@@ -154,10 +154,7 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     for offset, split in enumerate(ROLLOUT_SPLITS):
         # rollout seeds the Boltzmann policy's torch sampling too, as --seed promises.
         rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
-        off_fraction = api.off_support(rollouts, support).off_fraction
-        episodes.append(pd.DataFrame({"split": split, "episode": np.arange(len(rollouts.success)),
-                                      "success": np.asarray(rollouts.success, dtype=float),
-                                      "off_support_fraction": off_fraction}))
+        episodes.append(episode_table(split, rollouts.success, api.off_support(rollouts, support)))
         inside = rollouts.step_mask()
         observations[split] = rollouts.states[inside]
     # ``rollouts`` is the test split's now: the closed/open label and the critic probe are about it.

@@ -412,7 +412,9 @@ def fake_api():
             step_mask=lambda: np.arange(5)[None, :] <= lengths[:, None])
 
     def off_support(rollouts, support):
-        return SimpleNamespace(off_fraction=(rollouts.states[:, :, 0] == 0).mean(axis=1))
+        off = rollouts.states[:, :, 0] == 0
+        return SimpleNamespace(off_fraction=off.mean(axis=1), first_off_step=np.where(off.any(axis=1),
+                                                                                       off.argmax(axis=1), -1))
 
     return report.RolloutAPI(
         load_support=lambda path: {"path": path},
@@ -440,7 +442,8 @@ def test_model_sections_run_when_models_and_supports_exist(runs, tmp_path, monke
         assert (out / "figures" / f"{name}.pdf").is_file()
     episodes = pd.read_csv(out / "rollout_episodes.csv")
     assert len(episodes) == 6 * 2 * 3
-    assert set(episodes.columns) >= {"algo", "seed", "split", "episode", "success", "off_support_fraction"}
+    assert set(episodes.columns) >= {"algo", "seed", "split", "episode", "success", "off_support_fraction",
+                                      "first_off_step"}
     values = pd.read_csv(out / "critic_values.csv")
     assert len(values) == 6 * 10 and values["value"].le(0).all()
     labels = pd.read_csv(out / "stitching_labels.csv")
