@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.records import load_episodes, load_records
-from analysis.runs import final_values, load_runs
+from analysis.runs import final_values, find_run_dirs, load_runs
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning_curves, summarize
 from sb3_stitch.cli.train import add_train_arguments, resolve_section
 from sb3_stitch.config import CONFIG_DIR
@@ -48,6 +48,14 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     if (df["split"] != "train").any():
         raise ValueError("tuning records must hold the train split only (train --eval-splits train); found "
                          f"splits {sorted(df['split'].unique())}")
+    seeds = df.groupby("algo")["seed"].nunique()
+    if (seeds > 1).any():
+        raise ValueError(f"a tuning study scores one seed per trial (the table has one row per trial); "
+                         f"{', '.join(seeds[seeds > 1].index)} have {seeds.max()} seeds")
+    trials = df.assign(agent=df["algo"].str.partition("[")[0]).groupby("agent")["run_dir"].nunique()
+    if trials.nunique() > 1:
+        raise ValueError(f"agents must have the same number of trials (equal tuning effort); found "
+                         f"{trials.to_dict()} (an incomplete trial is left out: finish it with --resume)")
     success = df[df["metric"] == "success"]
     rows = []
     for _, run in success.groupby("run_dir", sort=False):
@@ -84,7 +92,13 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     greedy success is the records' ``greedy_success`` (same number of episodes, measured at export).
     """
     keys = ["task", "algo"]
+    records = find_run_dirs(records)  # a list: read twice below
     df = load_runs(records)
+    critics = df.groupby(keys)["critic"].nunique()
+    if (critics > 1).any():
+        task, algo = critics[critics > 1].index[0]
+        raise ValueError(f"the table has one row per (task, agent), but {algo} on {task} has records of "
+                         f"{critics.max()} critic sizes: pass the records of one critic size at a time")
     summary = summarize(final_values(df[df["metric"] == "success"]), reps=reps, seed=seed)
     cells = summary.assign(cell=summary.apply(format_interval, axis=1))
     wide = cells.pivot(index=keys, columns="split", values="cell")[["train", "test", "gap"]]
@@ -206,6 +220,7 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     boxes, how far it strays is what separates them), and the median first off-support step of the
     failures that left (from 0).
     """
+    records = find_run_dirs(records)  # a list: read twice below
     figures = load_records(records)
     test = figures[figures["split"] == "test"]
     if test.empty:

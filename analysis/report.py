@@ -35,6 +35,7 @@ from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.support import SupportIndex
 
 DEFAULT_EPISODES = 20
+INCOMPLETE_SUFFIX = " (incomplete)"  # the label of incomplete runs kept by include_incomplete
 DEFAULT_VALUE_STATES = 500
 REPORT_FILE = "report.md"
 FIGURES_DIR = "figures"
@@ -253,6 +254,16 @@ def _model_sections(report: Report, df: pd.DataFrame, run_dirs: list[Path], n_ep
     _model_figures(report, tables, n_episodes, value_states)
 
 
+def _apart_if_incomplete(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with the ``algo`` of incomplete runs suffixed by ``INCOMPLETE_SUFFIX``.
+
+    An interrupted run's last evaluation comes from an earlier step than a complete run's, so pooling
+    the two would put an early value into a "final" IQM; as an agent of their own, incomplete runs
+    are summarised and drawn apart from the complete ones, by every table and figure alike.
+    """
+    return df.assign(algo=df["algo"].where(df["complete"], df["algo"] + INCOMPLETE_SUFFIX))
+
+
 def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Path,
                  rollout_episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED, reps: int = DEFAULT_REPS,
                  value_states: int = DEFAULT_VALUE_STATES, include_incomplete: bool = False,
@@ -274,8 +285,9 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
     value_states : int
         Test states per run on which the critic is compared with the optimal distance.
     include_incomplete : bool
-        Analyse interrupted, failed and running runs too (listed as such); by default they are left
-        out and only listed.
+        Analyse interrupted, failed and running runs too, each as the agent ``<algo> (incomplete)``
+        so that no statistic pools them with complete runs; by default they are left out and only
+        listed.
     console : rich.console.Console, optional
         Where the tables are printed (stdout by default).
 
@@ -288,8 +300,9 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name} must be a positive integer, got {value!r}")
     console = console or Console()
-    incomplete = incomplete_runs(find_run_dirs(run_dirs))
-    df = load_runs(run_dirs, include_incomplete=include_incomplete)
+    run_dirs = find_run_dirs(run_dirs)  # a list: an iterable argument is read more than once below
+    incomplete = incomplete_runs(run_dirs)
+    df = _apart_if_incomplete(load_runs(run_dirs, include_incomplete=include_incomplete))
     paths = [Path(d) for d in df["run_dir"].unique()]
     report = Report(Path(out_dir))
     report.out_dir.mkdir(parents=True, exist_ok=True)
@@ -303,7 +316,8 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
               f"{len(paths)} runs: algorithms {listed('algo')}; tasks {listed('task')}; critics "
               f"{listed('critic')}; {df['seed'].nunique()} seed(s).", ""]
     if incomplete:
-        verb = "included, marked `complete = False` in the tables" if include_incomplete else \
+        verb = f"included as agents of their own, `<algo>{INCOMPLETE_SUFFIX}`, in every table and figure" \
+            if include_incomplete else \
             "left out (`--include-incomplete` keeps them)"
         header += [f"**Incomplete runs** ({verb})", "", *[f"- `{d}`: {status}" for d, status in incomplete], ""]
         for run_dir, status in incomplete:

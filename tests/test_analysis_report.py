@@ -84,7 +84,11 @@ def test_incomplete_runs_are_left_out_and_listed_unless_included(runs, tmp_path,
     assert "**Incomplete runs** (left out" in text and f"`{interrupted}`: interrupted at" in text
     assert "incomplete" in capsys.readouterr().out
     assert main([str(runs), "--out", str(out), "--reps", REPS, "--include-incomplete"]) == 0
-    assert "(included" in (out / "report.md").read_text()
+    assert "(included as agents of their own" in (out / "report.md").read_text()
+    summary = pd.read_csv(out / "final_summary.csv")
+    apart = summary[summary["algo"] == "crl (incomplete)"]
+    assert set(apart["n_seeds"]) == {1}  # the interrupted seed 7 alone, never pooled with crl's seeds
+    assert set(summary.loc[summary["algo"] == "crl", "n_seeds"]) == {len(SEEDS)}
 
 
 def test_runs_with_duplicate_seeds_or_different_budgets_are_not_pooled(tmp_path):
@@ -389,13 +393,19 @@ def test_analyze_reports_bad_input_with_exit_status_2(tmp_path, capsys):
         report.write_report(tmp_path, tmp_path / "out", rollout_episodes=0)
 
 
+BOX_CODES = (1, 5, 11)  # cell codes with a box on the floor: BOX, AGENT_ON_BOX, AGENT_ON_BOX_CARRYING_BOX
+
+
+def box_distance(observations, goals):
+    """How many cells (in index order) the one box of each observation is from its goal's box."""
+    return np.abs(np.isin(observations, BOX_CODES).argmax(axis=1) - np.isin(goals, BOX_CODES).argmax(axis=1))
+
+
 class FakePolicy:
-    """Critic values that fall with the number of boxes off their goal cells."""
+    """Critic values that fall with the box's distance from its goal cell."""
 
     def predict_values(self, obs):
-        boxes = np.isin(obs["observation"], (1, 5, 11))
-        wanted = np.isin(obs["desired_goal"], (1, 5, 11))
-        value = -(boxes != wanted).sum(axis=1).astype(float)
+        value = -box_distance(obs["observation"], obs["desired_goal"]).astype(float)
         return np.repeat(value[:, None], 6, axis=1)
 
 
@@ -407,7 +417,8 @@ def fake_api():
                            for _ in range(n_episodes)])
         lengths = np.full(n_episodes, 3)
         return SimpleNamespace(
-            states=states, goals=grid_observations(np.zeros(n_episodes, int), np.full(n_episodes, 15)),
+            # Each episode its own goal box cell, so that distances (and values) differ from row to row.
+            states=states, goals=grid_observations(np.zeros(n_episodes, int), rng.integers(0, 16, n_episodes)),
             success=rng.random(n_episodes) < 0.5, init_grids=np.zeros((n_episodes, 4, 4), np.int8),
             step_mask=lambda: np.arange(5)[None, :] <= lengths[:, None])
 
@@ -421,7 +432,9 @@ def fake_api():
         rollout=rollout,
         off_support=off_support,
         closed_vs_open=lambda init_grids, support: SimpleNamespace(label="open", closed_fraction=0.25),
-        optimal_distances=lambda obs, goals: (np.isin(obs, (1, 5)).argmax(axis=1) != 15).astype(float),
+        # FakePolicy's value of the same (state, goal) pair, negated: each row of critic_values.csv must
+        # hold the value and the distance of one pair.
+        optimal_distances=box_distance,
     )
 
 
@@ -445,7 +458,8 @@ def test_model_sections_run_when_models_and_supports_exist(runs, tmp_path, monke
     assert set(episodes.columns) >= {"algo", "seed", "split", "episode", "success", "off_support_fraction",
                                       "first_off_step"}
     values = pd.read_csv(out / "critic_values.csv")
-    assert len(values) == 6 * 10 and values["value"].le(0).all()
+    assert len(values) == 6 * 10 and (values["value"] == -values["optimal_distance"]).all()
+    assert values["optimal_distance"].nunique() > 3  # rows differ, so a misaligned column is noticed
     labels = pd.read_csv(out / "stitching_labels.csv")
     assert labels["label"].eq("open").all() and len(labels) == 6
     assert labels["closed_fraction"].eq(0.25).all()

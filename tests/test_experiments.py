@@ -24,12 +24,13 @@ from sb3_stitch.runs import write_config
 TASK = "few_to_many-g4-b3-m1"
 
 
-def fake_record(root: Path, algo: str, variant: str, curve: dict[str, list[float]], seed: int = 0) -> Path:
+def fake_record(root: Path, algo: str, variant: str, curve: dict[str, list[float]], seed: int = 0,
+                critic: str = "small") -> Path:
     """A record directory with the given success per split at 100, 200, ... env steps."""
-    run_dir = root / algo / TASK / variant / f"seed_{seed}"
+    run_dir = root / algo / TASK / critic / variant / f"seed_{seed}"
     run_dir.mkdir(parents=True)
     steps = 100 * len(next(iter(curve.values())))
-    write_config(run_dir, {"algo": algo, "task_id": TASK, "critic": "small", "variant": variant, "seed": seed,
+    write_config(run_dir, {"algo": algo, "task_id": TASK, "critic": critic, "variant": variant, "seed": seed,
                            "n_timesteps": steps})
     rows = [{"timesteps": 100 * (i + 1), "split": split, "metric": "success", "value": value}
             for split, values in curve.items() for i, value in enumerate(values)]
@@ -44,6 +45,7 @@ def test_each_agent_keeps_its_best_final_train_success_ties_to_the_faster_learne
     fake_record(tmp_path, "crl", "lr3e-4_l2", {"train": [0.0, 0.0, 0.1]})
     fake_record(tmp_path, "gcdqn_td", "lr1e-3_tau0.05", {"train": [0.0, 0.0, 0.0]})
     fake_record(tmp_path, "gcdqn_td", "lr3e-4_tau0.05", {"train": [0.0, 0.0, 0.0]})  # all tied: the first
+    fake_record(tmp_path, "gcdqn_td", "lr3e-4_tau0.005", {"train": [0.0, 0.0, 0.0]})
     table = tuning_table(tmp_path)
     assert list(table.columns) == ["agent", "setting", "final_train_success", "mean_train_success", "timesteps",
                                    "chosen"]
@@ -51,6 +53,18 @@ def test_each_agent_keeps_its_best_final_train_success_ties_to_the_faster_learne
     assert chosen == {"crl": "lr1e-3_l2", "gcdqn_td": "lr1e-3_tau0.05"}
     row = table[(table["agent"] == "crl") & (table["setting"] == "lr1e-3_dot")].iloc[0]
     assert row["final_train_success"] == 0.5 and row["mean_train_success"] == pytest.approx(0.7 / 3)
+
+
+def test_a_tuning_study_needs_one_seed_per_trial_and_equal_trials_per_agent(tmp_path):
+    fake_record(tmp_path / "seeds", "crl", "lr1e-3_dot", {"train": [0.5]}, seed=0)
+    fake_record(tmp_path / "seeds", "crl", "lr1e-3_dot", {"train": [0.1]}, seed=1)
+    with pytest.raises(ValueError, match="one seed per trial"):
+        tuning_table(tmp_path / "seeds")
+    fake_record(tmp_path / "unequal", "crl", "lr1e-3_dot", {"train": [0.5]})
+    fake_record(tmp_path / "unequal", "crl", "lr1e-3_l2", {"train": [0.5]})
+    fake_record(tmp_path / "unequal", "gcdqn_td", "lr1e-3_tau0.05", {"train": [0.5]})
+    with pytest.raises(ValueError, match="same number of trials.*'crl': 2, 'gcdqn_td': 1"):
+        tuning_table(tmp_path / "unequal")
 
 
 def test_a_tuning_study_that_saw_the_test_split_is_refused(tmp_path):
@@ -149,6 +163,15 @@ def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence
         assert getattr(row, split).startswith(f"{expected:.3f} [")
     assert row.task == "few_to_many-g3-b2-m1"
     assert 0.0 <= row._6 <= 1.0 and 0.0 <= row._7 <= 1.0  # greedy train / test IQM
+    assert experiment_table(iter([records]), reps=200).equals(table)  # an iterable is read once
+
+
+def test_the_experiment_table_refuses_to_mix_critic_sizes(tmp_path):
+    fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5], "gap": [0.5]})
+    fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5], "gap": [0.5]}, seed=1,
+                critic="big")
+    with pytest.raises(ValueError, match="gcdqn_td on few_to_many-g4-b3-m1 has records of 2 critic sizes"):
+        experiment_table(tmp_path)
 
 
 def test_the_support_table_of_trained_runs_holds_valid_shares(records):
@@ -201,9 +224,15 @@ def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_
     assert np.isnan(table.loc["crl", "test success, left"]) and table.loc["crl", "test set-up"] == "open"
 
 
-def test_the_support_table_needs_a_test_split(tmp_path):
-    fake_record(tmp_path, "crl", "lr1e-3_dot", {"train": [0.5]})
-    with pytest.raises(FileNotFoundError, match="record.json"):
+def test_the_support_table_needs_records_with_a_test_split(tmp_path):
+    run_dir = fake_record(tmp_path, "crl", "lr1e-3_dot", {"train": [0.5]})
+    with pytest.raises(FileNotFoundError, match="record.json"):  # a run folder that is not a record
+        support_table(tmp_path)
+    with_episodes(run_dir, [(1, -1)], coverage=1.0, label="closed", closed_fraction=1.0)
+    record = json.loads((run_dir / "record.json").read_text())
+    record["splits"] = {"train": record["splits"]["test"]}  # a tuning record: the train split only
+    (run_dir / "record.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match="no test split"):
         support_table(tmp_path)
 
 
