@@ -47,6 +47,12 @@ def records_of(pattern: str, sweep: str = EXPERIMENTS) -> list[Path]:
     return sorted((RESULTS / sweep).glob(pattern))
 
 
+def every_study(folder: str) -> list[Path]:
+    """The committed records of every tuning study behind ``zoo_configs/cpu/<folder>/``, or none until all exist."""
+    roots = [records for _, records in TUNED_CONFIGS[folder].study_paths()]
+    return roots if all(root.is_dir() for root in roots) else []
+
+
 def sweep_dir(roots: list[Path]) -> Path:
     """The folder of the sweep whose records ``roots`` are (``docs/results/<sweep>``)."""
     return RESULTS / roots[0].relative_to(RESULTS).parts[0]
@@ -127,41 +133,40 @@ def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train"
     return markdown_table(wide.reset_index().rename(columns={"timesteps": "env steps"}))
 
 
-def support_block(name: str, roots: list[Path]) -> str:
-    """Where test rollouts leave the training support, per box count and agent (issue 13's experiment 2).
+def support_block(name: str, roots: list[Path], with_figures: bool = True) -> str:
+    """Where test rollouts leave the training support, per task and agent (issue 13's experiment 2).
 
-    Writes ``<name>.csv`` and the figures ``failure_causes`` (test episodes by outcome per box count) and
-    ``off_support_vs_success`` (per run: mean off-support share of states against test success) into
-    ``figures/<name>/``.
+    Writes ``<name>.csv`` and, ``with_figures``, the figures ``failure_causes`` (test episodes by outcome
+    per box count) and ``off_support_vs_success`` (per run: mean off-support share of states against
+    test success) into ``figures/<name>/``.
     """
     table = support_table(roots)
     out = sweep_dir(roots)
     table.to_csv(out / f"{name}.csv", index=False)
-    test = load_episodes(roots).query("split == 'test'")
-    plots.plot_failure_causes(test, path=out / "figures" / name / "failure_causes")
-    per_run = test.groupby(["task", "algo", "seed"], as_index=False)[["off_support_fraction", "success"]].mean()
-    plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
-    return markdown_table(table.rename(columns={"algo": "agent"}))
+    if with_figures:
+        test = load_episodes(roots).query("split == 'test'")
+        plots.plot_failure_causes(test, path=out / "figures" / name / "failure_causes")
+        per_run = test.groupby(["task", "algo", "seed"], as_index=False)[["off_support_fraction", "success"]].mean()
+        plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
+    return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))
 
 
 BLOCKS = {
     "tuning": (lambda: [RESULTS / TUNING], tuning_block),
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
                  lambda roots: experiment_block("mc_vs_td", roots)),
-    "support": (lambda: records_of(f"*/{TASK_4X4}/default"),
-                lambda roots: markdown_table(one_task_less(support_table(roots)).rename(columns={"algo": "agent"}))),
+    "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: support_block("support", roots, with_figures=False)),
     "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
     "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
                      lambda roots: experiment_block("mc_vs_td_5x5", roots)),
     "support_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
-                    lambda roots: markdown_table(one_task_less(support_table(roots)).rename(columns={"algo": "agent"}))),
+                    lambda roots: support_block("support_5x5", roots, with_figures=False)),
     "energy_5x5": (lambda: records_of(f"crl/{TASK_5X5}/*", EXPERIMENTS_5X5),
                    lambda roots: experiment_block("energy_5x5", roots, {"crl": "crl (l2, tuned)"})),
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
     "tuning_quarters": (lambda: [RESULTS / TUNING_QUARTERS], tuning_block),
     "tuning_quarters_4x4": (lambda: [RESULTS / TUNING_QUARTERS_4X4], tuning_block),
-    "tuned_quarters": (lambda: [RESULTS / study for study in TUNED_CONFIGS["tuned_quarters"].studies],
-                       lambda roots: choice_block("tuned_quarters")),
+    "tuned_quarters": (lambda: every_study("tuned_quarters"), lambda roots: choice_block("tuned_quarters")),
     "probe_quarters": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
                        lambda roots: curve_block("probe_quarters", roots, splits=("train", "test"))),
     "exact": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
