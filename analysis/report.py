@@ -202,7 +202,7 @@ def roll_out_runs(df: pd.DataFrame, run_dirs: list[Path], api: RolloutAPI, n_epi
 
 def _model_figures(report: Report, tables: RolloutTables, n_episodes: int, value_states: int) -> None:
     """The closed/open table and figures 4-6 from the rollout tables."""
-    labels = tables.labels.groupby(["task", "label"]).size().rename("runs").reset_index()
+    labels = tables.labels.groupby(["task", "algo", "critic", "label"]).size().rename("runs").reset_index()
     report.lines += ["## Closed vs open", "",
                      "A run is *closed* when (nearly) every test episode has an optimal solution on the "
                      "run's training support, *open* otherwise (`stitching_labels.csv`: per run, with the "

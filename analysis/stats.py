@@ -58,14 +58,14 @@ def _pandas2_deprecate_kwarg() -> Iterator[None]:
         decorators.deprecate_kwarg = original
 
 
-def _rliable() -> tuple[ModuleType, ModuleType]:
-    """rliable's ``library`` and ``metrics`` modules (imported lazily: arch is slow to import)."""
+def _rliable_library() -> ModuleType:
+    """rliable's ``library`` module (imported lazily: arch is slow to import)."""
     try:
-        from rliable import library, metrics
+        from rliable import library
     except TypeError:
         with _pandas2_deprecate_kwarg():
-            from rliable import library, metrics
-    return library, metrics
+            from rliable import library
+    return library
 
 
 @contextlib.contextmanager
@@ -94,8 +94,7 @@ def iqm(values: Sequence[float] | np.ndarray) -> float:
     values = np.asarray(values, dtype=float)
     if values.ndim != 1 or values.size == 0:
         raise ValueError(f"values must be a non-empty 1-D array, got shape {values.shape}")
-    _, metrics = _rliable()
-    return float(metrics.aggregate_iqm(values[:, None]))
+    return float(_columnwise_iqm(values[:, None])[0])
 
 
 def _columnwise_iqm(scores: np.ndarray) -> np.ndarray:
@@ -131,7 +130,7 @@ def iqm_intervals(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = DEFA
     _check_reps(reps)
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    library, _ = _rliable()
+    library = _rliable_library()
     with _seeded_global_rng(seed), warnings.catch_warnings():
         # arch warns that rliable passes the deprecated random_state; the RNG is seeded above.
         warnings.simplefilter("ignore", FutureWarning)

@@ -126,7 +126,7 @@ def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train"
     rows = rows.assign(seed="seed " + rows["seed"].astype(str),
                        split=pd.Categorical(rows["split"], categories=list(splits)))  # train before test
     varying = [column for column in ("algo", "task", "seed", "split") if rows[column].nunique() > 1] or ["seed"]
-    wide = rows.pivot_table(index="timesteps", columns=varying, values="value", observed=True)
+    wide = rows.pivot(index="timesteps", columns=varying, values="value")  # raises if two runs share a column
     wide.columns = [" ".join(key) if isinstance(key, tuple) else key for key in wide.columns]
     if varying == ["seed"] and len(splits) == 1:
         wide["IQM"] = learning_curves(df, splits=splits).set_index("timesteps")["iqm"]

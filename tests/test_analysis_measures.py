@@ -219,7 +219,8 @@ def test_closed_label_threshold() -> None:
     result = closed_vs_open(rollouts.init_grids, pruned)
     assert not result.closed[keys[:, 0] == keys[0, 0]].any()
     assert result.closed_fraction == result.closed.mean() < 1.0
-    assert result.label == ("closed" if result.closed_fraction >= CLOSED_THRESHOLD else "open")
+    # 19 of 20 episodes closed: exactly the default threshold, which counts as closed.
+    assert result.closed_fraction == CLOSED_THRESHOLD == 0.95 and result.label == "closed"
     assert closed_vs_open(rollouts.init_grids, pruned, threshold=result.closed_fraction).label == "closed"
     above = min(1.0, result.closed_fraction + 1e-9)
     assert closed_vs_open(rollouts.init_grids, pruned, threshold=above).label == "open"
