@@ -29,17 +29,17 @@ from analysis.planner import optimal_lengths_from
 from analysis.runs import SUPPORT_FILE, find_run_dirs, incomplete_runs, load_model, load_runs, read_config
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             markdown_table, print_table, save_table, success_overview)
+from envs import SPLITS
 from envs.tasks import task_from_id
 from sb3_stitch.common.checkpoints import MODEL_FILE
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.support import SupportIndex
 
 DEFAULT_EPISODES = 20
-INCOMPLETE_SUFFIX = " (incomplete)"  # the label of incomplete runs kept by include_incomplete
 DEFAULT_VALUE_STATES = 500
+INCOMPLETE_SUFFIX = " (incomplete)"  # the label of incomplete runs kept by include_incomplete
 REPORT_FILE = "report.md"
 FIGURES_DIR = "figures"
-ROLLOUT_SPLITS = ("train", "test")
 ROLLOUT_SECTIONS = ("closed/open labels", "off-support fraction vs test success", "visitation heatmaps",
                     "critic value vs optimal distance")
 
@@ -152,7 +152,7 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     model = load_model(run_dir)
     support = api.load_support(run_dir / SUPPORT_FILE)
     episodes, observations = [], {}
-    for offset, split in enumerate(ROLLOUT_SPLITS):
+    for offset, split in enumerate(SPLITS):
         # rollout seeds the Boltzmann policy's torch sampling too, as --seed promises.
         rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
         episodes.append(episode_table(split, rollouts.success, api.off_support(rollouts, support)))
