@@ -26,7 +26,7 @@ import pandas as pd
 
 from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, find_run_dirs, load_runs
-from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, learning_curves, summarize
+from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, iqm, summarize
 from sb3_stitch.cli.train import add_train_arguments, resolve_section
 from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.spec import load_spec
@@ -70,12 +70,15 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     return table.assign(chosen=table.index.isin(chosen))
 
 
-def converged(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> pd.DataFrame:
-    """Per (task, agent): train-success IQM at 80% of the budget and at the end; has it stopped rising?"""
-    curves = learning_curves(df, splits=("train",), reps=reps, seed=seed)
+def converged(df: pd.DataFrame) -> pd.DataFrame:
+    """Per (task, agent): train-success IQM at 80% of the budget and at the end; has it stopped rising?
+
+    Only the IQM over seeds at each evaluation is needed, so no bootstrap is drawn.
+    """
+    train = df[(df["split"] == "train") & (df["metric"] == "success")]
+    curves = train.groupby(["task", "algo", "timesteps"])["value"].agg(iqm).reset_index(name="iqm")
     rows = []
     for (task, algo), curve in curves.groupby(["task", "algo"], sort=True):
-        curve = curve.sort_values("timesteps")
         end = curve["timesteps"].iloc[-1]
         at = curve.iloc[int(np.argmin(np.abs(curve["timesteps"].to_numpy() - CONVERGENCE_POINT * end)))]
         final = curve["iqm"].iloc[-1]
@@ -108,7 +111,7 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     for split in ("train", "test"):
         rows = greedy_iqm[greedy_iqm["split"] == split].set_index(keys)
         table[f"greedy {split}"] = rows["iqm"].reindex(table.index).round(3)
-    table = table.join(converged(df, reps, seed).set_index(keys)[["train_at_80", "converged"]])
+    table = table.join(converged(df).set_index(keys)[["train_at_80", "converged"]])
     table["train_at_80"] = table["train_at_80"].round(3)
     return table.reset_index()
 
