@@ -21,7 +21,7 @@ import yaml
 from envs import BoxMovingVecEnv
 from sb3_stitch.cli import main
 from sb3_stitch.common.checkpoints import latest_checkpoint
-from sb3_stitch.common.run_state import read_run_state
+from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, STATE_FILE, read_run_state, write_run_state
 from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.spec import SpecError, expand, load_spec
 from sb3_stitch.sweep.trial import trial_log_path
@@ -153,7 +153,24 @@ def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):
     spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert "4 trials" in out and not (tmp_path / "out").exists()
+    assert "4 trials (0 complete, 0 begun, 4 not started)" in out and not (tmp_path / "out").exists()
+
+
+def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "400")  # wide enough for rich not to fold a cell over lines
+    spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
+    done, stopped, corrupt, _ = load_spec(spec, out=tmp_path / "out").trials
+    for trial in (done, stopped, corrupt):
+        trial.run_dir.mkdir(parents=True)
+        (trial.run_dir / "config.yml").write_text("algo: gcdqn_td\n")
+    write_run_state(done.run_dir, COMPLETE, 400, 400)
+    write_run_state(stopped.run_dir, INTERRUPTED, 100, 400)
+    (corrupt.run_dir / STATE_FILE).write_text("{")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "4 trials (1 complete, 2 begun, 1 not started)" in out
+    assert "complete at 400 / 400 env steps" in out and "interrupted at 100 / 400 env steps" in out
+    assert "unreadable:" in out and "not started" in out
 
 
 # --------------------------------------------------------------------------------------- local Ray
