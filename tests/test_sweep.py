@@ -153,14 +153,14 @@ def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):
     spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert "4 trials (0 complete, 0 begun, 4 not started)" in out and not (tmp_path / "out").exists()
+    assert "4 trials (0 to skip, 0 to resume, 4 to start)" in out and not (tmp_path / "out").exists()
 
 
 def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "400")  # wide enough for rich not to fold a cell over lines
     spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
-    done, stopped, corrupt, _ = load_spec(spec, out=tmp_path / "out").trials
-    for trial in (done, stopped, corrupt):
+    done, stopped, stateless, corrupt = load_spec(spec, out=tmp_path / "out").trials
+    for trial in (done, stopped, stateless, corrupt):
         trial.run_dir.mkdir(parents=True)
         (trial.run_dir / "config.yml").write_text("algo: gcdqn_td\n")
     write_run_state(done.run_dir, COMPLETE, 400, 400)
@@ -168,9 +168,10 @@ def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsy
     (corrupt.run_dir / STATE_FILE).write_text("{")
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert "4 trials (1 complete, 2 begun, 1 not started)" in out
+    # A begun run without a run state is resumed by the sweep (planned_action), not skipped.
+    assert "4 trials (1 to skip, 2 to resume, 0 to start, 1 unreadable)" in out
     assert "complete at 400 / 400 env steps" in out and "interrupted at 100 / 400 env steps" in out
-    assert "unreadable:" in out and "not started" in out
+    assert "no run state" in out and "is not a valid run state" in out
 
 
 # --------------------------------------------------------------------------------------- local Ray

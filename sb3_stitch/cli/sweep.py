@@ -41,38 +41,40 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="continue a sweep whose out directory holds trials: complete ones are skipped, "
                              "interrupted ones resume, new ones start")
     parser.add_argument("--dry-run", action="store_true",
-                        help="print the trials, each with the state of its run directory, and exit")
+                        help="print the trials, each with what --resume would do with it (skip, resume, start) "
+                             "and its run state, and exit")
     return parser
 
 
-def trial_state(run_dir: Path) -> str:
-    """What a trial's run directory holds: ``not started``, or its run state's one-line description."""
-    from sb3_stitch.common.run_state import read_run_state
-
-    if not (run_dir / "config.yml").is_file():
-        return "not started"
-    try:
-        state = read_run_state(run_dir)
-    except ValueError as error:
-        return f"unreadable: {error}"
-    return "complete (no run state)" if state is None else state.describe()
-
-
 def print_trials(sweep: Sweep, console: Console) -> None:
-    """The trials in the order they start, with the state of each one's run directory.
+    """The trials in the order they start, each with what ``--resume`` would do with it and why.
 
-    The state column is what ``--resume`` would do with a trial (skip it, resume it from its checkpoint,
-    or start it), so a sweep continued over sessions can be planned from the dry run alone.
+    The action (skip a complete run, resume a begun one from its checkpoint, start) is the sweep's own
+    rule (:func:`sb3_stitch.sweep.trial.planned_action`), so a sweep continued over sessions can be
+    planned from the dry run alone.
     """
-    states = [trial_state(trial.run_dir) for trial in sweep.trials]
-    counts = {word: sum(state.startswith(word) for state in states) for word in ("complete", "not started")}
-    begun = len(states) - counts["complete"] - counts["not started"]
-    table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials ({counts['complete']} complete, "
-                        f"{begun} begun, {counts['not started']} not started)")
-    for column in ("#", "algo", "task", "variant", "seed", "state", "run directory"):
+    from sb3_stitch.common.run_state import read_run_state
+    from sb3_stitch.sweep.trial import RESUME, SKIP, START, planned_action
+
+    rows, counts = [], {SKIP: 0, RESUME: 0, START: 0, "unreadable": 0}
+    for trial in sweep.trials:
+        try:
+            state = read_run_state(trial.run_dir)
+        except ValueError as error:  # the sweep itself would stop on this trial
+            action, detail = "unreadable", str(error)
+        else:
+            action = planned_action(trial.run_dir, state)
+            detail = state.describe() if state else ("no run state" if action == RESUME else "not started")
+        counts[action] += 1
+        rows.append((trial, action, detail))
+    summary = ", ".join(f"{counts[action]} to {action}" for action in (SKIP, RESUME, START))
+    if counts["unreadable"]:
+        summary += f", {counts['unreadable']} unreadable"
+    table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials ({summary})")
+    for column in ("#", "algo", "task", "variant", "seed", "action", "state", "run directory"):
         table.add_column(column, overflow="fold")
-    for i, (trial, state) in enumerate(zip(sweep.trials, states), 1):
-        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), state,
+    for i, (trial, action, detail) in enumerate(rows, 1):
+        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), action, detail,
                       str(trial.run_dir))
     console.print(table)
 

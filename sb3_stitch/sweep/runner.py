@@ -30,7 +30,7 @@ from rich.table import Table
 from sb3_stitch.cli.signals import STOP_SIGNALS
 from sb3_stitch.common.run_state import read_run_state
 from sb3_stitch.sweep.progress import TrialProgress, read_progress
-from sb3_stitch.sweep.trial import attempts_so_far, run_trial
+from sb3_stitch.sweep.trial import SKIP, attempts_so_far, planned_action, run_trial
 
 if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Sweep, Trial
@@ -109,8 +109,7 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
     result = SweepResult()
     todo: list[Trial] = []
     for trial in sweep.trials:
-        state = read_run_state(trial.run_dir)
-        if state is not None and state.is_complete:
+        if planned_action(trial.run_dir, read_run_state(trial.run_dir)) == SKIP:
             result.states[trial.name] = "skipped"
         else:
             todo.append(trial)

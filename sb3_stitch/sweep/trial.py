@@ -18,10 +18,11 @@ from typing import Any
 from rich.console import Console
 
 from sb3_stitch.common.checkpoints import latest_checkpoint
-from sb3_stitch.common.run_state import INTERRUPTED, RUNNING, read_run_state, write_run_state
+from sb3_stitch.common.run_state import INTERRUPTED, RUNNING, RunState, read_run_state, write_run_state
 from sb3_stitch.runs import CHECKPOINT_DIR, CONFIG_FILE
 
 STOPPED_STATUSES = (130, 143)  # sb3-stitch train stopped by SIGINT / SIGTERM
+SKIP, RESUME, START = "skip", "resume", "start"
 
 
 class TrialError(RuntimeError):
@@ -41,6 +42,18 @@ def attempts_so_far(run_dir: str | os.PathLike) -> int:
     return sum(line.startswith("attempt ") for line in path.read_text().splitlines())
 
 
+def planned_action(run_dir: str | os.PathLike, state: RunState | None) -> str:
+    """What a sweep does with a trial whose run directory holds ``state`` (its :func:`read_run_state`).
+
+    ``SKIP`` a complete run, ``RESUME`` a begun one (its ``config.yml`` exists: stopped, killed, failed
+    or older than run states), ``START`` the rest. The one rule behind :func:`run_trial`, the sweep's
+    choice of trials to launch and ``sweep --dry-run``.
+    """
+    if state is not None and state.is_complete:
+        return SKIP
+    return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
+
+
 def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike, num_threads: int = 1) -> dict[str, Any]:
     """Run, resume or skip the trial whose ``sb3-stitch train`` command line is ``argv``.
 
@@ -54,10 +67,11 @@ def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike, num
     state = read_run_state(run_dir)
     attempt = attempts_so_far(run_dir) + 1
     where = f"on {socket.gethostname()} (pid {os.getpid()})"
-    if state is not None and state.is_complete:
+    action = planned_action(run_dir, state)
+    if action == SKIP:
         return {"state": state.state, "num_timesteps": state.num_timesteps, "attempt": attempt - 1,
                 "host": socket.gethostname(), "pid": os.getpid(), "skipped": True}
-    if (run_dir / CONFIG_FILE).is_file():
+    if action == RESUME:
         if state is not None and state.state == RUNNING:
             # The scheduler runs one attempt of a trial at a time: a "running" state left by a previous
             # attempt on another host (whose pid cannot be checked from here) belongs to a dead process.
