@@ -48,14 +48,6 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     if (df["split"] != "train").any():
         raise ValueError("tuning records must hold the train split only (train --eval-splits train); found "
                          f"splits {sorted(df['split'].unique())}")
-    seeds = df.groupby("algo")["seed"].nunique()
-    if (seeds > 1).any():
-        raise ValueError(f"a tuning study scores one seed per trial (the table has one row per trial); "
-                         f"{', '.join(seeds[seeds > 1].index)} have {seeds.max()} seeds")
-    trials = df.assign(agent=df["algo"].str.partition("[")[0]).groupby("agent")["run_dir"].nunique()
-    if trials.nunique() > 1:
-        raise ValueError(f"agents must have the same number of trials (equal tuning effort); found "
-                         f"{trials.to_dict()} (an incomplete trial is left out: finish it with --resume)")
     success = df[df["metric"] == "success"]
     rows = []
     for _, run in success.groupby("run_dir", sort=False):
@@ -65,6 +57,15 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
                      "final_train_success": run["value"].iloc[-1], "mean_train_success": run["value"].mean(),
                      "timesteps": int(run["timesteps"].iloc[-1])})
     table = pd.DataFrame(rows).sort_values(["agent", "setting"], kind="stable").reset_index(drop=True)
+    runs = table.groupby(["agent", "setting"]).size()
+    if (runs > 1).any():
+        (agent, setting), count = next(iter(runs[runs > 1].items()))
+        raise ValueError(f"a tuning study scores one seed per trial (the table has one row per trial); "
+                         f"{agent}[{setting}] has {count} seeds")
+    trials = table.groupby("agent").size()
+    if trials.nunique() > 1:
+        raise ValueError(f"agents must have the same number of trials (equal tuning effort); found "
+                         f"{trials.to_dict()} (an incomplete trial is left out: finish it with --resume)")
     order = table.sort_values(["final_train_success", "mean_train_success"], ascending=False, kind="stable")
     chosen = order.groupby("agent", sort=False).head(1).index
     return table.assign(chosen=table.index.isin(chosen))
