@@ -172,6 +172,7 @@ def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsy
     assert "4 trials (1 to skip, 2 to resume, 0 to start, 1 unreadable)" in out
     assert "complete at 400 / 400 env steps" in out and "interrupted at 100 / 400 env steps" in out
     assert "no run state" in out and "is not a valid run state" in out
+    assert f"run directories: {tmp_path / 'out'}/<algo>/<task>/<variant>/seed_<seed>" in out
 
 
 # --------------------------------------------------------------------------------------- local Ray

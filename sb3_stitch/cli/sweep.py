@@ -70,12 +70,14 @@ def print_trials(sweep: Sweep, console: Console) -> None:
     summary = ", ".join(f"{counts[action]} to {action}" for action in (SKIP, RESUME, START))
     if counts["unreadable"]:
         summary += f", {counts['unreadable']} unreadable"
-    table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials ({summary})")
-    for column in ("#", "algo", "task", "variant", "seed", "action", "state", "run directory"):
+    # Each run directory is <out>/<algo>/<task>/<variant>/seed_<seed>: said once in the caption rather than
+    # in a column that repeats the other four and folds over several lines in a terminal.
+    table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials ({summary})",
+                  caption=f"run directories: {sweep.out}/<algo>/<task>/<variant>/seed_<seed>")
+    for column in ("#", "algo", "task", "variant", "seed", "action", "state"):
         table.add_column(column, overflow="fold")
     for i, (trial, action, detail) in enumerate(rows, 1):
-        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), action, detail,
-                      str(trial.run_dir))
+        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), action, detail)
     console.print(table)
 
 
