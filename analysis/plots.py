@@ -218,6 +218,45 @@ def plot_generalization_gap(df: pd.DataFrame, summary: pd.DataFrame | None = Non
     return _finish(fig, path)
 
 
+EVALUATION_FIGURES = {  # file name -> title, in the order a report shows them
+    "learning_curves": "Learning curves",
+    "boxes_on_target": "Boxes on target",
+    "train_vs_test": "Train vs test success",
+    "gap": "Generalization gap",
+}
+
+
+def plot_evaluations(df: pd.DataFrame, summary: pd.DataFrame | None = None, curves: pd.DataFrame | None = None,
+                     reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
+                     ) -> tuple[dict[str, Figure], dict[str, str]]:
+    """The figures of an experiment's ``evaluations.csv`` files, by name (:data:`EVALUATION_FIGURES`).
+
+    One set for the analysis report and docs/results.md alike. Boxes on target tell an agent that learns
+    slowly (boxes creeping onto their targets) from one that does not learn, where success is zero for
+    both. A figure whose rows ``df`` lacks is left out, with the reason in the second dict.
+
+    Parameters
+    ----------
+    summary, curves : pandas.DataFrame, optional
+        ``final_summary(df)`` and ``learning_curves(df)`` (success), passed so the figures show the
+        caller's tables' numbers.
+    """
+    if summary is None:
+        summary = final_summary(df, reps=reps, seed=seed)
+    figures = {"learning_curves": plot_learning_curves(df, curves=curves, reps=reps, seed=seed)}
+    skipped = {}
+    if (df["metric"] == "boxes_on_target").any():
+        figures["boxes_on_target"] = plot_learning_curves(df, metric="boxes_on_target", reps=reps, seed=seed)
+    else:
+        skipped["boxes_on_target"] = "evaluations.csv holds no metric=boxes_on_target rows"
+    figures["train_vs_test"] = plot_train_vs_test(df, summary=summary)
+    if (df["split"] == "gap").any():
+        figures["gap"] = plot_generalization_gap(df, summary=summary)
+    else:
+        skipped["gap"] = "evaluations.csv holds no split=gap rows"
+    return figures, skipped
+
+
 def spearman_title(x: pd.Series, y: pd.Series) -> str:
     """``"Spearman ρ = -0.83"``, or ``n/a`` where rho is undefined (under two points, a constant input)."""
     if len(x) < 2 or x.nunique() < 2 or y.nunique() < 2:

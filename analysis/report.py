@@ -98,7 +98,8 @@ def slug(name: str) -> str:
 
 
 def _evaluation_sections(report: Report, df: pd.DataFrame, reps: int, seed: int, console: Console) -> None:
-    """Tables and figures 1-3, from evaluations.csv alone."""
+    """The final-success table, the learning curves and :func:`analysis.plots.plot_evaluations`' figures,
+    from evaluations.csv alone."""
     summary = final_summary(df, reps=reps, seed=seed)
     curves = learning_curves(df, reps=reps, seed=seed)
     report.table(summary, "final_summary")
@@ -110,18 +111,13 @@ def _evaluation_sections(report: Report, df: pd.DataFrame, reps: int, seed: int,
                      f"({reps} replications, seed {seed}); gap = train - test. Every metric is in "
                      "`final_summary.csv`, the curves in `learning_curves.csv`.", "",
                      markdown_table(overview), ""]
-    report.lines += ["## Learning curves", ""]
-    report.figure(plots.plot_learning_curves(df, curves=curves), "learning_curves",
-                  "success vs environment steps")
-    report.lines += ["## Train vs test success", ""]
-    report.figure(plots.plot_train_vs_test(df, summary=summary), "train_vs_test",
-                  "final train vs test success")
-    if (df["split"] == "gap").any():
-        report.lines += ["## Generalization gap", ""]
-        report.figure(plots.plot_generalization_gap(df, summary=summary), "generalization_gap",
-                      "final generalization gap")
-    else:
-        report.skipped.append("generalization gap: evaluations.csv holds no split=gap rows")
+    figures, skipped = plots.plot_evaluations(df, summary=summary, curves=curves, reps=reps, seed=seed)
+    for name, title in plots.EVALUATION_FIGURES.items():
+        if name in figures:
+            report.lines += [f"## {title}", ""]
+            report.figure(figures[name], name, title.lower())
+        else:
+            report.skipped.append(f"{title.lower()}: {skipped[name]}")
 
 
 @dataclass

@@ -64,26 +64,18 @@ def one_task_less(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def figures(name: str, roots: list[Path], by_box_count: bool = False) -> list[Path]:
-    """Learning curves, train vs test (with x = y) and the gap bars of one experiment's records.
+    """:func:`analysis.plots.plot_evaluations` of one experiment's records (the figures a report draws).
 
-    The curves of boxes on target (``boxes_on_target``) are drawn too: where success stays at zero they
-    tell an agent that learns slowly (boxes creeping onto their targets) from one that does not learn.
     ``by_box_count`` adds the paper's exact-stitching bars (train and test per box count), for an
     experiment whose tasks differ only in their number of boxes.
     """
     df = load_runs(roots)
     out = sweep_dir(roots) / "figures" / name
     summary = final_summary(df[df["metric"] == "success"])
-    curves = learning_curves(df)
-    plots.plot_learning_curves(df, curves=curves, path=out / "learning_curves")
-    plots.plot_learning_curves(df, metric="boxes_on_target", path=out / "boxes_on_target")
-    plots.plot_train_vs_test(df, summary=summary, path=out / "train_vs_test")
-    plots.plot_generalization_gap(df, summary=summary, path=out / "gap")
-    drawn = ["learning_curves", "boxes_on_target", "train_vs_test", "gap"]
+    drawn, _ = plots.plot_evaluations(df, summary=summary, curves=learning_curves(df))
     if by_box_count:
-        plots.plot_success_by_box_count(summary, path=out / "by_box_count")
-        drawn.append("by_box_count")
-    return [out / f"{figure}.png" for figure in drawn]
+        drawn["by_box_count"] = plots.plot_success_by_box_count(summary)
+    return [plots.save_figure(fig, out / figure)[0] for figure, fig in drawn.items()]
 
 
 def tuning_block(roots: list[Path]) -> str:

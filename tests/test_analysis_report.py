@@ -346,7 +346,7 @@ def test_figures_are_saved_as_png_and_pdf(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------- command
-FIGURES = ("learning_curves", "train_vs_test", "generalization_gap")
+FIGURES = tuple(plots.EVALUATION_FIGURES)
 
 
 def test_analyze_writes_tables_figures_and_a_report_referencing_each(runs, tmp_path, capsys):
@@ -374,7 +374,18 @@ def test_a_report_without_gap_rows_skips_only_the_gap_figure(tmp_path):
     path = report.write_report(tmp_path / "runs", tmp_path / "out", reps=50)
     text = path.read_text()
     assert "- generalization gap: evaluations.csv holds no split=gap rows" in text
-    assert "](figures/train_vs_test.png)" in text and "generalization_gap.png" not in text
+    assert "](figures/train_vs_test.png)" in text and "gap.png" not in text
+
+
+def test_the_evaluation_figures_leave_out_the_ones_whose_rows_are_missing(runs):
+    df = load_runs(runs)
+    figures, skipped = plots.plot_evaluations(df, reps=int(REPS))
+    assert list(figures) == list(plots.EVALUATION_FIGURES) and not skipped
+    boxes = figures["boxes_on_target"].axes[0]
+    assert boxes.get_ylabel() == "boxes_on_target (IQM)" and {"gcdqn_td train", "crl test"} <= {
+        line.get_label() for line in boxes.get_lines()}
+    figures, skipped = plots.plot_evaluations(df[df["metric"] != "boxes_on_target"], reps=int(REPS))
+    assert "boxes_on_target" not in figures and "boxes_on_target" in skipped["boxes_on_target"]
 
 
 def test_analyze_help_shows_every_default(capsys):
