@@ -80,14 +80,15 @@ def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="box-moving-play", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--grid-size", type=int, default=4)
-    parser.add_argument("--n-boxes", type=int, default=1)
-    parser.add_argument("--generator", choices=["default", "quarters"], default="default")
+    parser.add_argument("--grid-size", type=int, default=4, help="side of the square grid")
+    parser.add_argument("--n-boxes", type=int, default=1, help="boxes (and targets) on the grid")
+    parser.add_argument("--generator", choices=["default", "quarters"], default="default",
+                        help="start/goal generator: uniform layouts, or the Quarters quarter transfers")
     parser.add_argument("--task", default=None,
                         help=f"a regime ({', '.join(REGIMES)}, with --grid-size/--n-boxes) or a task id "
                              f"such as quarters-g4-b1; overrides --generator")
-    parser.add_argument("--split", choices=SPLITS, default="train")
-    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--split", choices=SPLITS, default="train", help="which split's layouts to play")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the layouts (None: a fresh one)")
     return parser.parse_args(argv)
 
 

@@ -167,6 +167,16 @@ def test_help_lists_every_option_with_its_default(command, add_arguments, capsys
     assert out.count("(default:") == len(options)
 
 
+def test_play_help_lists_every_option_with_its_default(capsys):
+    from envs.play import parse_args
+
+    with pytest.raises(SystemExit):
+        parse_args(["--help"])
+    out = capsys.readouterr().out
+    options = ("--grid-size", "--n-boxes", "--generator", "--task", "--split", "--seed")
+    assert all(option in out for option in options) and out.count("(default:") == len(options)
+
+
 def test_analyze_and_play_forward_to_their_packages(capsys):
     with pytest.raises(SystemExit):
         main(["analyze", "--help"])

@@ -4,7 +4,7 @@ Commands (``sb3-stitch COMMAND --help`` lists every option with its default):
 
 - ``train``: one algorithm on one task, with the train/test stitching evaluation, into
   ``runs/<algo>/<task-id>/seed_<s>/`` (docs/run_layout.md). With no option it is the README's main
-  job: GCDQN-TD on Quarters 4x4 with one box at CPU scale, about 80 s on 2 CPU cores.
+  job: GCDQN-TD on Quarters 4x4 with one box at CPU scale, about 2 minutes on one CPU thread.
 - ``eval RUN_DIR``: success on the train and test splits, and the gap.
 - ``record RUN_DIR``: one episode as a GIF.
 - ``play``: the keyboard game (the options of ``box-moving-play``).

@@ -1,6 +1,6 @@
 # The algorithm comparison of docs/results.md (issue 4): every algorithm with one shared CPU budget.
 # Paper settings except where a 200k-step budget needs faster learning: lr 1e-3 (paper 3e-4), one-hot
-# grid encoding (paper: raw codes), a fixed temperature lr 3e-3, and tau 0.05 for TD critics (paper 0.005).
+# grid encoding (paper: raw codes), a fixed temperature lr 3e-3, and tau 0.05 for TD critics (authors' code 0.005; the paper gives none).
 # With the paper's lr / encoding / tau, nothing learns Quarters 4x4 within 400k steps here (measured: 1% train success).
 
 default:

@@ -15,7 +15,7 @@
 #
 # CPU tuning (as in zoo_configs/compare/): learning_rate 1e-3 (paper 3e-4), one-hot grid encoding (paper:
 # raw codes), a fixed temperature learning rate 3e-3 and, for critics with a target network, tau 0.05
-# (paper 0.005). With the paper's values nothing learns within this budget (GCDQN-TD on Quarters 4x4:
+# (authors' code 0.005; the paper gives none). With the paper's values nothing learns within this budget (GCDQN-TD on Quarters 4x4:
 # 3% train success after 400k steps); with these, GCDQN-TD reaches 1.00 train and 1.00 test success
 # there in 76 s of training (README, `make run`). The full-scale files keep the paper's values.
 # Contrastive critics also measure the temperature's entropy on 64 of the batch's 256 observations
