@@ -35,6 +35,9 @@ from sb3_stitch.sweep.spec import load_spec
 # the evaluation closest to 80% of the budget (the protocol: "no longer rising over the last 20%").
 CONVERGENCE_TOLERANCE = 0.02
 CONVERGENCE_POINT = 0.8
+# A curve whose IQM never exceeds this is "never learned" rather than converged: the budget rule says
+# nothing about a curve flat at zero.
+NEVER_LEARNED = 0.02
 
 
 def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
@@ -74,7 +77,9 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
 def converged(df: pd.DataFrame) -> pd.DataFrame:
     """Per (task, agent): train-success IQM at 80% of the budget and at the end; has it stopped rising?
 
-    Only the IQM over seeds at each evaluation is needed, so no bootstrap is drawn.
+    ``converged`` is ``"yes"`` or ``"no"`` by the protocol's rule, or ``"never learned"`` when the IQM
+    stayed at most :data:`NEVER_LEARNED` at every evaluation. Only the IQM over seeds at each evaluation
+    is needed, so no bootstrap is drawn.
     """
     train = df[(df["split"] == "train") & (df["metric"] == "success")]
     curves = train.groupby(["task", "algo", "timesteps"])["value"].agg(iqm).reset_index(name="iqm")
@@ -83,8 +88,12 @@ def converged(df: pd.DataFrame) -> pd.DataFrame:
         end = curve["timesteps"].iloc[-1]
         at = curve.iloc[int(np.argmin(np.abs(curve["timesteps"].to_numpy() - CONVERGENCE_POINT * end)))]
         final = curve["iqm"].iloc[-1]
+        if curve["iqm"].max() <= NEVER_LEARNED:
+            verdict = "never learned"
+        else:
+            verdict = "yes" if final - at["iqm"] <= CONVERGENCE_TOLERANCE else "no"
         rows.append({"task": task, "algo": algo, "train_at_80": at["iqm"], "train_final": final,
-                     "converged": bool(final - at["iqm"] <= CONVERGENCE_TOLERANCE)})
+                     "converged": verdict})
     return pd.DataFrame(rows)
 
 

@@ -77,8 +77,11 @@ def test_convergence_compares_the_end_with_80_percent_of_the_budget(tmp_path):
     for seed in range(3):
         fake_record(tmp_path, "rising", "default", {"train": [0.1 * i for i in range(11)]}, seed)
         fake_record(tmp_path, "flat", "default", {"train": [min(0.2 * i, 0.9) for i in range(11)]}, seed)
+        fake_record(tmp_path, "zero", "default", {"train": [0.0] * 10 + [0.02]}, seed)
+        fake_record(tmp_path, "late", "default", {"train": [0.0] * 10 + [0.03]}, seed)
     table = converged(load_runs(tmp_path)).set_index("algo")
-    assert not table.loc["rising", "converged"] and table.loc["flat", "converged"]
+    assert table["converged"].to_dict() == {"rising": "no", "flat": "yes", "zero": "never learned",
+                                            "late": "no"}
     assert table.loc["rising", "train_at_80"] == pytest.approx(0.8)  # the evaluation at 800 of 1,000 steps
 
 
