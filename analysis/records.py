@@ -34,7 +34,7 @@ from analysis.measures import closed_vs_open, coverage, episode_table, off_suppo
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.tasks import task_from_id
-from sb3_stitch.common.evaluation import check_splits, evaluate_stitching
+from sb3_stitch.common.evaluation import check_splits, evaluate_stitching, split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.run_state import STATE_FILE
 from sb3_stitch.common.support import SupportIndex
@@ -53,7 +53,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
 
     Boltzmann rollouts (the paper's metric) give the per-episode table and the off-support figures;
     greedy success comes from a second evaluation with ``deterministic=True`` on the same layouts.
-    Split ``i`` of ``SPLITS`` uses seed ``seed + i`` in both. Only the splits the run evaluated during
+    Each split uses its :func:`~sb3_stitch.common.evaluation.split_seed` in both. Only the splits the run evaluated during
     training (``eval.splits`` of its config) are measured: a tuning run's record never sees the test split.
     """
     run_dir = Path(run_dir)
@@ -64,7 +64,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     support = SupportIndex.load(run_dir / SUPPORT_FILE)
     episodes, per_split, closed = [], {}, None
     for split in splits:
-        rollouts = rollout(model, task.config(split), n_episodes, seed + SPLITS.index(split))
+        rollouts = rollout(model, task.config(split), n_episodes, split_seed(seed, split))
         off = off_support(rollouts, support)
         episodes.append(episode_table(split, rollouts.success, off))
         per_split[split] = {

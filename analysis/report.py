@@ -32,6 +32,7 @@ from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summar
 from envs import SPLITS
 from envs.tasks import task_from_id
 from sb3_stitch.common.checkpoints import MODEL_FILE
+from sb3_stitch.common.evaluation import split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.support import SupportIndex
 
@@ -141,16 +142,17 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
                  ) -> RunRollouts:
     """Roll out a run's model on both splits, measure its support and critic values.
 
-    Train rollouts use ``seed``, test rollouts ``seed + 1`` (as the training-time evaluation does); the
+    Each split's rollouts use its :func:`~sb3_stitch.common.evaluation.split_seed` (as the training-time
+    evaluation does); the
     critic is probed on up to ``value_states`` states drawn from the test rollouts.
     """
     task = task_from_id(read_config(run_dir)["task_id"])
     model = load_model(run_dir)
     support = api.load_support(run_dir / SUPPORT_FILE)
     episodes, observations = [], {}
-    for offset, split in enumerate(SPLITS):
+    for split in SPLITS:
         # rollout seeds the Boltzmann policy's torch sampling too, as --seed promises.
-        rollouts = api.rollout(model.policy, task.config(split), n_episodes, seed + offset)
+        rollouts = api.rollout(model.policy, task.config(split), n_episodes, split_seed(seed, split))
         episodes.append(episode_table(split, rollouts.success, api.off_support(rollouts, support)))
         inside = rollouts.step_mask()
         observations[split] = rollouts.states[inside]

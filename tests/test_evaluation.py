@@ -21,7 +21,7 @@ from envs import make_task
 from envs.codes import HAS_BOX, Action
 from sb3_stitch import GCDQN, StitchingEvalCallback, evaluate_stitching
 from sb3_stitch.common import evaluation
-from sb3_stitch.common.evaluation import METRICS, SplitResult, evaluation_rows, rollout_split
+from sb3_stitch.common.evaluation import METRICS, SplitResult, evaluation_rows, rollout_split, split_seed
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -198,6 +198,12 @@ def test_one_split_draws_the_episodes_it_draws_next_to_the_other(split):
     np.testing.assert_equal(alone[split].as_dict(), both[split].as_dict())  # nan == nan here
     rows = evaluation_rows(alone, timesteps=7)
     assert {row["split"] for row in rows} == {split} and len(rows) == len(METRICS)
+
+
+def test_each_split_has_its_own_seed_and_an_unknown_split_is_refused():
+    assert [split_seed(5, split) for split in ("train", "test")] == [5, 6]
+    with pytest.raises(ValueError, match="split must be one of"):
+        split_seed(5, "validation")
 
 
 @pytest.mark.parametrize("splits", [[], ["validation"], ["train", "dev"]])

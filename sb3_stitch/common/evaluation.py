@@ -71,6 +71,17 @@ def check_splits(splits: Sequence[str]) -> tuple[str, ...]:
     return tuple(split for split in SPLITS if split in splits)
 
 
+def split_seed(seed: int, split: str) -> int:
+    """The seed of ``split``'s episodes in an evaluation seeded ``seed``: ``seed + SPLITS.index(split)``.
+
+    One rule for every evaluation (training-time, ``eval``, records, reports), so that evaluating one
+    split draws the same episodes as evaluating both, and the splits never share a layout stream.
+    """
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    return seed + SPLITS.index(split)
+
+
 def evaluate_stitching(model: Predictor, task: Task, n_episodes: int = 200, seed: int = 0,
                        deterministic: bool = False, progress_bar: bool = False,
                        splits: Sequence[str] = SPLITS) -> dict[str, Any]:
@@ -78,12 +89,12 @@ def evaluate_stitching(model: Predictor, task: Task, n_episodes: int = 200, seed
 
     Actions are sampled from the Boltzmann policy by default, as the paper evaluates. Returns
     ``{"train": SplitResult, "test": SplitResult, "gap": train success - test success}``; ``gap`` only
-    when both splits are evaluated. Each split keeps its own seed (``seed + SPLITS.index(split)``), so
-    evaluating one split draws the same episodes as evaluating both. A tuning run evaluates the train
+    when both splits are evaluated. Each split keeps its own seed (:func:`split_seed`), so evaluating
+    one split draws the same episodes as evaluating both. A tuning run evaluates the train
     split alone, so that the test split is never seen while hyperparameters are chosen.
     """
     results: dict[str, Any] = {
-        split: rollout_split(model, task.config(split), n_episodes, seed + SPLITS.index(split), deterministic,
+        split: rollout_split(model, task.config(split), n_episodes, split_seed(seed, split), deterministic,
                              progress_bar)
         for split in check_splits(splits)
     }
