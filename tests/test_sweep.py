@@ -73,7 +73,11 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     for trial in (*tuning.trials, *tuning_quarters.trials):  # the test split is never evaluated while tuning
         at = trial.argv.index("--eval-splits")
         assert trial.argv[at + 1] == "train" and "test" not in trial.argv[at + 1:]
-    assert len(load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5.yml", out="out").trials) == 25
+    paper_scale = load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5.yml", out="out").trials
+    assert len(paper_scale) == 5 * 5 + 5  # and CRL with the l2 energy (experiment 2)
+    l2 = [trial for trial in paper_scale if trial.variant == "l2"]
+    assert {trial.algo_label for trial in l2} == {"crl"} and len(l2) == 5
+    assert l2[0].argv[l2[0].argv.index("--params") + 1] == "policy_kwargs.energy=l2"
     five = load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5_cpu.yml", out="out").trials
     assert len(five) == 5 * 5 + 5 and {t.task_id for t in five} == {"few_to_many-g5-b3-m1"}
     assert {t.argv[t.argv.index("--timesteps") + 1] for t in five} == {"3000000"}
