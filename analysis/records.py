@@ -53,8 +53,9 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
 
     Boltzmann rollouts (the paper's metric) give the per-episode table and the off-support figures;
     greedy success comes from a second evaluation with ``deterministic=True`` on the same layouts.
-    Each split uses its :func:`~sb3_stitch.common.evaluation.split_seed` in both. Only the splits the run evaluated during
-    training (``eval.splits`` of its config) are measured: a tuning run's record never sees the test split.
+    Each split uses its :func:`~sb3_stitch.common.evaluation.split_seed` in both. Only the splits the run
+    evaluated during training (``eval.splits`` of its config) are measured: a tuning run's record never
+    sees the test split.
     """
     run_dir = Path(run_dir)
     config = read_config(run_dir)

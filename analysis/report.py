@@ -143,8 +143,7 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     """Roll out a run's model on both splits, measure its support and critic values.
 
     Each split's rollouts use its :func:`~sb3_stitch.common.evaluation.split_seed` (as the training-time
-    evaluation does); the
-    critic is probed on up to ``value_states`` states drawn from the test rollouts.
+    evaluation does); the critic is probed on up to ``value_states`` states drawn from the test rollouts.
     """
     task = task_from_id(read_config(run_dir)["task_id"])
     model = load_model(run_dir)

@@ -16,41 +16,34 @@ import pytest
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
-def load_make_results():
+@pytest.fixture
+def make_results(tmp_path, monkeypatch):
+    """docs/make_results.py, pointed at a copy of docs/results/ and docs/results.md under ``tmp_path``."""
     spec = importlib.util.spec_from_file_location("make_results", DOCS / "make_results.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    shutil.copytree(DOCS / "results", tmp_path / "results")
+    shutil.copyfile(DOCS / "results.md", tmp_path / "results.md")
+    monkeypatch.setattr(module, "RESULTS", tmp_path / "results")
+    monkeypatch.setattr(module, "DOCUMENT", tmp_path / "results.md")
     return module
 
 
-def test_make_results_rebuilds_the_committed_page_unchanged(tmp_path, monkeypatch):
-    make_results = load_make_results()
-    results, document = tmp_path / "results", tmp_path / "results.md"
-    shutil.copytree(DOCS / "results", results)
-    shutil.copyfile(DOCS / "results.md", document)
-    monkeypatch.setattr(make_results, "RESULTS", results)
-    monkeypatch.setattr(make_results, "DOCUMENT", document)
+def test_make_results_rebuilds_the_committed_page_unchanged(make_results):
     assert make_results.main() == 0
-    assert document.read_text() == (DOCS / "results.md").read_text(), \
+    assert make_results.DOCUMENT.read_text() == (DOCS / "results.md").read_text(), \
         "docs/results.md is out of date with docs/results/: run python docs/make_results.py"
 
 
-def test_a_changed_record_changes_the_page(tmp_path, monkeypatch):
+def test_a_changed_record_changes_the_page(make_results, monkeypatch):
     """The comparison above can fail: one record's last train evaluation moved changes its table."""
-    make_results = load_make_results()
-    results, document = tmp_path / "results", tmp_path / "results.md"
-    shutil.copytree(DOCS / "results", results)
-    shutil.copyfile(DOCS / "results.md", document)
-    evaluations = sorted((results / make_results.EXPERIMENTS_5X5 / "gcdqn_td").rglob("evaluations.csv"))
-    if not evaluations:
-        pytest.skip("no 5x5 DQN-TD records committed")
+    evaluations = sorted((make_results.RESULTS / make_results.EXPERIMENTS_5X5 / "gcdqn_td").rglob("evaluations.csv"))
+    assert evaluations, "the 5x5 DQN-TD records are committed under docs/results/"
     lines = evaluations[0].read_text().splitlines()
     last_train = max(i for i, line in enumerate(lines) if ",train,success," in line)
     timesteps, split, metric, _ = lines[last_train].split(",")
     lines[last_train] = ",".join((timesteps, split, metric, "0.0"))
     evaluations[0].write_text("\n".join(lines) + "\n")
-    monkeypatch.setattr(make_results, "RESULTS", results)
-    monkeypatch.setattr(make_results, "DOCUMENT", document)
     monkeypatch.setattr(make_results, "BLOCKS", {"mc_vs_td_5x5": make_results.BLOCKS["mc_vs_td_5x5"]})
     make_results.main()
-    assert document.read_text() != (DOCS / "results.md").read_text()
+    assert make_results.DOCUMENT.read_text() != (DOCS / "results.md").read_text()
