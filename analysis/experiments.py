@@ -204,11 +204,13 @@ SUPPORT_COLUMNS = {
     "success": "test success",
     "left_support": "test episodes leaving support",
     "failures_left": "failures that left support",
+    "successes_left_solving": "successes that left support before solved",
     "success_stayed": "test success, stayed",
     "success_left": "test success, left",
     "off_fraction_successes": "off-support share of states, successes",
     "off_fraction_failures": "off-support share of states, failures",
-    "first_off_step": "first off-support step of failures (median)",
+    "first_off_step_failures": "first off-support step of failures (median)",
+    "first_off_step_successes": "first off-support step of successes (median)",
 }
 
 
@@ -227,11 +229,13 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     nearly every test episode stays on the run's support; ``mixed`` when seeds disagree) and its closed
     fraction; then, over the test episodes of all seeds pooled (the records' rollouts of the final
     model, so the success rate can differ slightly from the last training-time evaluation), the success
-    rate, the share that visit a state never seen in training, that share among failures, the success
-    rate of the episodes that stayed and that left, the mean share of an episode's states that are off
-    support for successes and for failures (where every episode leaves, as in Quarters with several
-    boxes, how far it strays is what separates them), and the median first off-support step of the
-    failures that left (from 0).
+    rate, the share that visit a state never seen in training, that share among failures, the share of
+    successes that did so before they were first solved (episodes run on after solving, and a visit
+    after the task was done says nothing about stitching), the success rate of the episodes that stayed
+    and that left, the mean share of an episode's states that are off support for successes and for
+    failures (where every episode leaves, as in Quarters with several boxes, how far it strays is what
+    separates them), and the median first off-support step (from 0)
+    of the failures and of the successes that left (whether failures leave the support earlier).
     """
     records = find_run_dirs(records)  # a list: read twice below
     figures = load_records(records)
@@ -251,10 +255,12 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
             "test_closed_fraction": runs["test_closed_fraction"].mean(),
             "success": success.mean(), "left_support": left.mean(),
             "failures_left": left[~success].mean(),
+            "successes_left_solving": group.loc[success, "left_before_solved"].mean(),
             "success_stayed": success[~left].mean(), "success_left": success[left].mean(),
             "off_fraction_successes": group.loc[success, "off_support_fraction"].mean(),
             "off_fraction_failures": group.loc[~success, "off_support_fraction"].mean(),
-            "first_off_step": group.loc[left & ~success, "first_off_step"].median(),
+            "first_off_step_failures": group.loc[left & ~success, "first_off_step"].median(),
+            "first_off_step_successes": group.loc[left & success, "first_off_step"].median(),
         })
     table = pd.DataFrame(rows)
     numbers = [column for column in SUPPORT_COLUMNS if column != "test_label"]

@@ -203,18 +203,22 @@ def off_support(rollouts: Rollouts, support: SupportIndex) -> OffSupport:
                       _rate(rollouts.success[~stayed]))
 
 
-def episode_table(split: str, success: np.ndarray, off: OffSupport) -> pd.DataFrame:
-    """One row per rolled-out episode of ``split``: its success and where it left the support.
+def episode_table(split: str, rollouts: Rollouts, off: OffSupport) -> pd.DataFrame:
+    """One row per rolled-out episode of ``split``: its success, when it was first solved and left the support.
 
     The per-episode table that run records (``episodes.csv``) and reports (``rollout_episodes.csv``)
     both write, so the two read back the same way. Columns: ``split``, ``episode`` (from 0),
-    ``success`` (0/1), ``off_support_fraction`` (rounded to 4 decimals) and ``first_off_step``
-    (-1 if the episode stayed on support).
+    ``success`` (0/1, solved at the end), ``off_support_fraction`` (rounded to 4 decimals),
+    ``first_off_step`` (the first state off support, 0 = the start; -1 if the episode stayed on support)
+    and ``first_success_step`` (the first solved state on the same scale; -1 if never solved). Episodes
+    run on after they are solved, so the two steps together say whether an episode left the support
+    while solving or only afterwards.
     """
-    return pd.DataFrame({"split": split, "episode": np.arange(len(success)),
-                         "success": np.asarray(success).astype(int),
+    return pd.DataFrame({"split": split, "episode": np.arange(len(rollouts.success)),
+                         "success": np.asarray(rollouts.success).astype(int),
                          "off_support_fraction": np.round(off.off_fraction, 4),
-                         "first_off_step": off.first_off_step})
+                         "first_off_step": off.first_off_step,
+                         "first_success_step": rollouts.first_success})
 
 
 class PairNovelty(NamedTuple):

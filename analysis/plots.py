@@ -23,6 +23,7 @@ import seaborn as sns
 from matplotlib import MatplotlibDeprecationWarning
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import Patch
 from matplotlib.ticker import EngFormatter
 
 from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
@@ -371,6 +372,43 @@ def plot_failure_causes(episodes: pd.DataFrame, path: str | Path | None = None) 
         ax.set_xticks(range(len(counts)), [str(count) for count in counts])
         ax.set(title=algo, xlabel="boxes", ylabel="share of test episodes", ylim=(0, 1.0))
     axes[-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_first_off_support(episodes: pd.DataFrame, path: str | Path | None = None) -> Figure:
+    """When test episodes first leave the training support, per box count, one panel per algorithm.
+
+    Box plots of the first off-support step (0 = the start state) of the episodes that left, successes
+    and failures side by side in their :func:`plot_failure_causes` colours: failures that leave earlier
+    than successes drifted off the support before the composed behaviour could finish.
+
+    Parameters
+    ----------
+    episodes : pandas.DataFrame
+        Test-split rows of :func:`analysis.records.load_episodes` (``algo, task, success,
+        first_off_step``; -1 for an episode that never left) on tasks that differ only in their number
+        of boxes.
+    """
+    _require(episodes, ("algo", "task", "success", "first_off_step"), "episodes")
+    if "split" in episodes.columns and (episodes["split"] != "test").any():
+        raise ValueError(f"episodes must be test-split rows, got the splits {sorted(episodes['split'].unique())}")
+    left = episodes[episodes["first_off_step"] >= 0]
+    if left.empty:
+        raise ValueError("no episode left the training support: there is no first off-support step to plot")
+    left = _by_box_count(left)
+    outcomes = list(OUTCOMES[1::2])  # "success, left support", "failure, left support"
+    left = left.assign(outcome=np.where(left["success"].astype(bool), *outcomes))
+    algos, counts = sorted(left["algo"].unique()), sorted(left["n_boxes"].unique())
+    fig, axes = _panels(len(algos))
+    for ax, algo in zip(axes, algos):
+        sns.boxplot(left[left["algo"] == algo], x="n_boxes", y="first_off_step", hue="outcome", order=counts,
+                    hue_order=outcomes, palette=OUTCOME_COLORS, fliersize=2, legend=False, ax=ax)
+        ax.set(title=algo, xlabel="boxes", ylabel="first off-support step")
+    # Built by hand: a panel without failures (or successes) would leave an outcome out of seaborn's.
+    handles = [Patch(facecolor=OUTCOME_COLORS[name], label=name) for name in outcomes]
+    axes[-1].legend(handles=handles, fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                    borderaxespad=0)
     fig.tight_layout()
     return _finish(fig, path)
 

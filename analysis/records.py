@@ -10,7 +10,7 @@ fresh machine, so they are committed as records: per run, a folder with
   greedy success per split, the support's size and coverage, the closed / open label of the test split,
   and the off-support statistics of the test rollouts;
 - ``episodes.csv``: one row per rolled-out episode (split, success, off-support fraction, first step
-  off support), for the off-support figures.
+  off support, first solved step), for the off-support figures.
 
 ``python -m analysis.records RUN_ROOT --out docs/results/<experiment>`` exports every complete run
 under ``RUN_ROOT``, keeping its path below the root.
@@ -67,7 +67,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     for split in splits:
         rollouts = rollout(model, task.config(split), n_episodes, split_seed(seed, split))
         off = off_support(rollouts, support)
-        episodes.append(episode_table(split, rollouts.success, off))
+        episodes.append(episode_table(split, rollouts, off))
         per_split[split] = {
             "success": float(rollouts.success.mean()),
             "left_support": float((~off.stayed).mean()),
@@ -179,16 +179,20 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     """The ``episodes.csv`` rows of every record under ``paths``, with the run's identity.
 
     Columns: ``algo`` (labelled as :func:`load_records` labels it), ``task``, ``variant``, ``seed``, then
-    the episode columns (``split, episode, success, off_support_fraction, first_off_step``; a first step
-    of -1 means the episode never left the support) and ``left_support``.
+    the episode columns (:func:`analysis.measures.episode_table`), ``left_support`` (the episode visited
+    a state off the training support) and ``left_before_solved`` (it did so before it was first solved,
+    or it was never solved: an off-support visit after the task was done cannot explain a failure to do it).
     """
     identity = ["algo", "task", "variant", "seed"]
     tables = []
     for record_dir in _record_dirs(paths):
         run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
         episodes = pd.read_csv(record_dir / EPISODES_FILE)
+        left = episodes["first_off_step"] >= 0
+        solved = episodes["first_success_step"]
+        solved_first = (solved >= 0) & (solved <= episodes["first_off_step"])
         tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
-                                      seed=run["seed"], left_support=episodes["first_off_step"] >= 0))
+                                      seed=run["seed"], left_support=left, left_before_solved=left & ~solved_first))
     table = pd.concat(tables, ignore_index=True)
     return table[[*identity, *(column for column in table.columns if column not in identity)]]
 

@@ -152,7 +152,7 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     for split in SPLITS:
         # rollout seeds the Boltzmann policy's torch sampling too, as --seed promises.
         rollouts = api.rollout(model.policy, task.config(split), n_episodes, split_seed(seed, split))
-        episodes.append(episode_table(split, rollouts.success, api.off_support(rollouts, support)))
+        episodes.append(episode_table(split, rollouts, api.off_support(rollouts, support)))
         inside = rollouts.step_mask()
         observations[split] = rollouts.states[inside]
     # ``rollouts`` is the test split's now: the closed/open label and the critic probe are about it.

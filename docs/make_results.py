@@ -132,8 +132,9 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
     """Where test rollouts leave the training support, per task and agent (issue 13's experiment 2).
 
     Writes ``<name>.csv`` and, ``with_figures``, the figures ``failure_causes`` (test episodes by outcome
-    per box count) and ``off_support_vs_success`` (per run: mean off-support share of states against
-    test success) into ``figures/<name>/``.
+    per box count), ``first_off_support`` (when the episodes that left first did, by outcome) and
+    ``off_support_vs_success`` (per run: mean off-support share of states against test success) into
+    ``figures/<name>/``.
     """
     table = support_table(roots)
     out = sweep_dir(roots)
@@ -141,6 +142,7 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
     if with_figures:
         test = load_episodes(roots).query("split == 'test'")
         plots.plot_failure_causes(test, path=out / "figures" / name / "failure_causes")
+        plots.plot_first_off_support(test, path=out / "figures" / name / "first_off_support")
         per_run = test.groupby(["task", "algo", "seed"], as_index=False)[["off_support_fraction", "success"]].mean()
         plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
     return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))

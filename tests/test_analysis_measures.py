@@ -5,13 +5,14 @@ Supports are built by hand, so every expected figure follows from the test's own
 
 from __future__ import annotations
 
+import dataclasses
 from itertools import product
 
 import numpy as np
 import pytest
 
 from envs.keys import state_keys
-from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
+from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation, episode_table,
                                off_support, optimality_ratio, pair_novelty, reachable_state_count,
                                reachable_states, state_count, state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
@@ -167,6 +168,17 @@ def test_off_support_statistics_on_a_hand_built_support() -> None:
     assert stats.success_stayed == 1.0 and stats.success_left == 0.0
     empty = off_support(rollouts, SupportIndex(3))
     assert empty.first_off_step.tolist() == [0, 0] and np.isnan(empty.success_stayed)
+
+
+def test_the_episode_table_has_each_episodes_success_and_first_steps() -> None:
+    rollouts = dataclasses.replace(scripted_rollouts(), first_success=np.array([3, -1]))  # 0 solved at its end
+    support = SupportIndex(3)
+    support.add(rollouts.states[0])
+    support.add(rollouts.states[1, :2])
+    table = episode_table("test", rollouts, off_support(rollouts, support))
+    assert table.to_dict("list") == {"split": ["test", "test"], "episode": [0, 1], "success": [1, 0],
+                                     "off_support_fraction": [0.0, 0.3333], "first_off_step": [-1, 2],
+                                     "first_success_step": [3, -1]}
 
 
 def test_pair_novelty_on_a_hand_built_support() -> None:

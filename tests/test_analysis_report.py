@@ -299,6 +299,24 @@ def test_failure_causes_stack_the_four_outcomes_of_each_box_count():
         plots.plot_failure_causes(episodes.assign(split=["train"] + ["test"] * 7))
 
 
+def test_first_off_support_boxes_are_the_steps_of_the_episodes_that_left():
+    # One box: successes leave at steps 10 and 20, a failure at 4, and one episode never leaves (-1, not
+    # drawn). Three boxes: a failure leaves at 6, a success at 30.
+    episodes = pd.DataFrame({"algo": "gcdqn_td", "task": ["quarters-g6-b1"] * 4 + ["quarters-g6-b3"] * 2,
+                             "success": [1, 1, 0, 0, 0, 1], "first_off_step": [10, 20, 4, -1, 6, 30]})
+    (ax,) = plots.plot_first_off_support(episodes).axes
+    assert [label.get_text() for label in ax.get_xticklabels()] == ["1", "3"]
+    successes, failures = ax.containers
+    assert [line.get_ydata()[0] for line in successes.medians] == [15.0, 30.0]
+    assert [line.get_ydata()[0] for line in failures.medians] == [4.0, 6.0]
+    assert [text.get_text() for text in ax.get_legend().get_texts()] == ["success, left support",
+                                                                         "failure, left support"]
+    with pytest.raises(ValueError, match="no episode left"):
+        plots.plot_first_off_support(episodes.assign(first_off_step=-1))
+    with pytest.raises(ValueError, match="test-split rows"):
+        plots.plot_first_off_support(episodes.assign(split=["train"] + ["test"] * 5))
+
+
 def grid_observations(agent_cells, box_cells, n_cells=16):
     """Observations with the agent (code 3, or 5 on a box) and one box (code 1) per row."""
     obs = np.zeros((len(agent_cells), n_cells), dtype=np.uint8)
@@ -427,10 +445,11 @@ def fake_api():
         states = np.stack([grid_observations(rng.integers(0, 16, 5), rng.integers(0, 16, 5))
                            for _ in range(n_episodes)])
         lengths = np.full(n_episodes, 3)
+        success = rng.random(n_episodes) < 0.5
         return SimpleNamespace(
             # Each episode its own goal box cell, so that distances (and values) differ from row to row.
             states=states, goals=grid_observations(np.zeros(n_episodes, int), rng.integers(0, 16, n_episodes)),
-            success=rng.random(n_episodes) < 0.5, init_grids=np.zeros((n_episodes, 4, 4), np.int8),
+            success=success, first_success=np.where(success, 2, -1), init_grids=np.zeros((n_episodes, 4, 4), np.int8),
             step_mask=lambda: np.arange(5)[None, :] <= lengths[:, None])
 
     def off_support(rollouts, support):
@@ -467,7 +486,7 @@ def test_model_sections_run_when_models_and_supports_exist(runs, tmp_path, monke
     episodes = pd.read_csv(out / "rollout_episodes.csv")
     assert len(episodes) == 6 * 2 * 3
     assert set(episodes.columns) >= {"algo", "seed", "split", "episode", "success", "off_support_fraction",
-                                      "first_off_step"}
+                                      "first_off_step", "first_success_step"}
     values = pd.read_csv(out / "critic_values.csv")
     assert len(values) == 6 * 10 and (values["value"] == -values["optimal_distance"]).all()
     assert values["optimal_distance"].nunique() > 3  # rows differ, so a misaligned column is noticed

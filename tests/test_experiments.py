@@ -186,42 +186,48 @@ def test_the_support_table_of_trained_runs_holds_valid_shares(records):
     assert 0 <= row["test episodes leaving support"] <= 1
 
 
-def with_episodes(run_dir: Path, test_episodes: list[tuple[int, int]], coverage: float, label: str,
+def with_episodes(run_dir: Path, test_episodes: list[tuple[int, int, int]], coverage: float, label: str,
                   closed_fraction: float) -> None:
-    """Give a fake record its ``record.json`` and a test-split ``episodes.csv`` of (success, first off step)."""
+    """Give a fake record its ``record.json`` and a test-split ``episodes.csv``.
+
+    ``test_episodes``: (success, first off-support step, first solved step) per episode, -1 for never.
+    """
     config = yaml.safe_load((run_dir / "config.yml").read_text())
     run = {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")}
-    success = np.array([s for s, _ in test_episodes])
+    success, first_off, first_solved = (np.array(column) for column in zip(*test_episodes))
     (run_dir / "record.json").write_text(json.dumps({
         "run": run, "support": {"n_states": 10, "coverage": coverage, "n_reachable": 10},
         "test_setup": {"label": label, "closed_fraction": closed_fraction},
         "splits": {"test": {"success": success.mean(), "left_support": 0.0, "off_support_fraction": 0.0,
                             "success_stayed": None, "success_left": None, "greedy_success": 0.0}}}))
     pd.DataFrame({"split": "test", "episode": range(len(test_episodes)), "success": success,
-                  "off_support_fraction": [0.0 if off < 0 else 0.5 for _, off in test_episodes],
-                  "first_off_step": [off for _, off in test_episodes]}).to_csv(run_dir / "episodes.csv", index=False)
+                  "off_support_fraction": np.where(first_off < 0, 0.0, 0.5), "first_off_step": first_off,
+                  "first_success_step": first_solved}).to_csv(run_dir / "episodes.csv", index=False)
 
 
 def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_path):
-    # Seed 0: 2 successes on support, 1 failure that left at step 4. Seed 1: a success that left at
-    # step 9, failures on support and leaving at step 6. Pooled: 6 episodes, 3 successes, 3 left.
+    # Seed 0: a success on support, a success that left at step 20 after it was solved at 15, a failure
+    # that left at step 4. Seed 1: a success that left at step 9 before it was solved at 12, failures on
+    # support and leaving at step 6. Pooled: 6 episodes, 3 successes, 4 left.
     first = fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5]}, seed=0)
-    with_episodes(first, [(1, -1), (1, -1), (0, 4)], coverage=1.0, label="closed", closed_fraction=1.0)
+    with_episodes(first, [(1, -1, 7), (1, 20, 15), (0, 4, -1)], coverage=1.0, label="closed", closed_fraction=1.0)
     second = fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5]}, seed=1)
-    with_episodes(second, [(1, 9), (0, -1), (0, 6)], coverage=0.5, label="open", closed_fraction=0.8)
+    with_episodes(second, [(1, 9, 12), (0, -1, -1), (0, 6, -1)], coverage=0.5, label="open", closed_fraction=0.8)
     with_episodes(fake_record(tmp_path, "crl", "default", {"train": [0.4], "test": [0.0]}),
-                  [(0, -1)], coverage=1.0, label="open", closed_fraction=0.8)
+                  [(0, -1, -1)], coverage=1.0, label="open", closed_fraction=0.8)
     table = support_table(tmp_path).set_index("algo")
     row = table.loc["gcdqn_td"]
     assert row["train support coverage"] == 0.75 and row["test episodes closed"] == 0.9
-    assert row["test success"] == 0.5 and row["test episodes leaving support"] == 0.5
+    assert row["test success"] == 0.5 and row["test episodes leaving support"] == pytest.approx(4 / 6, abs=1e-3)
     assert row["failures that left support"] == pytest.approx(2 / 3, abs=1e-3)
-    # Episodes that left have off-support fraction 0.5 (with_episodes): successes 1 of 3, failures 2 of 3.
-    assert row["off-support share of states, successes"] == pytest.approx(0.5 / 3, abs=1e-3)
+    # Of the two successes that left, only seed 1's did so before it was solved.
+    assert row["successes that left support before solved"] == pytest.approx(1 / 3, abs=1e-3)
+    # Episodes that left have off-support fraction 0.5 (with_episodes): successes 2 of 3, failures 2 of 3.
+    assert row["off-support share of states, successes"] == pytest.approx(1 / 3, abs=1e-3)
     assert row["off-support share of states, failures"] == pytest.approx(1 / 3, abs=1e-3)
-    assert row["test success, stayed"] == pytest.approx(2 / 3, abs=1e-3)
-    assert row["test success, left"] == pytest.approx(1 / 3, abs=1e-3)
+    assert row["test success, stayed"] == 0.5 and row["test success, left"] == 0.5
     assert row["first off-support step of failures (median)"] == 5.0
+    assert row["first off-support step of successes (median)"] == 14.5
     assert row["test set-up"] == "mixed"  # one seed closed, one open
     # No episode of crl left the support: the shares among those that left are undefined, not zero.
     assert np.isnan(table.loc["crl", "test success, left"]) and table.loc["crl", "test set-up"] == "open"
@@ -231,7 +237,7 @@ def test_the_support_table_needs_records_with_a_test_split(tmp_path):
     run_dir = fake_record(tmp_path, "crl", "lr1e-3_dot", {"train": [0.5]})
     with pytest.raises(FileNotFoundError, match="record.json"):  # a run folder that is not a record
         support_table(tmp_path)
-    with_episodes(run_dir, [(1, -1)], coverage=1.0, label="closed", closed_fraction=1.0)
+    with_episodes(run_dir, [(1, -1, 3)], coverage=1.0, label="closed", closed_fraction=1.0)
     record = json.loads((run_dir / "record.json").read_text())
     record["splits"] = {"train": record["splits"]["test"]}  # a tuning record: the train split only
     (run_dir / "record.json").write_text(json.dumps(record))

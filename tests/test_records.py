@@ -61,6 +61,9 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
         stayed = rows["first_off_step"] < 0
         assert (rows.loc[stayed, "off_support_fraction"] == 0).all()
         assert (rows.loc[~stayed, "off_support_fraction"] > 0).all()
+        # Solved at the end means solved at some step after the start; never solved means a failure.
+        assert (rows.loc[rows["success"] == 1, "first_success_step"] > 0).all()
+        assert (rows.loc[rows["first_success_step"] < 0, "success"] == 0).all()
     assert record["test_setup"]["label"] in ("closed", "open")
     assert 0 < record["support"]["coverage"] <= 1 and record["support"]["n_states"] > 0
     assert record["run"] == {"algo": "gcdqn_td", "task_id": "few_to_many-g3-b2-m1", "variant": None, "seed": 0,
@@ -109,6 +112,7 @@ def test_episodes_read_back_with_the_run_identity(runs_root, tmp_path):
     tuning = episodes[episodes["algo"] == "gcdqn_td[tuning]"]
     assert set(tuning["split"]) == {"train"} and set(episodes["task"]) == {"few_to_many-g3-b2-m1"}
     np.testing.assert_array_equal(episodes["left_support"], episodes["first_off_step"] >= 0)
+    assert not (episodes["left_before_solved"] & ~episodes["left_support"]).any()
     with pytest.raises(FileNotFoundError, match="is not a record"):
         load_episodes(runs_root)  # run directories are not records
 
