@@ -27,8 +27,9 @@ def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     parser.add_argument("--value-states", type=int, default=DEFAULT_VALUE_STATES,
                         help="test states per run on which critic values are compared with optimal distances")
     parser.add_argument("--include-incomplete", action="store_true",
-                        help="also analyse interrupted, failed and running runs, as agents '<algo> (incomplete)' "
-                             "apart from the complete runs; by default they are listed and left out")
+                        help="also analyse interrupted, failed and running runs, as agents "
+                             "'<algo> (incomplete)' apart from the complete runs; by default they are listed "
+                             "and left out")
     return parser
 
 

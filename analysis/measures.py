@@ -204,7 +204,8 @@ def off_support(rollouts: Rollouts, support: SupportIndex) -> OffSupport:
 
 
 def episode_table(split: str, rollouts: Rollouts, off: OffSupport) -> pd.DataFrame:
-    """One row per rolled-out episode of ``split``: its success, when it was first solved and left the support.
+    """One row per rolled-out episode of ``split``: its success, when it was first solved and left the
+    support.
 
     The per-episode table that run records (``episodes.csv``) and reports (``rollout_episodes.csv``)
     both write, so the two read back the same way. Columns: ``split``, ``episode`` (from 0),

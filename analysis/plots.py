@@ -227,8 +227,8 @@ EVALUATION_FIGURES = {  # file name -> title, in the order a report shows them
 }
 
 
-def plot_evaluations(df: pd.DataFrame, summary: pd.DataFrame | None = None, curves: pd.DataFrame | None = None,
-                     reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
+def plot_evaluations(df: pd.DataFrame, summary: pd.DataFrame | None = None,
+                     curves: pd.DataFrame | None = None, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
                      ) -> tuple[dict[str, Figure], dict[str, str]]:
     """The figures of an experiment's ``evaluations.csv`` files, by name (:data:`EVALUATION_FIGURES`).
 
@@ -279,8 +279,8 @@ def plot_off_support_vs_success(table: pd.DataFrame, path: str | Path | None = N
     fig, axes = _panels(1)
     ax = axes[0]
     sns.scatterplot(table, x="off_support_fraction", y="success", hue="algo", hue_order=list(palette),
-                    palette=palette, style=style, style_order=sorted(table[style].unique()) if style else None,
-                    alpha=0.6, s=60, ax=ax)
+                    palette=palette, style=style,
+                    style_order=sorted(table[style].unique()) if style else None, alpha=0.6, s=60, ax=ax)
     ax.set(title=spearman_title(table["off_support_fraction"], table["success"]),
            xlabel="off-support fraction of visited states", ylabel="test success", xlim=(-0.05, 1.05),
            ylim=(-0.05, 1.05))
@@ -300,7 +300,8 @@ def _by_box_count(table: pd.DataFrame) -> pd.DataFrame:
     table = table.assign(n_boxes=table["task"].map(n_boxes))
     others = table["task"].str.replace(r"-b\d+", "", regex=True).unique()
     if len(others) != 1:
-        raise ValueError(f"the tasks must differ only in their box count, got {sorted(table['task'].unique())}")
+        raise ValueError(f"the tasks must differ only in their box count, "
+                         f"got {sorted(table['task'].unique())}")
     return table
 
 
@@ -329,7 +330,8 @@ def plot_success_by_box_count(summary: pd.DataFrame, metric: str = "success",
     width = 0.4
     for ax, algo in zip(axes, algos):
         for i, split in enumerate(SPLIT_STYLES):
-            bars = rows[(rows["algo"] == algo) & (rows["split"] == split)].set_index("n_boxes").reindex(counts)
+            bars = (rows[(rows["algo"] == algo) & (rows["split"] == split)]
+                    .set_index("n_boxes").reindex(counts))
             x = np.arange(len(counts)) - width / 2 + i * width
             errors = np.stack([bars["iqm"] - bars["ci_low"], bars["ci_high"] - bars["iqm"]])
             ax.bar(x, bars["iqm"], width=width, yerr=errors, capsize=3, color=palette[split], label=split)
@@ -355,12 +357,14 @@ def plot_failure_causes(episodes: pd.DataFrame, path: str | Path | None = None) 
     """
     _require(episodes, ("algo", "task", "success", "left_support"), "episodes")
     if "split" in episodes.columns and (episodes["split"] != "test").any():
-        raise ValueError(f"episodes must be test-split rows, got the splits {sorted(episodes['split'].unique())}")
+        raise ValueError(f"episodes must be test-split rows, "
+                         f"got the splits {sorted(episodes['split'].unique())}")
     table = _by_box_count(episodes)
     success, left = table["success"].astype(bool), table["left_support"].astype(bool)
     outcome = np.select([success & ~left, success & left, ~success & ~left], OUTCOMES[:3], OUTCOMES[3])
     shares = (table.assign(outcome=outcome).groupby(["algo", "n_boxes"])["outcome"]
-              .value_counts(normalize=True).unstack(fill_value=0.0).reindex(columns=list(OUTCOMES), fill_value=0.0))
+              .value_counts(normalize=True).unstack(fill_value=0.0)
+              .reindex(columns=list(OUTCOMES), fill_value=0.0))
     algos, counts = sorted(table["algo"].unique()), sorted(table["n_boxes"].unique())
     fig, axes = _panels(len(algos))
     for ax, algo in zip(axes, algos):
@@ -392,7 +396,8 @@ def plot_first_off_support(episodes: pd.DataFrame, path: str | Path | None = Non
     """
     _require(episodes, ("algo", "task", "success", "first_off_step"), "episodes")
     if "split" in episodes.columns and (episodes["split"] != "test").any():
-        raise ValueError(f"episodes must be test-split rows, got the splits {sorted(episodes['split'].unique())}")
+        raise ValueError(f"episodes must be test-split rows, "
+                         f"got the splits {sorted(episodes['split'].unique())}")
     left = episodes[episodes["first_off_step"] >= 0]
     if left.empty:
         raise ValueError("no episode left the training support: there is no first off-support step to plot")

@@ -83,7 +83,8 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     record = {
         "run": {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
         "episodes_per_split": n_episodes, "seed": seed,
-        "support": {"n_states": len(support), "coverage": covered.fraction, "n_reachable": covered.n_reachable},
+        "support": {"n_states": len(support), "coverage": covered.fraction,
+                    "n_reachable": covered.n_reachable},
         "test_setup": None if closed is None else {"label": closed.label,
                                                    "closed_fraction": closed.closed_fraction},
         "splits": per_split,
@@ -147,8 +148,8 @@ def _record_dirs(paths: str | Path | Sequence[str | Path]) -> list[Path]:
     for record_dir in record_dirs:
         for name in (RECORD_FILE, EPISODES_FILE):
             if not (record_dir / name).is_file():
-                raise FileNotFoundError(f"{record_dir} is not a record: missing {record_dir / name} (export it "
-                                        f"with python -m analysis.records)")
+                raise FileNotFoundError(f"{record_dir} is not a record: missing {record_dir / name} "
+                                        f"(export it with python -m analysis.records)")
     return record_dirs
 
 
@@ -192,7 +193,8 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         solved = episodes["first_success_step"]
         solved_first = (solved >= 0) & (solved <= episodes["first_off_step"])
         tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
-                                      seed=run["seed"], left_support=left, left_before_solved=left & ~solved_first))
+                                      seed=run["seed"], left_support=left,
+                                      left_before_solved=left & ~solved_first))
     table = pd.concat(tables, ignore_index=True)
     return table[[*identity, *(column for column in table.columns if column not in identity)]]
 
@@ -201,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m analysis.records", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("root", type=Path, help="root of run directories (e.g. a sweep's --out)")
-    parser.add_argument("--out", type=Path, required=True, help="root of the records (e.g. docs/results/<name>)")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="root of the records (e.g. docs/results/<name>)")
     parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="rollout episodes per split")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of the rollouts")
     parser.add_argument("--skip-existing", action="store_true", help="keep records already written")

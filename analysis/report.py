@@ -316,7 +316,8 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
         verb = f"included as agents of their own, `<algo>{INCOMPLETE_SUFFIX}`, in every table and figure" \
             if include_incomplete else \
             "left out (`--include-incomplete` keeps them)"
-        header += [f"**Incomplete runs** ({verb})", "", *[f"- `{d}`: {status}" for d, status in incomplete], ""]
+        header += [f"**Incomplete runs** ({verb})", "",
+                   *[f"- `{d}`: {status}" for d, status in incomplete], ""]
         for run_dir, status in incomplete:
             console.print(f"[yellow]incomplete[/yellow] {escape(str(run_dir))}: {escape(status)}"
                           f"{'' if include_incomplete else ' (left out)'}")

@@ -16,7 +16,8 @@ import pandas as pd
 
 from sb3_stitch.common.checkpoints import MODEL_FILE
 from sb3_stitch.common.run_state import read_run_state
-from sb3_stitch.runs import CONFIG_FILE, DEFAULT_VARIANT, EVALUATIONS_FILE, SUPPORT_FILE, critic_table_label, load_model
+from sb3_stitch.runs import (CONFIG_FILE, DEFAULT_VARIANT, EVALUATIONS_FILE, SUPPORT_FILE, critic_table_label,
+                             load_model)
 from sb3_stitch.runs import read_config as read_run_config
 
 RUN_FILES = (CONFIG_FILE, EVALUATIONS_FILE)
@@ -144,12 +145,13 @@ def check_poolable(run_dirs: Sequence[str | Path]) -> None:
         duplicates = {seed: dirs for seed, dirs in by_seed.items() if len(dirs) > 1}
         if duplicates:
             seed, dirs = next(iter(duplicates.items()))
-            raise ValueError(f"{group}: seed {seed} appears in {len(dirs)} runs ({', '.join(map(str, dirs))}); "
-                             f"statistics need one run per seed")
+            raise ValueError(f"{group}: seed {seed} appears in {len(dirs)} runs "
+                             f"({', '.join(map(str, dirs))}); statistics need one run per seed")
         budgets = {budget for _, _, budget in members}
         if len(budgets) > 1:
             listing = "; ".join(f"{run_dir}: {budget}" for run_dir, _, budget in members)
-            raise ValueError(f"{group}: runs with different budgets (n_timesteps) cannot be pooled: {listing}")
+            raise ValueError(f"{group}: runs with different budgets (n_timesteps) cannot be pooled: "
+                             f"{listing}")
 
 
 def load_runs(paths: str | Path | Iterable[str | Path], include_incomplete: bool = False) -> pd.DataFrame:
@@ -175,11 +177,12 @@ def load_runs(paths: str | Path | Iterable[str | Path], include_incomplete: bool
     """
     run_dirs = find_run_dirs(paths)
     left_out = {run_dir for run_dir, _ in incomplete_runs(run_dirs)}
-    chosen = [d for d in run_dirs if (include_incomplete or d not in left_out) and (d / EVALUATIONS_FILE).is_file()]
+    chosen = [d for d in run_dirs
+              if (include_incomplete or d not in left_out) and (d / EVALUATIONS_FILE).is_file()]
     if not chosen:
         raise ValueError(f"none of the {len(run_dirs)} runs found has a complete evaluation "
-                         f"({len(left_out)} incomplete; include_incomplete=True, or --include-incomplete, keeps "
-                         f"those with evaluations)")
+                         f"({len(left_out)} incomplete; include_incomplete=True, or --include-incomplete, "
+                         f"keeps those with evaluations)")
     check_poolable(chosen)
     return pd.concat([load_run(run_dir) for run_dir in chosen], ignore_index=True)
 

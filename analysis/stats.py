@@ -279,7 +279,8 @@ def print_table(table: pd.DataFrame, title: str | None = None, console: Console 
                               min_width=min(len(str(column)), 7))
     for row in table.itertuples(index=False):
         # Text, not markup: a variant label such as crl[lr1e-3] would otherwise be read as a style tag.
-        rich_table.add_row(*(Text(f"{value:.3f}" if isinstance(value, float) else str(value)) for value in row))
+        rich_table.add_row(*(Text(f"{value:.3f}" if isinstance(value, float) else str(value))
+                             for value in row))
     (console or Console()).print(rich_table)
 
 

@@ -39,7 +39,8 @@ def fill_buffer(model, rng: np.random.Generator) -> None:
     """Write random transitions into every slot of the model's buffer."""
     buffer, env = model.replay_buffer, model.get_env()
     n_envs, n_cells = env.num_envs, env.observation_space["observation"].shape[0]
-    obs = {key: rng.integers(0, 12, (n_envs, n_cells), dtype=np.uint8) for key in env.observation_space.spaces}
+    obs = {key: rng.integers(0, 12, (n_envs, n_cells), dtype=np.uint8)
+           for key in env.observation_space.spaces}
     actions = rng.integers(0, 6, (n_envs, 1))
     rewards, dones = np.zeros(n_envs, np.float32), np.zeros(n_envs, bool)
     infos = [{} for _ in range(n_envs)]

@@ -144,7 +144,8 @@ def report(rows: list[Row], repeats: int) -> None:
                   f"(target >= {TARGET_RATIO:.0f}x: {'met' if ratio >= TARGET_RATIO else 'MISSED'})")
     single = rate["single env", 1] / rate["core", 1]
     console.print(f"single env / one-env core: [bold]{single:.1f}x[/bold] "
-                  f"(target >= {SINGLE_TARGET_RATIO:.0f}x: {'met' if single >= SINGLE_TARGET_RATIO else 'MISSED'})")
+                  f"(target >= {SINGLE_TARGET_RATIO:.0f}x: "
+                  f"{'met' if single >= SINGLE_TARGET_RATIO else 'MISSED'})")
     for name, target in TARGETS.items():
         got = rate[name, 1024]
         console.print(f"{name} at 1024 envs: {got / 1e6:.2f} M/s "

@@ -56,7 +56,8 @@ class UntilSolved(BaseCallback):
 
     def __init__(self, task: envs.Task, every: int, threshold: float, time_limit: float, seed: int) -> None:
         super().__init__()
-        self.config, self.every, self.threshold, self.time_limit = task.config("train"), every, threshold, time_limit
+        self.config, self.every, self.threshold, self.time_limit = (task.config("train"), every, threshold,
+                                                                    time_limit)
         self.seed = seed
         self.evaluation_seconds = 0.0
         self.reached: tuple[float, int] | None = None
@@ -108,8 +109,8 @@ def race(agent: str, task_id: str, every: int, threshold: float, time_limit: flo
 
 
 def table(outcomes: list[Outcome], threshold: float, time_limit: float) -> Table:
-    result = Table(title=f"Time to {threshold:.0%} train success ({EVAL_EPISODES} episodes; limit {time_limit:.0f} s "
-                         f"of training; one thread each, two at a time)")
+    result = Table(title=f"Time to {threshold:.0%} train success ({EVAL_EPISODES} episodes; "
+                         f"limit {time_limit:.0f} s of training; one thread each, two at a time)")
     for column in ("task", "agent", "seconds", "env steps", "best success", "x faster than stock"):
         result.add_column(column, justify="left" if column in ("task", "agent") else "right")
     stock = {o.task: o for o in outcomes if o.agent == STOCK}
@@ -123,7 +124,8 @@ def table(outcomes: list[Outcome], threshold: float, time_limit: float) -> Table
             ratio = f"> {reference.trained_seconds / outcome.seconds:.0f}"
         else:
             ratio = f"{reference.seconds / outcome.seconds:.1f}"
-        seconds = f"{outcome.seconds:.0f}" if outcome.seconds is not None else f"> {outcome.trained_seconds:.0f}"
+        seconds = (f"{outcome.seconds:.0f}" if outcome.seconds is not None
+                   else f"> {outcome.trained_seconds:.0f}")
         steps = f"{outcome.env_steps:,}" if outcome.env_steps is not None else "-"
         result.add_row(outcome.task, outcome.agent, seconds, steps, f"{outcome.best_success:.3f}", ratio)
     return result

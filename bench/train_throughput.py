@@ -90,7 +90,8 @@ def measure(models: dict[str, OffPolicyAlgorithm], n_envs: int, rollouts: int, r
     many updates as fit in about ``seconds`` (at least 3), so fast and slow critics are timed about
     equally long.
     """
-    timers = {label: (Timer(model, "collect_rollouts"), Timer(model, "train")) for label, model in models.items()}
+    timers = {label: (Timer(model, "collect_rollouts"), Timer(model, "train"))
+              for label, model in models.items()}
     learn_seconds = dict.fromkeys(models, 0.0)
     for rollout in range(rollouts):
         for label, model in models.items():
@@ -124,8 +125,8 @@ def measure(models: dict[str, OffPolicyAlgorithm], n_envs: int, rollouts: int, r
 def ours(name: str, n_envs: int, policy_kwargs: dict[str, Any], **kwargs: Any) -> OffPolicyAlgorithm:
     env = TASK.make_vec_env("train", n_envs=n_envs, seed=0)
     return ALGORITHMS[name]("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0,
-                            train_freq=STEPS_PER_ROLLOUT, gradient_steps=GRADIENT_STEPS, batch_size=BATCH_SIZE,
-                            policy_kwargs=policy_kwargs, seed=0, **kwargs)
+                            train_freq=STEPS_PER_ROLLOUT, gradient_steps=GRADIENT_STEPS,
+                            batch_size=BATCH_SIZE, policy_kwargs=policy_kwargs, seed=0, **kwargs)
 
 
 class PaperCriticExtractor(BaseFeaturesExtractor):
@@ -193,7 +194,8 @@ def groups_to_run(args: argparse.Namespace) -> list[tuple[int, Group]]:
                 label = f"{name}{'-' + extra['target'].upper() if extra else ''}"
                 groups.append((r, {label: lambda name=name, extra=extra: ours(name, n, small, **extra)}))
         groups += [
-            (r, {"crl": lambda: ours("crl", n, small), "crl (bf16)": lambda: ours("crl", n, {**small, **bf16})}),
+            (r, {"crl": lambda: ours("crl", n, small),
+                 "crl (bf16)": lambda: ours("crl", n, {**small, **bf16})}),
             (r, {"crl, temperature_batch_size 64 (CPU configs)":
                  lambda: ours("crl", n, small, temperature_batch_size=64)}),
             # The big critic over one rollout: minutes in fp32.
@@ -230,30 +232,34 @@ def report(rows: dict[str, Figures]) -> None:
         table.add_column(column, justify="right")
     for label, f in rows.items():
         table.add_row(label, f"{f.learn_tps:,.0f}", f"{f.collect_tps:,.0f}", f"{f.train_ups:,.1f}",
-                      f"{f.fixed_ups:,.1f}", f"{f.fixed_cpu_ups:,.1f}", f"{100 * f.train_ups / f.fixed_ups:.0f}%",
-                      f"{f.sample_ms:.2f}")
+                      f"{f.fixed_ups:,.1f}", f"{f.fixed_cpu_ups:,.1f}",
+                      f"{100 * f.train_ups / f.fixed_ups:.0f}%", f"{f.sample_ms:.2f}")
     console.print(table)
     for label in rows:
         if fp32_twin(label) in rows:
             bf16, fp32 = rows[label], rows[fp32_twin(label)]
             console.print(f"{fp32_twin(label)}: bf16 / fp32 = {bf16.fixed_ups / fp32.fixed_ups:.2f}x "
-                          f"fixed-batch updates/s ({bf16.fixed_cpu_ups / fp32.fixed_cpu_ups:.2f}x per CPU s), "
+                          f"fixed-batch updates/s "
+                          f"({bf16.fixed_cpu_ups / fp32.fixed_cpu_ups:.2f}x per CPU s), "
                           f"{bf16.train_ups / fp32.train_ups:.2f}x in train(), "
                           f"{bf16.learn_tps / fp32.learn_tps:.2f}x env steps/s of learn()")
     stock = [label for label in rows if label.startswith("SB3")]
     if "GCDQN-TD (ensemble 1)" in rows and len(stock) == 2:
         ours_1, stock_own, stock_ours = rows["GCDQN-TD (ensemble 1)"], rows[stock[0]], rows[stock[1]]
         console.print(
-            f"GCDQN ensemble 1 vs stock DQN + HER with our critic: {ours_1.learn_tps / stock_ours.learn_tps:.1f}x "
-            f"env steps/s of learn(), {ours_1.train_ups / stock_ours.train_ups:.1f}x updates/s in train(), "
+            f"GCDQN ensemble 1 vs stock DQN + HER with our critic: "
+            f"{ours_1.learn_tps / stock_ours.learn_tps:.1f}x env steps/s of learn(), "
+            f"{ours_1.train_ups / stock_ours.train_ups:.1f}x updates/s in train(), "
             f"{ours_1.collect_tps / stock_ours.collect_tps:.1f}x collection; vs stock's own ReLU critic: "
             f"{ours_1.learn_tps / stock_own.learn_tps:.1f}x env steps/s of learn()")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n-envs", type=int, default=256, help="envs of every row, stock SB3's included")
-    parser.add_argument("--rollouts", type=int, default=5, help="rollouts per row; rates are medians over them")
+    parser.add_argument("--rollouts", type=int, default=5,
+                        help="rollouts per row; rates are medians over them")
     parser.add_argument("--quick", action="store_true", help="GCDQN rows and stock SB3 only")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads (more than one per core makes small updates spin, not speed up)")

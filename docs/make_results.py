@@ -20,8 +20,8 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import (TUNED_CONFIGS, choose_settings, experiment_table, replace_block, support_table,
-                                  tuning_table)
+from analysis.experiments import (TUNED_CONFIGS, choose_settings, experiment_table, replace_block,
+                                  support_table, tuning_table)
 from analysis.records import load_episodes
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
@@ -35,7 +35,8 @@ EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: exper
 EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
 TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml (Quarters 6x6, 1 box)
 TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarters_4x4.yml (the proxy)
-PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes (docs/results.md gives the commands)
+PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
+                                       # (docs/results.md gives the commands)
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
@@ -48,7 +49,8 @@ def records_of(pattern: str, sweep: str = EXPERIMENTS) -> list[Path]:
 
 
 def every_study(folder: str) -> list[Path]:
-    """The committed records of every tuning study behind ``zoo_configs/cpu/<folder>/``, or none until all exist."""
+    """The committed records of every tuning study behind ``zoo_configs/cpu/<folder>/``, or none until all
+    exist."""
     roots = [records for _, records in TUNED_CONFIGS[folder].study_paths()]
     return roots if all(root.is_dir() for root in roots) else []
 
@@ -89,7 +91,8 @@ def tuning_block(roots: list[Path]) -> str:
 
 def choice_block(folder: str) -> str:
     """The settings of ``zoo_configs/cpu/<folder>/``: each agent's choice over its tuning studies."""
-    table = choose_settings(TUNED_CONFIGS[folder].study_paths()).assign(study=lambda t: t["study"].map(lambda path: Path(path).name))
+    table = choose_settings(TUNED_CONFIGS[folder].study_paths()).assign(
+        study=lambda t: t["study"].map(lambda path: Path(path).name))
     return markdown_table(table[["agent", "setting", "study", "final_train_success"]].rename(
         columns={"final_train_success": "final train success there"}))
 
@@ -120,7 +123,8 @@ def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train"
     rows = df[df["split"].isin(splits) & (df["metric"] == "success")]
     rows = rows.assign(seed="seed " + rows["seed"].astype(str),
                        split=pd.Categorical(rows["split"], categories=list(splits)))  # train before test
-    varying = [column for column in ("algo", "task", "seed", "split") if rows[column].nunique() > 1] or ["seed"]
+    varying = ([column for column in ("algo", "task", "seed", "split") if rows[column].nunique() > 1]
+               or ["seed"])
     wide = rows.pivot(index="timesteps", columns=varying, values="value")  # raises if two runs share a column
     wide.columns = [" ".join(key) if isinstance(key, tuple) else key for key in wide.columns]
     if varying == ["seed"] and len(splits) == 1:
@@ -143,7 +147,8 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
         test = load_episodes(roots).query("split == 'test'")
         plots.plot_failure_causes(test, path=out / "figures" / name / "failure_causes")
         plots.plot_first_off_support(test, path=out / "figures" / name / "first_off_support")
-        per_run = test.groupby(["task", "algo", "seed"], as_index=False)[["off_support_fraction", "success"]].mean()
+        per_run = test.groupby(["task", "algo", "seed"],
+                               as_index=False)[["off_support_fraction", "success"]].mean()
         plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
     return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))
 
@@ -152,8 +157,10 @@ BLOCKS = {
     "tuning": (lambda: [RESULTS / TUNING], tuning_block),
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
                  lambda roots: experiment_block("mc_vs_td", roots)),
-    "support": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: support_block("support", roots, with_figures=False)),
-    "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"), lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
+    "support": (lambda: records_of(f"*/{TASK_4X4}/default"),
+                lambda roots: support_block("support", roots, with_figures=False)),
+    "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"),
+               lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
     "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
                      lambda roots: experiment_block("mc_vs_td_5x5", roots)),
     "support_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),

@@ -31,8 +31,8 @@ def header(row, conf: Path, used_by: str) -> str:
     """The comment that says where a tuned config comes from and what uses it."""
     spec = Path(row.spec).relative_to(ROOT).as_posix()
     text = (f"{row.agent} with the setting its tuning study chose: {row.setting}, final train success "
-            f"{row.final_train_success:.3f} after {row.timesteps:,} env steps, scored on the train split only "
-            f"({spec}; docs/results.md). Everything else is {conf.relative_to(ROOT).as_posix()}. "
+            f"{row.final_train_success:.3f} after {row.timesteps:,} env steps, scored on the train split "
+            f"only ({spec}; docs/results.md). Everything else is {conf.relative_to(ROOT).as_posix()}. "
             f"Written by docs/write_tuned_configs.py; used by {used_by}.")
     return "".join(f"# {line}\n" for line in textwrap.wrap(text, 100)) + "\n"
 

@@ -102,7 +102,8 @@ class BoxMovingEnv(gym.Env):
         core.elapsed[0] += 1
         success = core.mismatch.item(0) == 0
         terminated = success and core.terminate_on_success
-        truncated = (core.elapsed.item(0) >= core.episode_length or not self._allowed.item(new)) and not terminated
+        truncated = (core.elapsed.item(0) >= core.episode_length
+                     or not self._allowed.item(new)) and not terminated
         obs[pos] = box_here
         obs[new] = AGENT_CODES[box.item(new)][carrying]
         return (self._observation(), 1.0 if success else 0.0, terminated, truncated, {"is_success": success})
@@ -113,7 +114,8 @@ class BoxMovingEnv(gym.Env):
             return int(action)
         action = np.asarray(action)
         if action.shape not in ((), (1,)):
-            raise ValueError(f"action must be a scalar in 0..{self.action_space.n - 1}, got shape {action.shape}")
+            raise ValueError(f"action must be a scalar in 0..{self.action_space.n - 1}, "
+                             f"got shape {action.shape}")
         return int(check_actions(action.reshape(1), 1)[0])
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:

@@ -69,7 +69,8 @@ class EnvConfig:
         """The explicitly set kwargs (round-trips through ``from_kwargs``)."""
         values = {k: v for k, v in asdict(self).items() if k != "level"}
         defaults = EnvConfig()
-        return {k: v for k, v in values.items() if v is not None and (v != getattr(defaults, k) or k == "grid_size")}
+        return {k: v for k, v in values.items()
+                if v is not None and (v != getattr(defaults, k) or k == "grid_size")}
 
     def for_evaluation(self) -> EnvConfig:
         """The same configuration without the Quarters training filter (evaluation never truncates)."""

@@ -163,7 +163,8 @@ class BoxMovingCore:
     def observation(self) -> np.ndarray:
         """Observations (B, C) uint8: the grid with targets removed."""
         obs = self.box.view(np.uint8).copy()
-        obs[self._rows, self.agent] = _AGENT_CELL_CODE[obs[self._rows, self.agent], self.carrying.view(np.uint8)]
+        obs[self._rows, self.agent] = _AGENT_CELL_CODE[obs[self._rows, self.agent],
+                                                       self.carrying.view(np.uint8)]
         return obs
 
     def grids(self) -> np.ndarray:

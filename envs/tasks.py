@@ -96,7 +96,8 @@ def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: in
     else:
         n_on_target = 1 if n_on_target is None else n_on_target
         if not isinstance(n_on_target, int) or not 1 <= n_on_target < n_boxes:
-            raise ValueError(f"n_on_target must be in [1, n_boxes - 1] = [1, {n_boxes - 1}], got {n_on_target}")
+            raise ValueError(f"n_on_target must be in [1, n_boxes - 1] = [1, {n_boxes - 1}], "
+                             f"got {n_on_target}")
         params["n_on_target"] = n_on_target
         train = EnvConfig(n_boxes=n_boxes, n_moving_max=n_boxes - n_on_target, **common)
         test = EnvConfig(n_boxes=n_boxes, **common)

@@ -24,7 +24,8 @@ class StepInfos(Sequence):
     per-env ``VecMonitor`` loop is needed).
     """
 
-    __slots__ = ("_success", "_timeout", "_done_slot", "_terminal_obs", "_terminal_goal", "_episodes", "_cache")
+    __slots__ = ("_success", "_timeout", "_done_slot", "_terminal_obs", "_terminal_goal", "_episodes",
+                 "_cache")
 
     def __init__(self, success: np.ndarray, timeout: np.ndarray, done: np.ndarray,
                  terminal_obs: np.ndarray, terminal_goal: np.ndarray, episodes: np.ndarray) -> None:
@@ -107,7 +108,8 @@ class BoxMovingVecEnv(VecEnv):
         config = getattr(first.unwrapped, "config", None)
         first.close()
         if not isinstance(config, EnvConfig):
-            raise ValueError(f"BoxMovingVecEnv needs box-moving env constructors, got {type(first.unwrapped).__name__}")
+            raise ValueError(f"BoxMovingVecEnv needs box-moving env constructors, "
+                             f"got {type(first.unwrapped).__name__}")
         return len(env_fns), config.kwargs()
 
     # -------------------------------------------------------------------------- VecEnv contract
@@ -181,7 +183,8 @@ class BoxMovingVecEnv(VecEnv):
         return [value] * len(self._get_indices(indices))
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        raise AttributeError(f"BoxMovingVecEnv envs share one configuration; cannot set {attr_name!r} per env")
+        raise AttributeError(f"BoxMovingVecEnv envs share one configuration; "
+                             f"cannot set {attr_name!r} per env")
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
         method = getattr(self, method_name)

@@ -232,8 +232,8 @@ def parse_params(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
     for text in texts:
         key, sep, value = text.partition("=")
         if not sep or not key or any(not part for part in key.split(".")):
-            raise ConfigError(f"--params takes KEY=VALUE (dotted keys for nesting, e.g. policy_kwargs.energy=l2), "
-                              f"got {text!r}")
+            raise ConfigError(f"--params takes KEY=VALUE (dotted keys for nesting, e.g. "
+                              f"policy_kwargs.energy=l2), got {text!r}")
         try:
             parsed = yaml.safe_load(value)
         except yaml.YAMLError as error:

@@ -160,8 +160,8 @@ def latest_model_path(run_dir: str | Path) -> tuple[Path, str]:
         return final, "final model"
     checkpoint = latest_checkpoint(run_dir / CHECKPOINT_DIR, verify_hashes=False)
     if checkpoint is not None:
-        return checkpoint.model_path, (f"model at {checkpoint.num_timesteps:,} env steps (checkpoint) of a run "
-                                       f"that is {state.describe()}")
+        return checkpoint.model_path, (f"model at {checkpoint.num_timesteps:,} env steps (checkpoint) "
+                                       f"of a run that is {state.describe()}")
     if final.is_file():
         return final, f"model of a run that is {state.describe()}"
     raise FileNotFoundError(f"{run_dir} holds no trained model yet: the run is {state.describe()} and wrote "
@@ -188,8 +188,8 @@ def load_model(run_dir: str | Path, device: str = "cpu") -> Any:
     cells = int(np.prod(model.observation_space["observation"].shape))
     grid_size = int(config["task"].get("grid_size", 0))
     if cells != grid_size * grid_size:
-        raise ValueError(f"{run_dir}: config.yml says a {grid_size}x{grid_size} grid but {path} was trained on "
-                         f"{cells} cells ({int(round(cells ** 0.5))}x{int(round(cells ** 0.5))})")
+        raise ValueError(f"{run_dir}: config.yml says a {grid_size}x{grid_size} grid but {path} was "
+                         f"trained on {cells} cells ({int(round(cells ** 0.5))}x{int(round(cells ** 0.5))})")
     return model
 
 

@@ -67,7 +67,8 @@ def set_linear_weights(model: GoalConditionedAlgorithm, online_scale: float, tar
     """
     generator = torch.Generator().manual_seed(0)
     with torch.no_grad():
-        for network, scale in ((model.policy.critic, online_scale), (model.policy.critic_target, target_scale)):
+        for network, scale in ((model.policy.critic, online_scale),
+                               (model.policy.critic_target, target_scale)):
             if network is None:
                 continue
             layer = network.layers[0]

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from envs.keys import state_keys
-from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation, episode_table,
-                               off_support, optimality_ratio, pair_novelty, reachable_state_count,
-                               reachable_states, state_count, state_distances)
+from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
+                               episode_table, off_support, optimality_ratio, pair_novelty,
+                               reachable_state_count, reachable_states, state_count, state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
 from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import SupportIndex
@@ -171,7 +171,8 @@ def test_off_support_statistics_on_a_hand_built_support() -> None:
 
 
 def test_the_episode_table_has_each_episodes_success_and_first_steps() -> None:
-    rollouts = dataclasses.replace(scripted_rollouts(), first_success=np.array([3, -1]))  # 0 solved at its end
+    rollouts = dataclasses.replace(scripted_rollouts(),
+                                   first_success=np.array([3, -1]))  # 0 solved at its end
     support = SupportIndex(3)
     support.add(rollouts.states[0])
     support.add(rollouts.states[1, :2])

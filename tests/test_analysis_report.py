@@ -263,7 +263,8 @@ def box_count_summary():
             train = 1.0 / boxes
             for split, value in (("train", train), ("test", train / 2)):
                 rows.append({"algo": algo, "task": f"quarters-g6-b{boxes}", "critic": "small", "split": split,
-                             "metric": "success", "iqm": value, "ci_low": value - 0.05, "ci_high": value + 0.05})
+                             "metric": "success", "iqm": value, "ci_low": value - 0.05,
+                             "ci_high": value + 0.05})
     return pd.DataFrame(rows)
 
 
@@ -275,7 +276,8 @@ def test_box_count_bars_give_train_and_test_per_box_count_and_algorithm():
     heights = [patch.get_height() for patch in ax.patches]
     np.testing.assert_allclose(heights, [1.0, 0.5, 0.25, 0.5, 0.25, 0.125])  # train bars, then test bars
     with pytest.raises(ValueError, match="differ only in their box count"):
-        plots.plot_success_by_box_count(box_count_summary().replace({"task": {"quarters-g6-b4": "quarters-g4-b4"}}))
+        plots.plot_success_by_box_count(
+            box_count_summary().replace({"task": {"quarters-g6-b4": "quarters-g4-b4"}}))
     two_critics = pd.concat([box_count_summary(), box_count_summary().assign(critic="big")])
     with pytest.raises(ValueError, match="one critic size at a time"):
         plots.plot_success_by_box_count(two_critics)
@@ -448,14 +450,16 @@ def fake_api():
         success = rng.random(n_episodes) < 0.5
         return SimpleNamespace(
             # Each episode its own goal box cell, so that distances (and values) differ from row to row.
-            states=states, goals=grid_observations(np.zeros(n_episodes, int), rng.integers(0, 16, n_episodes)),
-            success=success, first_success=np.where(success, 2, -1), init_grids=np.zeros((n_episodes, 4, 4), np.int8),
+            states=states,
+            goals=grid_observations(np.zeros(n_episodes, int), rng.integers(0, 16, n_episodes)),
+            success=success, first_success=np.where(success, 2, -1),
+            init_grids=np.zeros((n_episodes, 4, 4), np.int8),
             step_mask=lambda: np.arange(5)[None, :] <= lengths[:, None])
 
     def off_support(rollouts, support):
         off = rollouts.states[:, :, 0] == 0
-        return SimpleNamespace(off_fraction=off.mean(axis=1), first_off_step=np.where(off.any(axis=1),
-                                                                                       off.argmax(axis=1), -1))
+        return SimpleNamespace(off_fraction=off.mean(axis=1),
+                               first_off_step=np.where(off.any(axis=1), off.argmax(axis=1), -1))
 
     return report.RolloutAPI(
         load_support=lambda path: {"path": path},

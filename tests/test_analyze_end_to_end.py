@@ -25,8 +25,8 @@ def trained_runs(tmp_path_factory):
 def test_analyze_writes_the_model_based_sections_of_trained_runs_reproducibly(trained_runs, capsys):
     outs = [trained_runs / "report_a", trained_runs / "report_b"]
     for out in outs:
-        assert main(["analyze", str(trained_runs / "runs"), "--out", str(out), "--episodes", "6", "--reps", "100",
-                     "--value-states", "50", "--seed", "3"]) == 0
+        assert main(["analyze", str(trained_runs / "runs"), "--out", str(out), "--episodes", "6",
+                     "--reps", "100", "--value-states", "50", "--seed", "3"]) == 0
     text = (outs[0] / "report.md").read_text()
     assert "Skipped sections" not in text
     for table in ("rollout_episodes", "critic_values", "stitching_labels", "final_summary"):
@@ -34,4 +34,5 @@ def test_analyze_writes_the_model_based_sections_of_trained_runs_reproducibly(tr
     episodes = pd.read_csv(outs[0] / "rollout_episodes.csv")
     assert len(episodes) == 2 * 2 * 6  # runs x splits x episodes
     for table in ("rollout_episodes", "critic_values", "stitching_labels"):
-        pd.testing.assert_frame_equal(pd.read_csv(outs[0] / f"{table}.csv"), pd.read_csv(outs[1] / f"{table}.csv"))
+        pd.testing.assert_frame_equal(pd.read_csv(outs[0] / f"{table}.csv"),
+                                      pd.read_csv(outs[1] / f"{table}.csv"))

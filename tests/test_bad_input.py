@@ -27,7 +27,8 @@ def test_learn_refuses_a_negative_budget(model):
     (np.zeros((2, 9), np.uint8), "must be a dict with keys .*got ndarray"),
     ({"observation": np.zeros((2, 9), np.uint8), "achieved_goal": np.zeros((2, 9), np.uint8)},
      r"lacks the keys \['desired_goal'\]"),
-    ({key: np.zeros((2, n), np.uint8) for key, n in (("observation", 9), ("achieved_goal", 9), ("desired_goal", 4))},
+    ({key: np.zeros((2, n), np.uint8)
+      for key, n in (("observation", 9), ("achieved_goal", 9), ("desired_goal", 4))},
      r"each of shape \(9,\).*'desired_goal': \(2, 4\)"),
 ])
 def test_predict_names_the_expected_keys_and_shapes(model, observation, message):
@@ -126,8 +127,8 @@ def test_help_shows_every_constructor_parameter(name):
     import sb3_stitch
 
     parameters = inspect.signature(getattr(sb3_stitch, name)).parameters
-    for expected in ("policy", "env", "learning_rate", "buffer_size", "tau", "temperature_goals", "policy_kwargs",
-                     "seed", "device"):
+    for expected in ("policy", "env", "learning_rate", "buffer_size", "tau", "temperature_goals",
+                     "policy_kwargs", "seed", "device"):
         assert expected in parameters, expected
     assert parameters["learning_rate"].kind is inspect.Parameter.KEYWORD_ONLY
     assert parameters["learning_rate"].default == 3e-4

@@ -219,7 +219,8 @@ BAD_REQUESTS = [
     ({"buffer_size": 6}, [], "buffer_size must give at least 2 slots per env (>= 2 * n_envs = 8), got 6"),
     ({"target": "lambda"}, [], "target must be one of ('td', 'mc'), got 'lambda'"),
     ({"policy": "CnnPolicy"}, [], "policy must be one of ['MultiInputPolicy'] or a dotted import path"),
-    ({"policy_kwargs": {"net_arch": "huge"}}, [], "net_arch must be one of ['big', 'small'], a list of hidden sizes or a dict"),
+    ({"policy_kwargs": {"net_arch": "huge"}}, [],
+     "net_arch must be one of ['big', 'small'], a list of hidden sizes or a dict"),
     ({"policy_kwargs": "dict(net_arch='big')"}, [], "policy_kwargs must be a mapping, got \"dict("),
     ({"policy_kwargs": {"width": 3}}, [],
      "unknown policy_kwargs ['width'] for GCDQNPolicy; valid: ['encoding'"),
@@ -291,7 +292,8 @@ def test_a_cuda_device_without_a_gpu_is_an_error_naming_it(tmp_path, capsys):
     assert "--device cuda: CUDA is not available" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
     with pytest.raises(ValueError, match="device='cuda:0': CUDA is not available"):
-        ALGORITHMS["gcdqn"]("MultiInputPolicy", make_task("quarters").make_vec_env("train", 2), device="cuda:0")
+        ALGORITHMS["gcdqn"]("MultiInputPolicy", make_task("quarters").make_vec_env("train", 2),
+                            device="cuda:0")
 
 
 def test_num_threads_must_be_positive(capsys):

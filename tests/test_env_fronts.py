@@ -170,7 +170,8 @@ def short_episode_configs(draw) -> dict[str, Any]:
                 "n_moving_max": draw(st.integers(1, min(high, n * n - high))), **ends}
     n = draw(st.sampled_from([2, 4]))
     q = draw(st.integers(1, n // 2))
-    return {"grid_size": n, "generator": "quarters", "quarter_size": q, "n_boxes": draw(st.integers(1, q * q)),
+    return {"grid_size": n, "generator": "quarters", "quarter_size": q,
+            "n_boxes": draw(st.integers(1, q * q)),
             "quarter_pairs": draw(st.sampled_from(["adjacent", "diagonal"])),
             "quarter_filter": draw(st.booleans()), **ends}
 
@@ -178,7 +179,8 @@ def short_episode_configs(draw) -> dict[str, Any]:
 @settings(max_examples=80, deadline=None)
 @given(kwargs=short_episode_configs(), seed=st.integers(0, 2**32 - 1),
        actions=st.lists(st.integers(0, 5), min_size=1, max_size=300))
-def test_single_env_fast_path_equals_the_core_step(kwargs: dict[str, Any], seed: int, actions: list[int]) -> None:
+def test_single_env_fast_path_equals_the_core_step(kwargs: dict[str, Any], seed: int,
+                                                   actions: list[int]) -> None:
     """BoxMovingEnv's scalar step against the batched core's step on one row, state compared every step.
 
     Both reset from the same seeded stream, so their episodes coincide as long as their steps do.

@@ -12,8 +12,8 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, converged, experiment_table, replace_block, support_table,
-                                  choose_settings, tuned_section, tuning_table)
+from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, converged, experiment_table, replace_block,
+                                  support_table, choose_settings, tuned_section, tuning_table)
 from analysis.records import export_records
 from analysis.runs import load_runs
 from analysis.stats import iqm, markdown_table
@@ -47,8 +47,8 @@ def test_each_agent_keeps_its_best_final_train_success_ties_to_the_faster_learne
     fake_record(tmp_path, "gcdqn_td", "lr3e-4_tau0.05", {"train": [0.0, 0.0, 0.0]})  # all tied: the first
     fake_record(tmp_path, "gcdqn_td", "lr3e-4_tau0.005", {"train": [0.0, 0.0, 0.0]})
     table = tuning_table(tmp_path)
-    assert list(table.columns) == ["agent", "setting", "final_train_success", "mean_train_success", "timesteps",
-                                   "chosen"]
+    assert list(table.columns) == ["agent", "setting", "final_train_success", "mean_train_success",
+                                   "timesteps", "chosen"]
     chosen = table[table["chosen"]].set_index("agent")["setting"].to_dict()
     assert chosen == {"crl": "lr1e-3_l2", "gcdqn_td": "lr1e-3_tau0.05"}
     row = table[(table["agent"] == "crl") & (table["setting"] == "lr1e-3_dot")].iloc[0]
@@ -95,7 +95,8 @@ def test_the_tuned_configs_are_what_the_chosen_trials_of_the_committed_studies_t
     for _, records in studies:  # equal effort: 4 trials for every agent in every study
         assert tuning_table(records).groupby("agent")["setting"].count().eq(4).all()
     chosen = choose_settings(studies)
-    assert sorted(path.stem for path in (CONFIG_DIR / "cpu" / folder).glob("*.yml")) == sorted(chosen["agent"])
+    assert (sorted(path.stem for path in (CONFIG_DIR / "cpu" / folder).glob("*.yml"))
+            == sorted(chosen["agent"]))
     for row in chosen.itertuples():
         committed = load_config_file(CONFIG_DIR / "cpu" / folder / f"{row.agent}.yml")["default"]
         _, trained = tuned_section(row.spec, row.agent, row.setting)
@@ -146,9 +147,9 @@ def records(tmp_path_factory) -> Path:
     conf = root / "tiny.yml"
     conf.write_text(yaml.safe_dump({"default": TINY_CONFIG}))
     for seed in range(3):
-        assert cli_main(["train", "--conf", str(conf), "--task", "few_to_many", "--grid-size", "3", "--n-boxes",
-                         "2", "--run-dir", str(root / "runs"), "--eval-freq", "100", "--eval-episodes", "8",
-                         "--seed", str(seed), "--no-progress-bar"]) == 0
+        assert cli_main(["train", "--conf", str(conf), "--task", "few_to_many", "--grid-size", "3",
+                         "--n-boxes", "2", "--run-dir", str(root / "runs"), "--eval-freq", "100",
+                         "--eval-episodes", "8", "--seed", str(seed), "--no-progress-bar"]) == 0
     export_records(root / "runs", root / "records", n_episodes=8)
     return root / "records"
 
@@ -210,15 +211,18 @@ def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_
     # that left at step 4. Seed 1: a success that left at step 9 before it was solved at 12, failures on
     # support and leaving at step 6. Pooled: 6 episodes, 3 successes, 4 left.
     first = fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5]}, seed=0)
-    with_episodes(first, [(1, -1, 7), (1, 20, 15), (0, 4, -1)], coverage=1.0, label="closed", closed_fraction=1.0)
+    with_episodes(first, [(1, -1, 7), (1, 20, 15), (0, 4, -1)], coverage=1.0, label="closed",
+                  closed_fraction=1.0)
     second = fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.5]}, seed=1)
-    with_episodes(second, [(1, 9, 12), (0, -1, -1), (0, 6, -1)], coverage=0.5, label="open", closed_fraction=0.8)
+    with_episodes(second, [(1, 9, 12), (0, -1, -1), (0, 6, -1)], coverage=0.5, label="open",
+                  closed_fraction=0.8)
     with_episodes(fake_record(tmp_path, "crl", "default", {"train": [0.4], "test": [0.0]}),
                   [(0, -1, -1)], coverage=1.0, label="open", closed_fraction=0.8)
     table = support_table(tmp_path).set_index("algo")
     row = table.loc["gcdqn_td"]
     assert row["train support coverage"] == 0.75 and row["test episodes closed"] == 0.9
-    assert row["test success"] == 0.5 and row["test episodes leaving support"] == pytest.approx(4 / 6, abs=1e-3)
+    assert (row["test success"] == 0.5
+            and row["test episodes leaving support"] == pytest.approx(4 / 6, abs=1e-3))
     assert row["failures that left support"] == pytest.approx(2 / 3, abs=1e-3)
     # Of the two successes that left, only seed 1's did so before it was solved.
     assert row["successes that left support before solved"] == pytest.approx(1 / 3, abs=1e-3)
@@ -247,12 +251,13 @@ def test_the_support_table_needs_records_with_a_test_split(tmp_path):
 
 def test_markdown_tables_format_numbers_flags_and_missing_values():
     table = pd.DataFrame({"agent": ["a", "b"], "x": [0.12345, np.nan], "ok": [True, False]})
-    assert markdown_table(table).splitlines() == ["| agent | x | ok |", "|---|---|---|", "| a | 0.123 | yes |",
-                                            "| b | n/a | no |"]
+    assert markdown_table(table).splitlines() == ["| agent | x | ok |", "|---|---|---|",
+                                                  "| a | 0.123 | yes |", "| b | n/a | no |"]
 
 
 def test_blocks_are_replaced_between_their_markers_only():
-    text = "intro\n<!-- results:a -->\nold\n<!-- /results:a -->\nmiddle\n<!-- results:b -->\n<!-- /results:b -->\n"
+    text = ("intro\n<!-- results:a -->\nold\n<!-- /results:a -->\nmiddle\n"
+            "<!-- results:b -->\n<!-- /results:b -->\n")
     updated = replace_block(replace_block(text, "a", "new table\n"), "b", "other")
     assert updated == ("intro\n<!-- results:a -->\nnew table\n<!-- /results:a -->\nmiddle\n"
                        "<!-- results:b -->\nother\n<!-- /results:b -->\n")

@@ -94,8 +94,8 @@ def test_fresh_random_goals_are_drawn_only_when_needed(env, monkeypatch, algorit
 def test_temperature_loss_measures_the_documented_logits(env, monkeypatch, temperature_goals, kwargs,
                                                          temperature_batch_size):
     """The logits the temperature loss receives, recomputed from the batch and goals of the same step."""
-    model = trained(GCDQN, env, temperature_goals=temperature_goals, temperature_batch_size=temperature_batch_size,
-                    **kwargs)
+    model = trained(GCDQN, env, temperature_goals=temperature_goals,
+                    temperature_batch_size=temperature_batch_size, **kwargs)
     batches = count_calls(monkeypatch, model.replay_buffer, "sample")
     losses = count_calls(monkeypatch, model, "critic_loss")
     goals = count_calls(monkeypatch, model.replay_buffer, "sample_goals")

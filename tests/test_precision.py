@@ -18,7 +18,8 @@ import torch
 from algo_fixtures import BRIEF_TRAINING, SMALL, assert_learns_tiny_task, assert_round_trip, grid_batch
 from sb3_stitch import CLearning, CMD, CRL, GCDQN
 from sb3_stitch.common import networks
-from sb3_stitch.common.networks import cpu_has_native_bf16, make_ensemble_network, native_bf16, shared_weight_casts
+from sb3_stitch.common.networks import (cpu_has_native_bf16, make_ensemble_network, native_bf16,
+                                        shared_weight_casts)
 
 LOSS_RTOL = 1e-2
 GRADIENT_RTOL = 3e-2
@@ -170,7 +171,8 @@ def test_bf16_without_native_support_is_an_error_naming_the_option(env, monkeypa
     CRL("MultiInputPolicy", env, **SMALL).predict(obs)  # fp32 never asks
 
 
-@pytest.mark.skipif(platform.system() != "Linux" or platform.machine() != "x86_64", reason="reads /proc/cpuinfo")
+@pytest.mark.skipif(platform.system() != "Linux" or platform.machine() != "x86_64",
+                    reason="reads /proc/cpuinfo")
 def test_cpu_bf16_check_matches_the_cpu_flags():
     flags = next(line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags"))
     assert cpu_has_native_bf16() == bool({"avx512_bf16", "amx_bf16"} & set(flags.split()))
@@ -185,7 +187,8 @@ def test_activations_stay_bf16_through_every_layer(arch):
     dtypes = {}
     for name, module in network.named_modules():
         if name and not list(module.children()):
-            module.register_forward_hook(lambda module, args, out, name=name: dtypes.update({name: out.dtype}))
+            module.register_forward_hook(
+                lambda module, args, out, name=name: dtypes.update({name: out.dtype}))
     assert network(torch.randn(5, 10)).dtype == torch.float32
     assert len(dtypes) > 3 and set(dtypes.values()) == {torch.bfloat16}, dtypes
 

@@ -31,7 +31,8 @@ def runs_root(tmp_path_factory) -> Path:
     conf = root / "tiny.yml"
     conf.write_text(yaml.safe_dump({"default": TINY_CONFIG}))
     common = ["train", "--conf", str(conf), "--task", "few_to_many", "--grid-size", "3", "--n-boxes", "2",
-              "--run-dir", str(root / "runs"), "--eval-freq", "200", "--eval-episodes", "4", "--no-progress-bar"]
+              "--run-dir", str(root / "runs"), "--eval-freq", "200", "--eval-episodes", "4",
+              "--no-progress-bar"]
     assert cli_main(common) == 0
     assert cli_main([*common, "--variant", "tuning", "--eval-splits", "train"]) == 0
     return root / "runs"
@@ -66,8 +67,8 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
         assert (rows.loc[rows["first_success_step"] < 0, "success"] == 0).all()
     assert record["test_setup"]["label"] in ("closed", "open")
     assert 0 < record["support"]["coverage"] <= 1 and record["support"]["n_states"] > 0
-    assert record["run"] == {"algo": "gcdqn_td", "task_id": "few_to_many-g3-b2-m1", "variant": None, "seed": 0,
-                             "n_timesteps": 400}
+    assert record["run"] == {"algo": "gcdqn_td", "task_id": "few_to_many-g3-b2-m1", "variant": None,
+                             "seed": 0, "n_timesteps": 400}
 
 
 def test_a_record_reads_back_as_a_complete_run(runs_root, tmp_path):

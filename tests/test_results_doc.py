@@ -37,7 +37,8 @@ def test_make_results_rebuilds_the_committed_page_unchanged(make_results):
 
 def test_a_changed_record_changes_the_page(make_results, monkeypatch):
     """The comparison above can fail: one record's last train evaluation moved changes its table."""
-    evaluations = sorted((make_results.RESULTS / make_results.EXPERIMENTS_5X5 / "gcdqn_td").rglob("evaluations.csv"))
+    evaluations = sorted((make_results.RESULTS / make_results.EXPERIMENTS_5X5 / "gcdqn_td")
+                         .rglob("evaluations.csv"))
     assert evaluations, "the 5x5 DQN-TD records are committed under docs/results/"
     lines = evaluations[0].read_text().splitlines()
     last_train = max(i for i, line in enumerate(lines) if ",train,success," in line)

@@ -37,8 +37,8 @@ RESUME_CONFIG = {
     "policy_kwargs": {"net_arch": {"arch": "mlp", "hidden_sizes": [16]}},
 }
 ROLLOUT = 40  # train_freq x n_envs env steps
-TASK_ARGS = ["--task", "no_stitching", "--grid-size", "3", "--n-boxes", "1", "--seed", "1", "--eval-freq", "200",
-             "--eval-episodes", "4", "--checkpoint-freq", "120"]
+TASK_ARGS = ["--task", "no_stitching", "--grid-size", "3", "--n-boxes", "1", "--seed", "1",
+             "--eval-freq", "200", "--eval-episodes", "4", "--checkpoint-freq", "120"]
 ALGOS = {"gcdqn": "gcdqn_td", "crl": "crl"}
 
 

@@ -26,8 +26,8 @@ from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.spec import SpecError, expand, load_spec
 from sb3_stitch.sweep.trial import trial_log_path
 
-TINY = {"n_envs": 4, "n_timesteps": 800, "policy": "MultiInputPolicy", "buffer_size": 400, "learning_starts": 100,
-        "batch_size": 16, "train_freq": 10, "gradient_steps": 4,
+TINY = {"n_envs": 4, "n_timesteps": 800, "policy": "MultiInputPolicy", "buffer_size": 400,
+        "learning_starts": 100, "batch_size": 16, "train_freq": 10, "gradient_steps": 4,
         "policy_kwargs": {"net_arch": {"arch": "mlp", "hidden_sizes": [16]}}}
 
 
@@ -57,7 +57,8 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     experiments = load_spec(CONFIG_DIR / "sweeps" / "few_to_many_cpu.yml", out="out")
     names = sorted(t.run_dir.relative_to("out").as_posix() for t in experiments.trials)
     expected = [*(f"{algo}/few_to_many-g4-b3-m1/default/seed_{seed}"
-                  for algo in ("crl", "clearning_td", "clearning_mc", "gcdqn_td", "gcdqn_mc") for seed in range(5)),
+                  for algo in ("crl", "clearning_td", "clearning_mc", "gcdqn_td", "gcdqn_mc")
+                  for seed in range(5)),
                 *(f"crl/few_to_many-g4-b3-m1/dot/seed_{seed}" for seed in range(5)),
                 *(f"gcdqn_td/few_to_many-g5-b3-m1/default/seed_{seed}" for seed in range(2))]
     assert names == sorted(expected)
@@ -65,11 +66,13 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     assert "policy_kwargs.energy=dot" in dot.argv
     assert dot.argv[dot.argv.index("--conf") + 1].endswith("zoo_configs/cpu/tuned/crl.yml")
     probe = experiments.trials[-1]
-    assert probe.task_id == "few_to_many-g5-b3-m1" and probe.argv[probe.argv.index("--timesteps") + 1] == "1600000"
+    assert (probe.task_id == "few_to_many-g5-b3-m1"
+            and probe.argv[probe.argv.index("--timesteps") + 1] == "1600000")
     tuning = load_spec(CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml", out="out")
     assert len(tuning.trials) == 5 * 4  # the same number of trials for every agent
     tuning_quarters = load_spec(CONFIG_DIR / "sweeps" / "tuning_quarters.yml", out="out")
-    assert len(tuning_quarters.trials) == 4 * 4 and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1"}
+    assert (len(tuning_quarters.trials) == 4 * 4
+            and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1"})
     for trial in (*tuning.trials, *tuning_quarters.trials):  # the test split is never evaluated while tuning
         at = trial.argv.index("--eval-splits")
         assert trial.argv[at + 1] == "train" and "test" not in trial.argv[at + 1:]
@@ -96,7 +99,8 @@ def test_expansion_is_the_product_of_the_axes(conf, tmp_path):
 
 @pytest.mark.parametrize("splits", [["train"], "train"])
 def test_a_train_only_sweep_evaluates_the_train_split_alone(conf, tmp_path, splits):
-    """Tuning sweeps set ``eval_splits: [train]`` in base (a list, or one name) and never see the test split."""
+    """Tuning sweeps set ``eval_splits: [train]`` in base (a list, or one name) and never see the test
+    split."""
     spec = tiny_spec(conf, algo=["gcdqn_td"], seed=[0])
     spec["base"] = {"eval_freq": 400, "eval_episodes": 4, "checkpoint_freq": 0, "timesteps": 800,
                     "eval_splits": splits, "no_progress_bar": True}
@@ -235,7 +239,8 @@ def test_a_two_node_cluster_runs_trials_on_both_and_survives_a_killed_worker(con
     from sb3_stitch.sweep.runner import run_sweep
 
     sweep = expand({**tiny_spec(conf, algo=["gcdqn_td"]), "base": {
-        "eval_freq": 400, "eval_episodes": 4, "checkpoint_freq": 120, "timesteps": 2000}}, out=tmp_path / "out")
+        "eval_freq": 400, "eval_episodes": 4, "checkpoint_freq": 120, "timesteps": 2000}},
+                   out=tmp_path / "out")
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     cluster.add_node(num_cpus=1)
     killed: dict = {}
@@ -268,8 +273,8 @@ def test_a_train_only_sweep_gets_its_table_and_a_reason_for_the_missing_report(t
     for variant, value in (("lr3e-4", 0.25), ("lr1e-3", 0.75)):
         run_dir = tmp_path / "crl" / "quarters-g4-b1" / variant / "seed_0"
         run_dir.mkdir(parents=True)
-        write_config(run_dir, {"algo": "crl", "task_id": "quarters-g4-b1", "critic": "small", "variant": variant,
-                               "seed": 0, "n_timesteps": 100})
+        write_config(run_dir, {"algo": "crl", "task_id": "quarters-g4-b1", "critic": "small",
+                               "variant": variant, "seed": 0, "n_timesteps": 100})
         pd.DataFrame([{"timesteps": 100, "split": "train", "metric": "success", "value": value}]).to_csv(
             run_dir / "evaluations.csv", index=False)
         write_run_state(run_dir, COMPLETE, 100, 100)

@@ -36,7 +36,8 @@ TINY = {
     **TINY_CONFIG,
     "monitor_kwargs": "dict(info_keywords=('is_success',))",
 }
-CONFIGS = sorted(p for p in CONFIG_DIR.rglob("*.yml") if "sweeps" not in p.parts)  # sweeps: tests/test_sweep.py
+CONFIGS = sorted(p for p in CONFIG_DIR.rglob("*.yml")
+                 if "sweeps" not in p.parts)  # sweeps: tests/test_sweep.py
 SECTION_ENV = re.compile(r"BoxMoving-(?P<task>.+)-train-v0")
 
 
@@ -242,8 +243,8 @@ def test_every_config_section_is_valid_and_builds_its_model(path):
 def test_zoo_continues_training_from_a_model_and_its_replay_buffer(zoo, tmp_path, capsys):
     """rl-zoo's ``-i model.zip`` with ``--save-replay-buffer``: the weights and the buffer carry over."""
     conf = write_config(tmp_path / "tiny.yml", {**TINY, "buffer_size": 2000})  # no wrap-around in 2 runs
-    common = ["--algo", "gcdqn", "--env", ENV, "-conf", str(conf), "-f", str(tmp_path / "logs"), "--seed", "0",
-              "--eval-freq", "-1", "--save-replay-buffer"]
+    common = ["--algo", "gcdqn", "--env", ENV, "-conf", str(conf), "-f", str(tmp_path / "logs"),
+              "--seed", "0", "--eval-freq", "-1", "--save-replay-buffer"]
     assert zoo("train", *common) == 0
     first = tmp_path / "logs" / "gcdqn" / f"{ENV}_1"
     assert zoo("train", *common, "-i", str(first / f"{ENV}.zip")) == 0

@@ -116,7 +116,8 @@ class CLearning(GoalConditionedAlgorithm):
             return F.logsigmoid(positive_logits), negative, negative_goal_logits
         weights = self.negative_weights(batch.next_observations["observation"], negative_goals)
         bootstrapped = self.gamma * weights * F.logsigmoid(negative_logits)
-        return (1.0 - self.gamma) * F.logsigmoid(positive_logits) + bootstrapped, negative, negative_goal_logits
+        return ((1.0 - self.gamma) * F.logsigmoid(positive_logits) + bootstrapped, negative,
+                negative_goal_logits)
 
     def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
         positive, negative, negative_goal_logits = self.classifier_terms(batch)

@@ -47,7 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     # `python -m analysis`: the analysis package (matplotlib, seaborn) loads only when it runs.
     commands.add_parser("play", help="play the env from the keyboard (options: sb3-stitch play --help)",
                         add_help=False).set_defaults(run=None)
-    commands.add_parser("analyze", help="write the analysis report of runs (options: sb3-stitch analyze --help)",
+    commands.add_parser("analyze",
+                        help="write the analysis report of runs (options: sb3-stitch analyze --help)",
                         add_help=False).set_defaults(run=None)
     return parser
 

@@ -8,7 +8,8 @@ from collections.abc import Callable
 
 
 def _bounded(text: str, cast: Callable[[str], float], low: float, strict: bool, kind: str) -> float:
-    """``text`` as a number of ``kind`` above ``low`` (argparse reports ``argument --option: must be ...``)."""
+    """``text`` as a number of ``kind`` above ``low``
+    (argparse reports ``argument --option: must be ...``)."""
     try:
         value = cast(text)
     except ValueError:

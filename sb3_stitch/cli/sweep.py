@@ -15,7 +15,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from sb3_stitch.cli.options import non_negative_float, non_negative_int, positive_float, positive_int, report_error
+from sb3_stitch.cli.options import (non_negative_float, non_negative_int, positive_float, positive_int,
+                                    report_error)
 
 if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Sweep
@@ -23,26 +24,27 @@ if TYPE_CHECKING:
 
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("spec", type=Path, metavar="SPEC.yml", help="sweep spec (see zoo_configs/sweeps/)")
-    parser.add_argument("--out", type=Path, default=None, help="root of the trials' run directories; None means "
-                                                               "runs/<spec name>")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="root of the trials' run directories; None means runs/<spec name>")
     parser.add_argument("--address", default=None,
-                        help="Ray cluster address HOST:PORT; None means RAY_ADDRESS, else a local Ray with this "
-                             "machine's CPUs")
-    parser.add_argument("--cpus-per-trial", type=positive_float, default=1, help="CPUs Ray reserves per trial")
+                        help="Ray cluster address HOST:PORT; None means RAY_ADDRESS, else a local Ray with "
+                             "this machine's CPUs")
+    parser.add_argument("--cpus-per-trial", type=positive_float, default=1,
+                        help="CPUs Ray reserves per trial")
     parser.add_argument("--gpus-per-trial", type=non_negative_float, default=0,
                         help="GPUs Ray reserves per trial (fractions share a GPU)")
     parser.add_argument("--max-concurrent", type=positive_int, default=None,
                         help="trials running at once; None means as many as the resources allow")
     parser.add_argument("--retries", type=non_negative_int, default=2,
-                        help="retries of a trial whose process or node died (it resumes from its checkpoint); "
-                             "a trial that fails with an error is reported, not retried")
+                        help="retries of a trial whose process or node died (it resumes from its "
+                             "checkpoint); a trial that fails with an error is reported, not retried")
     parser.add_argument("--num-threads", type=positive_int, default=1, help="torch threads per trial")
     parser.add_argument("--resume", action="store_true",
                         help="continue a sweep whose out directory holds trials: complete ones are skipped, "
                              "interrupted ones resume, new ones start")
     parser.add_argument("--dry-run", action="store_true",
-                        help="print the trials, each with what --resume would do with it (skip, resume, start) "
-                             "and its run state, and exit")
+                        help="print the trials, each with what --resume would do with it (skip, resume, "
+                             "start) and its run state, and exit")
     return parser
 
 
@@ -92,8 +94,8 @@ def summarize_sweep(out: Path, console: Console) -> None:
     from analysis.stats import final_summary, print_table, success_overview
 
     try:
-        print_table(success_overview(final_summary(load_runs(out))), "final success (IQM [95% CI] over seeds)",
-                    console)
+        print_table(success_overview(final_summary(load_runs(out))),
+                    "final success (IQM [95% CI] over seeds)", console)
     except (ValueError, FileNotFoundError) as error:
         console.print(f"no summary: {escape(str(error))}")
         return
@@ -122,8 +124,8 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
     existing = existing_trials(sweep)
     if existing and not args.resume:
         return report_error("sweep", f"{len(existing)} of the {len(sweep.trials)} trials already have run "
-                                     f"directories under {out}; pass --resume to continue the sweep (complete "
-                                     f"trials are skipped) or choose another --out")
+                                     f"directories under {out}; pass --resume to continue the sweep "
+                                     f"(complete trials are skipped) or choose another --out")
     result = run_sweep(sweep, args.cpus_per_trial, args.gpus_per_trial, args.max_concurrent, args.retries,
                        args.address, args.num_threads, console)
     for name, error in result.errors.items():

@@ -33,10 +33,11 @@ from sb3_stitch.common.off_policy import TARGETS, check_device
 from sb3_stitch.common.networks import PRECISIONS
 from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_logger import PROGRESS_FILE, RunLogState
-from sb3_stitch.common.run_state import COMPLETE, FAILED, INTERRUPTED, RUNNING, read_run_state, write_run_state
+from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING, read_run_state,
+                                         write_run_state)
 from sb3_stitch.config import (
-    SCALES, ConfigError, apply_overrides, check_section, config_path, constructor_parameters, load_config_file,
-    model_kwargs, parse_params, select_section,
+    SCALES, ConfigError, apply_overrides, check_section, config_path, constructor_parameters,
+    load_config_file, model_kwargs, parse_params, select_section,
 )
 
 N_EVALUATIONS = 10  # evaluations during training when --eval-freq is not given (the last at the end)
@@ -85,8 +86,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--eval-episodes", type=positive_int, default=200,
                         help="evaluation episodes per split")
     parser.add_argument("--eval-splits", nargs="+", choices=SPLITS, default=list(SPLITS),
-                        help="splits evaluated during training; tuning runs evaluate train alone, so the test "
-                             "split is never seen while hyperparameters are chosen")
+                        help="splits evaluated during training; tuning runs evaluate train alone, so the "
+                             "test split is never seen while hyperparameters are chosen")
     parser.add_argument("--checkpoint-freq", type=non_negative_int, default=None,
                         help=f"env steps (all envs together, rounded up to whole rollouts) between "
                              f"checkpoints; None means at every evaluation and at least every "
@@ -118,7 +119,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
 def variant_name(text: str) -> str:
     """A variant name usable as one directory level."""
     if not text or text in (".", "..") or "/" in text or text.startswith("seed_"):
-        raise argparse.ArgumentTypeError(f"must be a plain directory name (no '/', not 'seed_*'), got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be a plain directory name (no '/', not 'seed_*'), "
+                                         f"got {text!r}")
     return text
 
 
@@ -237,7 +239,8 @@ def rollout_size(train_freq: Any, n_envs: int) -> int:
 
 
 def checkpoint_settings(freq: int) -> dict[str, Any]:
-    """The ``checkpoint`` entry of ``config.yml``: env steps between checkpoints (0: none), wall-time bound."""
+    """The ``checkpoint`` entry of ``config.yml``: env steps between checkpoints (0: none), wall-time
+    bound."""
     return {"freq": freq, "max_interval_s": CHECKPOINT_INTERVAL_S if freq else None}
 
 
@@ -273,8 +276,9 @@ def _prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
         if not overwrite:
             state = read_run_state(run_dir)
             if state is not None and not state.is_complete:
-                raise ConfigError(f"run directory {run_dir} holds a run that is {state.describe()}; continue it "
-                                  f"with `sb3-stitch train --resume {run_dir}`, or pass --overwrite to replace it")
+                raise ConfigError(f"run directory {run_dir} holds a run that is {state.describe()}; "
+                                  f"continue it with `sb3-stitch train --resume {run_dir}`, or pass "
+                                  f"--overwrite to replace it")
             raise ConfigError(f"run directory {run_dir} already holds a run; pass --overwrite to replace it "
                               f"or choose another --seed / --run-dir")
         shutil.rmtree(run_dir)
@@ -304,7 +308,8 @@ def _session(request: TrainRequest, config: dict[str, Any], run_dir: Path, devic
     """Build the run's callbacks and, from ``checkpoint`` when resuming, the model and their states."""
     n_envs = request.n_envs
     evaluation = StitchingEvalCallback(request.task, eval_freq=max(config["eval"]["freq"] // n_envs, 1),
-                                       n_eval_episodes=config["eval"]["episodes"], seed=config["eval"]["seed"],
+                                       n_eval_episodes=config["eval"]["episodes"],
+                                       seed=config["eval"]["seed"],
                                        log_path=run_dir / runs.EVALUATIONS_FILE,
                                        splits=config["eval"].get("splits", SPLITS))
     support = SupportTracker(run_dir, track_pairs=config["support"]["track_pairs"])
@@ -345,17 +350,19 @@ def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
 
 
 # Options that --resume accepts: they extend the run or say where it runs, not what the experiment is.
-RESUME_OPTIONS = frozenset({"resume", "timesteps", "device", "num_threads", "checkpoint_freq", "no_progress_bar"})
+RESUME_OPTIONS = frozenset({"resume", "timesteps", "device", "num_threads", "checkpoint_freq",
+                            "no_progress_bar"})
 
 
 def _check_resume_options(args: argparse.Namespace) -> None:
     defaults = vars(add_train_arguments(argparse.ArgumentParser()).parse_args([]))
     for name, value in vars(args).items():
         if name in defaults and name not in RESUME_OPTIONS and value != defaults[name]:
-            raise ConfigError(f"--resume continues the run with the config stored in it; "
-                              f"--{name.replace('_', '-')} would change the experiment (only "
-                              f"{', '.join('--' + o.replace('_', '-') for o in sorted(RESUME_OPTIONS - {'resume'}))} "
-                              f"may be given)")
+            raise ConfigError(
+                f"--resume continues the run with the config stored in it; "
+                f"--{name.replace('_', '-')} would change the experiment (only "
+                f"{', '.join('--' + o.replace('_', '-') for o in sorted(RESUME_OPTIONS - {'resume'}))} "
+                f"may be given)")
 
 
 def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
@@ -386,9 +393,11 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
         raise ConfigError(f"run {run_dir} is complete at {done:,} env steps; pass --timesteps with a larger "
                           f"total to extend it")
     if request.n_timesteps < done:
-        raise ConfigError(f"--timesteps {request.n_timesteps:,} is below the {done:,} env steps the run has done")
+        raise ConfigError(f"--timesteps {request.n_timesteps:,} is below the {done:,} env steps the run "
+                          f"has done")
     if args.checkpoint_freq is not None:
-        freq = args.checkpoint_freq and whole_rollouts(args.checkpoint_freq, rollout, "--checkpoint-freq", console)
+        freq = args.checkpoint_freq and whole_rollouts(args.checkpoint_freq, rollout, "--checkpoint-freq",
+                                                       console)
         config["checkpoint"] = checkpoint_settings(freq)
     config["n_timesteps"] = request.n_timesteps
     runs.write_config(run_dir, config)
@@ -411,7 +420,8 @@ def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
         return _train(session, signals, console, progress_bar=not args.no_progress_bar)
 
 
-def _train(session: TrainingSession, signals: StopOnSignals, console: Console, progress_bar: bool = True) -> int:
+def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
+           progress_bar: bool = True) -> int:
     model, request, run_dir = session.model, session.request, session.run_dir
     total = request.n_timesteps
     title = f"{session.config['algo']} on {request.task.task_id}"
@@ -421,20 +431,22 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console, p
         write_run_state(run_dir, RUNNING, model.num_timesteps, total)
         if session.resumed_from is None:
             console.print(f"Training {title} for {total:,} env steps ({request.n_envs} envs; config "
-                          f"{request.conf} [{request.section}]) into {run_dir}", markup=False, highlight=False,
-                          soft_wrap=True)
+                          f"{request.conf} [{request.section}]) into {run_dir}", markup=False,
+                          highlight=False, soft_wrap=True)
         else:
             console.print(f"Resuming {title} in {run_dir} from its checkpoint at {model.num_timesteps:,} env "
                           f"steps, to {total:,}", markup=False, highlight=False, soft_wrap=True)
         start = time.perf_counter()
         try:
-            with warnings.catch_warnings():  # SB3's progress bar uses tqdm.rich, which warns that it is experimental
+            with warnings.catch_warnings():  # SB3's progress bar uses tqdm.rich,
+                                             # which warns that it is experimental
                 warnings.simplefilter("ignore", TqdmExperimentalWarning)
                 model.learn(total - model.num_timesteps, callback=[session.evaluation, session.support,
                                                                    session.checkpointer],
                             progress_bar=progress_bar, reset_num_timesteps=session.resumed_from is None)
         except Exception as error:
-            write_run_state(run_dir, FAILED, model.num_timesteps, total, error=f"{type(error).__name__}: {error}")
+            write_run_state(run_dir, FAILED, model.num_timesteps, total,
+                            error=f"{type(error).__name__}: {error}")
             raise
         seconds = time.perf_counter() - start
     if signals.received is not None and model.num_timesteps < total:

@@ -133,7 +133,8 @@ class Checkpoint:
         model.load_replay_buffer(self.path / BUFFER_FILE)
         for name, part in (parts or {}).items():
             if name not in state["parts"]:
-                raise CheckpointError(f"{self.path} holds no state for {name!r} (it has {sorted(state['parts'])})")
+                raise CheckpointError(f"{self.path} holds no state for {name!r} "
+                                      f"(it has {sorted(state['parts'])})")
             part.load_state_dict(state["parts"][name])
         set_random_states(state["random"])
         return model
@@ -153,7 +154,8 @@ def write_checkpoint(directory: str | os.PathLike, model: BaseAlgorithm,
     tmp.mkdir(parents=True)
     model.save(tmp / MODEL_FILE)
     model.save_replay_buffer(tmp / BUFFER_FILE)
-    state = {"random": random_states(), "env": pickle.dumps(model.get_env(), protocol=pickle.HIGHEST_PROTOCOL),
+    state = {"random": random_states(),
+             "env": pickle.dumps(model.get_env(), protocol=pickle.HIGHEST_PROTOCOL),
              "parts": {name: part.state_dict() for name, part in (parts or {}).items()}}
     with (tmp / STATE_FILE).open("wb") as handle:
         pickle.dump(state, handle, protocol=pickle.HIGHEST_PROTOCOL)
@@ -184,7 +186,8 @@ def read_checkpoint(directory: str | os.PathLike, verify_hashes: bool = True) ->
     directory = Path(directory)
     manifest_path = directory / MANIFEST_FILE
     if not manifest_path.is_file():
-        raise CheckpointError(f"{directory} is not a complete checkpoint: no {MANIFEST_FILE} (it is written last)")
+        raise CheckpointError(f"{directory} is not a complete checkpoint: no {MANIFEST_FILE} "
+                              f"(it is written last)")
     try:
         manifest = json.loads(manifest_path.read_text())
         files = manifest["files"]
@@ -265,7 +268,8 @@ class CheckpointCallback(BaseCallback):
         if steps == 0 or (self.last is not None and self.last.num_timesteps == steps):
             return
         by_steps = self._next_save is not None and steps >= self._next_save
-        by_time = self.max_interval is not None and time.monotonic() - self._last_save_time >= self.max_interval
+        by_time = (self.max_interval is not None
+                   and time.monotonic() - self._last_save_time >= self.max_interval)
         if by_steps or by_time:
             self.save()
 

@@ -198,8 +198,8 @@ class StitchingEvalCallback(BaseCallback):
             keep_csv_rows(self.log_path, self._rows_written)
 
     def evaluate(self) -> dict[str, Any]:
-        results = evaluate_stitching(self.model, self.task, self.n_eval_episodes, self.seed, self.deterministic,
-                                     splits=self.splits)
+        results = evaluate_stitching(self.model, self.task, self.n_eval_episodes, self.seed,
+                                     self.deterministic, splits=self.splits)
         results["timesteps"] = self.num_timesteps
         self.last_results = results
         self._evaluated_updates = getattr(self.model, "_n_updates", None)

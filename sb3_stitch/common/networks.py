@@ -181,7 +181,8 @@ class GridEncoding(nn.Module):
                 raise ValueError(f"cells must hold codes in 0..{N_CODES - 1}, got {int(low)}..{int(high)}")
         if self.features_per_cell == 1:
             # "raw" and "scaled": one feature per cell, a scaled cast is cheaper than a gather.
-            return cells.to(torch.float32).mul_(self.table[1, 0]) if self.encoding == "scaled" else cells.float()
+            return (cells.to(torch.float32).mul_(self.table[1, 0]) if self.encoding == "scaled"
+                    else cells.float())
         return F.embedding(cells.long(), self.table).flatten(-2)
 
     def extra_repr(self) -> str:

@@ -123,13 +123,14 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         _init_setup_model: bool = True,
     ) -> None:
         if temperature_goals not in TEMPERATURE_GOALS:
-            raise ValueError(f"temperature_goals must be one of {TEMPERATURE_GOALS}, got {temperature_goals!r}")
+            raise ValueError(f"temperature_goals must be one of {TEMPERATURE_GOALS}, "
+                             f"got {temperature_goals!r}")
         if temperature_batch_size is not None and (
             isinstance(temperature_batch_size, bool) or not isinstance(temperature_batch_size, int)
             or not 1 <= temperature_batch_size <= batch_size
         ):
-            raise ValueError(f"temperature_batch_size must be None or an integer in [1, batch_size={batch_size}], "
-                             f"got {temperature_batch_size!r}")
+            raise ValueError(f"temperature_batch_size must be None or an integer in "
+                             f"[1, batch_size={batch_size}], got {temperature_batch_size!r}")
         if not 0.0 < tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {tau}")
         if not 0.0 < gamma < 1.0:
@@ -227,7 +228,8 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         for _ in range(gradient_steps):
             batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             loss, logs, random_goal_logits = self.critic_loss(batch)
-            temperature_loss = self.policy.temperature.loss(self._temperature_logits(batch, random_goal_logits))
+            temperature_loss = self.policy.temperature.loss(
+                self._temperature_logits(batch, random_goal_logits))
             # The temperature loss reads detached logits and the critic loss ignores log_alpha, so one
             # backward pass fills the two disjoint parameter sets.
             for optimizer in optimizers:
@@ -248,7 +250,8 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         for key, value in sums.items():
             self.logger.record(f"train/{key}", float(value) / max(gradient_steps, 1))
 
-    def _temperature_logits(self, batch: GoalReplaySamples, random_goal_logits: th.Tensor | None) -> th.Tensor:
+    def _temperature_logits(self, batch: GoalReplaySamples,
+                            random_goal_logits: th.Tensor | None) -> th.Tensor:
         """Detached logits the temperature loss measures the policy's entropy on.
 
         See ``temperature_goals`` and ``temperature_batch_size``.
@@ -374,8 +377,8 @@ def reward_functions(env: VecEnv | None):
     goal_key = getattr(env, "goal_key", None)
     if compute_reward is None:
         if not env.has_attr("compute_reward"):
-            raise ValueError("env must provide a vectorised compute_reward(achieved_goal, desired_goal, info), "
-                             "as a GoalEnv does: relabeled goals need their rewards recomputed")
+            raise ValueError("env must provide a vectorised compute_reward(achieved_goal, desired_goal, "
+                             "info), as a GoalEnv does: relabeled goals need their rewards recomputed")
         compute_reward = env.get_attr("compute_reward", indices=[0])[0]
         if env.has_attr("goal_key"):
             goal_key = env.get_attr("goal_key", indices=[0])[0]

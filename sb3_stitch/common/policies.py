@@ -37,13 +37,14 @@ def resolve_critic(net_arch: str | dict[str, Any] | list[int] | tuple[int, ...] 
         net_arch = "small"
     if isinstance(net_arch, str):
         if net_arch not in CRITIC_SIZES:
-            raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)}, a list of hidden sizes or a dict "
-                             f"with 'arch', got {net_arch!r}")
+            raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)}, a list of hidden sizes or "
+                             f"a dict with 'arch', got {net_arch!r}")
         return dict(CRITIC_SIZES[net_arch])
     if isinstance(net_arch, (list, tuple)):
         if not net_arch or any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1
                                for n in net_arch):
-            raise ValueError(f"net_arch as a list must hold positive layer widths, e.g. [256, 256], got {net_arch!r}")
+            raise ValueError(f"net_arch as a list must hold positive layer widths, e.g. [256, 256], "
+                             f"got {net_arch!r}")
         return {"arch": "mlp", "hidden_sizes": tuple(int(n) for n in net_arch)}
     if not isinstance(net_arch, dict) or "arch" not in net_arch:
         raise ValueError(f"net_arch must be one of {sorted(CRITIC_SIZES)}, a list of hidden sizes or a dict "
@@ -141,7 +142,8 @@ class GoalConditionedPolicy(BasePolicy):
         """An ensemble of ``n_critics`` networks of the configured architecture and precision."""
         kwargs = dict(self.net_arch)
         arch = kwargs.pop("arch")
-        return make_ensemble_network(arch, self.n_critics, in_dim, out_dim, precision=self.precision, **kwargs)
+        return make_ensemble_network(arch, self.n_critics, in_dim, out_dim, precision=self.precision,
+                                     **kwargs)
 
     @property
     def grid_features(self) -> int:
@@ -193,8 +195,8 @@ class GoalConditionedPolicy(BasePolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,
-                    optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding, n_critics=self.n_critics,
-                    target_entropy=self.target_entropy, init_alpha=self.init_alpha,
+                    optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding,
+                    n_critics=self.n_critics, target_entropy=self.target_entropy, init_alpha=self.init_alpha,
                     temperature_lr=self.temperature_lr, precision=self.precision)
         return data
 

@@ -26,8 +26,8 @@ def check_goal_spaces(observation_space: spaces.Space, action_space: spaces.Spac
         not isinstance(observation_space[key], spaces.Box) or observation_space[key].dtype != np.uint8
         for key in GOAL_KEYS
     ):
-        raise ValueError(f"observation, achieved_goal and desired_goal must be uint8 Box spaces of one shape, "
-                         f"got {observation_space}")
+        raise ValueError(f"observation, achieved_goal and desired_goal must be uint8 Box spaces of one "
+                         f"shape, got {observation_space}")
     if not isinstance(action_space, spaces.Discrete):
         raise ValueError(f"action space must be spaces.Discrete (action_space), got {action_space}")
 

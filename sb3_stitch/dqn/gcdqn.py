@@ -65,7 +65,8 @@ class GCDQN(GoalConditionedAlgorithm):
 
     def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
         targets = self.td_targets(batch)
-        q_values = self.policy.action_values(batch.observations["observation"], batch.observations["desired_goal"])
+        q_values = self.policy.action_values(batch.observations["observation"],
+                                             batch.observations["desired_goal"])
         actions = batch.actions.view(1, -1, 1).expand(q_values.shape[0], -1, 1)
         q_taken = q_values.gather(2, actions.long()).squeeze(2)
         loss = F.mse_loss(q_taken, targets.expand_as(q_taken))

@@ -40,7 +40,8 @@ REFRESH_S = 1.0
 
 @dataclass
 class SweepResult:
-    """What happened to each trial: ``complete``, ``skipped``, ``interrupted`` or ``failed`` (with the error)."""
+    """What happened to each trial: ``complete``, ``skipped``, ``interrupted`` or ``failed`` (with the
+    error)."""
 
     states: dict[str, str] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
@@ -77,7 +78,8 @@ def init_ray(address: str | None) -> None:
     ray.init(address=address, **kwargs)
 
 
-def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialProgress], started: float) -> Table:
+def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialProgress],
+                   started: float) -> Table:
     """The live table: one row per trial, and the time left in the caption."""
     table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials", expand=False)
     for column in ("trial", "state", "env steps", "steps/s", "train", "test", "retries"):
@@ -99,9 +101,9 @@ def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialP
     return table
 
 
-def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0, max_concurrent: int | None = None,
-              retries: int = 2, address: str | None = None, num_threads: int = 1,
-              console: Console | None = None) -> SweepResult:
+def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0,
+              max_concurrent: int | None = None, retries: int = 2, address: str | None = None,
+              num_threads: int = 1, console: Console | None = None) -> SweepResult:
     """Run every trial of ``sweep`` that is not complete yet; returns what happened to each."""
     import ray
 

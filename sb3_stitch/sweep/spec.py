@@ -89,7 +89,8 @@ def split_algo_label(label: str, where: str) -> tuple[str, str | None]:
     if name in algorithms_with("target") and target in ("td", "mc"):
         return name, target
     valid = sorted([*(a for a in ALGORITHMS if a not in algorithms_with("target")),
-                    *(f"{a}_{t}" for a in algorithms_with("target") for t in ("td", "mc")), *algorithms_with("target")])
+                    *(f"{a}_{t}" for a in algorithms_with("target") for t in ("td", "mc")),
+                    *algorithms_with("target")])
     raise SpecError(f"{where}: unknown algorithm {label!r}; valid: {valid}")
 
 
@@ -107,7 +108,8 @@ def _option_args(dest: str, value: Any, actions: Mapping[str, argparse.Action], 
 
 
 def _flatten(overrides: Mapping[str, Any], prefix: str = "") -> list[str]:
-    """Nested overrides as ``--params`` entries: {"policy_kwargs": {"energy": "l2"}} -> policy_kwargs.energy=l2."""
+    """Nested overrides as ``--params`` entries: {"policy_kwargs": {"energy": "l2"}} ->
+    policy_kwargs.energy=l2."""
     items = []
     for key, value in overrides.items():
         if isinstance(value, Mapping) and value:
@@ -122,10 +124,12 @@ def _axis_values(name: str, values: Any, where: str) -> list[Any] | dict[str, An
         if isinstance(values, list) and all(isinstance(v, str) for v in values):
             return {v: None for v in values}  # names only, defined in axes
         if not isinstance(values, Mapping) or not values:
-            raise SpecError(f"{where}.variant must map variant names to overrides (or list names), got {values!r}")
+            raise SpecError(f"{where}.variant must map variant names to overrides (or list names), "
+                            f"got {values!r}")
         for variant, overrides in values.items():
             if overrides is not None and not isinstance(overrides, Mapping):
-                raise SpecError(f"{where}.variant.{variant} must be a mapping of overrides, got {overrides!r}")
+                raise SpecError(f"{where}.variant.{variant} must be a mapping of overrides, "
+                                f"got {overrides!r}")
         return dict(values)
     if not isinstance(values, list):
         values = [values]
@@ -205,8 +209,8 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
     seen: dict[Path, str] = {}
     for trial, (combo, label) in zip(trials, combos):
         if trial.run_dir in seen:
-            raise SpecError(f"{label}: two trials map to one run directory {trial.run_dir} ({seen[trial.run_dir]} "
-                            f"and {combo}); give them different variants")
+            raise SpecError(f"{label}: two trials map to one run directory {trial.run_dir} "
+                            f"({seen[trial.run_dir]} and {combo}); give them different variants")
         seen[trial.run_dir] = str(combo)
     return Sweep(name, out, tuple(trials))
 
@@ -223,8 +227,9 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: lis
     params = dict(task.params)
     cli_task = {key: params[key] for key in TASK_OPTIONS if params.get(key) is not None}
     if make_task(task.regime, **cli_task).task_id != task_id:
-        raise SpecError(f"{where}.task: {task_id!r} sets more than sb3-stitch train can pass (grid size, boxes, "
-                        f"boxes on target); use ids of the form regime-gN-bK[-mM], e.g. {task.task_id.split('-q')[0]}")
+        raise SpecError(f"{where}.task: {task_id!r} sets more than sb3-stitch train can pass (grid size, "
+                        f"boxes, boxes on target); use ids of the form regime-gN-bK[-mM], "
+                        f"e.g. {task.task_id.split('-q')[0]}")
     seed = combo.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"{where}.seed: seeds are non-negative integers, got {seed!r}")
@@ -238,8 +243,8 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: lis
         try:
             conf = str(combo["conf"]).format(algo=algo, label=label)
         except (KeyError, IndexError, ValueError) as error:
-            raise SpecError(f"{where}.conf: {combo['conf']!r} is not a valid template ({error!r}); it may use "
-                            f"{{algo}} (e.g. gcdqn) and {{label}} (e.g. gcdqn_td)") from None
+            raise SpecError(f"{where}.conf: {combo['conf']!r} is not a valid template ({error!r}); "
+                            f"it may use {{algo}} (e.g. gcdqn) and {{label}} (e.g. gcdqn_td)") from None
         argv += ["--conf", str(Path(conf).resolve())]
     if "critic" in combo:
         argv += ["--critic", str(combo["critic"])]

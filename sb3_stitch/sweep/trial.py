@@ -54,7 +54,8 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None) -> str:
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
 
 
-def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike, num_threads: int = 1) -> dict[str, Any]:
+def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike,
+              num_threads: int = 1) -> dict[str, Any]:
     """Run, resume or skip the trial whose ``sb3-stitch train`` command line is ``argv``.
 
     Returns a summary ``{"state", "num_timesteps", "attempt", "host", "pid"}``. Raises
@@ -77,7 +78,8 @@ def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike, num
             # attempt on another host (whose pid cannot be checked from here) belongs to a dead process.
             write_run_state(run_dir, INTERRUPTED, state.num_timesteps, state.n_timesteps)
         checkpoint = latest_checkpoint(run_dir / CHECKPOINT_DIR, verify_hashes=False)
-        start = f"checkpoint at {checkpoint.num_timesteps:,} env steps" if checkpoint else "step 0 (no checkpoint)"
+        start = (f"checkpoint at {checkpoint.num_timesteps:,} env steps" if checkpoint
+                 else "step 0 (no checkpoint)")
         line = f"attempt {attempt} {where}: resuming from the {start}"
         command = ["--resume", str(run_dir), "--no-progress-bar", "--num-threads", str(num_threads)]
     else:
@@ -90,7 +92,8 @@ def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike, num
         with contextlib.redirect_stderr(log):
             status = run_train(args, Console(file=log, width=120, force_terminal=False))
     final = read_run_state(run_dir)
-    summary = {"state": final.state if final else "failed", "num_timesteps": final.num_timesteps if final else 0,
+    summary = {"state": final.state if final else "failed",
+               "num_timesteps": final.num_timesteps if final else 0,
                "attempt": attempt, "host": socket.gethostname(), "pid": os.getpid(), "skipped": False}
     if status == 0 or status in STOPPED_STATUSES:
         return summary
