@@ -102,7 +102,10 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     """Final success per (task, agent): IQM [95% stratified bootstrap CI] on train, test, gap; greedy too.
 
     Boltzmann success (the paper's metric) is the last training-time evaluation of ``evaluations.csv``;
-    greedy success is the records' ``greedy_success`` (same number of episodes, measured at export).
+    greedy success is the records' ``greedy_success`` (same number of episodes, measured at export),
+    and ``greedy_test_stuck`` the mean over seeds of the share of greedy test failures stuck in a loop
+    (``greedy_failures_looping``): where greedy success falls far below Boltzmann success, it says
+    whether the greedy policy freezes rather than wanders.
     """
     keys = ["task", "algo"]
     records = find_run_dirs(records)  # a list: read twice below
@@ -121,6 +124,8 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     for split in ("train", "test"):
         rows = greedy_iqm[greedy_iqm["split"] == split].set_index(keys)
         table[f"greedy {split}"] = rows["iqm"].reindex(table.index).round(3)
+    stuck = greedy[greedy["split"] == "test"].groupby(keys)["greedy_failures_looping"].mean()
+    table["greedy_test_stuck"] = stuck.reindex(table.index).round(3)
     table = table.join(converged(df).set_index(keys)[["train_at_80", "converged"]])
     table["train_at_80"] = table["train_at_80"].round(3)
     return table.reset_index()

@@ -266,6 +266,29 @@ def closed_vs_open(init_grids: np.ndarray, support: SupportIndex,
     return ClosedOpen(closed, fraction, "closed" if fraction >= threshold else "open", threshold)
 
 
+# ------------------------------------------------------------------------------------- loops
+LOOP_WINDOW = 10  # steps at the end of an episode that must repeat for it to count as stuck
+
+
+def ends_in_loop(rollouts: Rollouts, window: int = LOOP_WINDOW) -> np.ndarray:
+    """Per episode, whether its last ``window`` states go round a fixed point or a two-state cycle.
+
+    Each of those states equals the state two steps before it (a no-op repeated, e.g. picking up where
+    there is no box, or two actions undoing each other). A deterministic policy in such a loop never
+    leaves it, so a greedy policy that fails this way is stuck, not slow; Boltzmann sampling escapes it.
+    An episode of fewer than ``window + 1`` steps never qualifies (its first two states have no state two
+    steps before them).
+    """
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+        raise ValueError(f"window must be a positive integer, got {window!r}")
+    steps = np.arange(rollouts.states.shape[1])
+    last = rollouts.lengths[:, None]
+    in_window = (steps > last - window) & (steps <= last)  # the last ``window`` states of each episode
+    repeats = np.zeros(rollouts.states.shape[:2], dtype=bool)
+    repeats[:, 2:] = (rollouts.states[:, 2:] == rollouts.states[:, :-2]).all(axis=2)
+    return (repeats | ~in_window).all(axis=1)
+
+
 # ---------------------------------------------------------------------------------- optimality
 def optimality_ratio(rollouts: Rollouts, optimal: np.ndarray | None = None) -> np.ndarray:
     """Steps to first success over the optimal length, per episode (>= 1; nan if never solved).

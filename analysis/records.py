@@ -7,8 +7,9 @@ fresh machine, so they are committed as records: per run, a folder with
 - ``config.yml``, ``evaluations.csv`` and ``run_state.json``, copied unchanged (so a record is a run
   directory without a model, and :func:`analysis.runs.load_runs` reads it as one);
 - ``record.json``: figures measured once, at export time, from the model and the training support:
-  greedy success per split, the support's size and coverage, the closed / open label of the test split,
-  and the off-support statistics of the test rollouts;
+  greedy success per split and the share of greedy failures stuck in a loop, the support's size and
+  coverage, the closed / open label of the test split, and the off-support statistics of the test
+  rollouts;
 - ``episodes.csv``: one row per rolled-out episode (split, success, off-support fraction, first step
   off support, first solved step), for the off-support figures.
 
@@ -30,11 +31,11 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from analysis.measures import closed_vs_open, coverage, episode_table, off_support
+from analysis.measures import closed_vs_open, coverage, ends_in_loop, episode_table, off_support
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.tasks import task_from_id
-from sb3_stitch.common.evaluation import check_splits, evaluate_stitching, split_seed
+from sb3_stitch.common.evaluation import check_splits, split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.run_state import STATE_FILE
 from sb3_stitch.common.support import SupportIndex
@@ -52,7 +53,8 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     """The record figures of one run (``record.json``) and its per-episode table (``episodes.csv``).
 
     Boltzmann rollouts (the paper's metric) give the per-episode table and the off-support figures;
-    greedy success comes from a second evaluation with ``deterministic=True`` on the same layouts.
+    greedy rollouts (``deterministic=True``, the same layouts) give greedy success and the share of
+    greedy failures stuck in a loop (:func:`~analysis.measures.ends_in_loop`).
     Each split uses its :func:`~sb3_stitch.common.evaluation.split_seed` in both. Only the splits the run
     evaluated during training (``eval.splits`` of its config) are measured: a tuning run's record never
     sees the test split.
@@ -76,9 +78,10 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
         }
         if split == "test":
             closed = closed_vs_open(rollouts.init_grids, support)
-    greedy = evaluate_stitching(model, task, n_episodes, seed, deterministic=True, splits=splits)
-    for split in splits:
-        per_split[split]["greedy_success"] = greedy[split].success
+        greedy = rollout(model, task.config(split), n_episodes, split_seed(seed, split), deterministic=True)
+        per_split[split]["greedy_success"] = float(greedy.success.mean())
+        per_split[split]["greedy_failures_looping"] = float(ends_in_loop(greedy)[~greedy.success].mean()
+                                                            if not greedy.success.all() else np.nan)
     covered = coverage(support, task.config("train"))
     record = {
         "run": {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
@@ -173,7 +176,8 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
                          "test_label": setup.get("label"),
                          "test_closed_fraction": setup.get("closed_fraction"),
                          "record_dir": str(record_dir)})
-    return pd.DataFrame(rows).astype({"success_stayed": float, "success_left": float})
+    return pd.DataFrame(rows).astype({"success_stayed": float, "success_left": float,
+                                      "greedy_failures_looping": float})
 
 
 def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:

@@ -13,7 +13,7 @@ import pytest
 
 from envs.keys import state_keys
 from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
-                               episode_table, off_support, optimality_ratio, pair_novelty,
+                               ends_in_loop, episode_table, off_support, optimality_ratio, pair_novelty,
                                reachable_state_count, reachable_states, state_count, state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
 from sb3_stitch.common.rollouts import Rollouts, rollout
@@ -180,6 +180,27 @@ def test_the_episode_table_has_each_episodes_success_and_first_steps() -> None:
     assert table.to_dict("list") == {"split": ["test", "test"], "episode": [0, 1], "success": [1, 0],
                                      "off_support_fraction": [0.0, 0.3333], "first_off_step": [-1, 2],
                                      "first_success_step": [3, -1]}
+
+
+def test_an_episode_ends_in_a_loop_when_its_last_states_repeat_with_period_two_at_most() -> None:
+    # Episodes of a 3x3 grid, told apart by where the agent (code 4) stands at each step: frozen from
+    # step 2, a two-state cycle from step 2, a three-state cycle, a walk that ends standing still for 8
+    # states (the last 6 equal the state two steps before), all of 14 steps; and a 9-step episode that
+    # never moves (long enough for a window of 8 at most).
+    positions = [[0, 1] + [2] * 13, [0, 1] + [2, 5] * 6 + [2], [0, 1, 2] * 5,
+                 [0, 1, 2, 5, 8, 7, 3] + [4] * 8, [0] * 15]
+    states = np.zeros((5, 15, 9), dtype=np.uint8)
+    for e, path in enumerate(positions):
+        states[e, np.arange(15), path] = 4
+    lengths = np.array([14, 14, 14, 14, 9])
+    rollouts = Rollouts(states, np.zeros((5, 9), np.uint8), np.zeros((5, 14), np.int8),
+                        np.zeros((5, 14), np.float32), lengths, np.full(5, -1), np.zeros(5, bool),
+                        np.zeros((5, 3, 3), np.int8))
+    assert ends_in_loop(rollouts).tolist() == [True, True, False, False, False]
+    assert ends_in_loop(rollouts, window=6).tolist() == [True, True, False, True, True]
+    assert ends_in_loop(rollouts, window=8)[4] and not ends_in_loop(rollouts, window=9)[4]
+    with pytest.raises(ValueError, match="window must be a positive integer"):
+        ends_in_loop(rollouts, window=0)
 
 
 def test_pair_novelty_on_a_hand_built_support() -> None:

@@ -14,7 +14,7 @@ import yaml
 from algo_fixtures import TINY_CONFIG
 from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, converged, experiment_table, replace_block,
                                   support_table, choose_settings, tuned_section, tuning_table)
-from analysis.records import export_records
+from analysis.records import export_records, load_records
 from analysis.runs import load_runs
 from analysis.stats import iqm, markdown_table
 from sb3_stitch.cli import main as cli_main
@@ -157,7 +157,7 @@ def records(tmp_path_factory) -> Path:
 def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence(records):
     table = experiment_table(records, reps=200)
     assert list(table.columns) == ["task", "algo", "train", "test", "gap", "n_seeds", "greedy train",
-                                   "greedy test", "train_at_80", "converged"]
+                                   "greedy test", "greedy_test_stuck", "train_at_80", "converged"]
     (row,) = table.itertuples(index=False)
     assert row.algo == "gcdqn_td" and row.n_seeds == 3
     df = load_runs(records)
@@ -167,6 +167,8 @@ def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence
         assert getattr(row, split).startswith(f"{expected:.3f} [")
     assert row.task == "few_to_many-g3-b2-m1"
     assert 0.0 <= row._6 <= 1.0 and 0.0 <= row._7 <= 1.0  # greedy train / test IQM
+    looping = load_records(records).query("split == 'test'")["greedy_failures_looping"]
+    assert looping.notna().any() and row.greedy_test_stuck == pytest.approx(looping.mean(), abs=5e-4)
     assert experiment_table(iter([records]), reps=200).equals(table)  # an iterable is read once
 
 
@@ -200,7 +202,8 @@ def with_episodes(run_dir: Path, test_episodes: list[tuple[int, int, int]], cove
         "run": run, "support": {"n_states": 10, "coverage": coverage, "n_reachable": 10},
         "test_setup": {"label": label, "closed_fraction": closed_fraction},
         "splits": {"test": {"success": success.mean(), "left_support": 0.0, "off_support_fraction": 0.0,
-                            "success_stayed": None, "success_left": None, "greedy_success": 0.0}}}))
+                            "success_stayed": None, "success_left": None, "greedy_success": 0.0,
+                            "greedy_failures_looping": None}}}))
     pd.DataFrame({"split": "test", "episode": range(len(test_episodes)), "success": success,
                   "off_support_fraction": np.where(first_off < 0, 0.0, 0.5), "first_off_step": first_off,
                   "first_success_step": first_solved}).to_csv(run_dir / "episodes.csv", index=False)

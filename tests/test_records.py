@@ -58,6 +58,9 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
         assert figures["left_support"] == pytest.approx((rows["first_off_step"] >= 0).mean())
         assert figures["off_support_fraction"] == pytest.approx(rows["off_support_fraction"].mean(), abs=1e-4)
         assert 0.0 <= figures["greedy_success"] <= 1.0
+        # A share of the greedy failures; None (JSON for nan) only when greedy solved every episode.
+        assert (figures["greedy_failures_looping"] is None) == (figures["greedy_success"] == 1.0)
+        assert figures["greedy_failures_looping"] is None or 0.0 <= figures["greedy_failures_looping"] <= 1.0
         # An episode that never left the support has no first off-support step and no off-support state.
         stayed = rows["first_off_step"] < 0
         assert (rows.loc[stayed, "off_support_fraction"] == 0).all()
