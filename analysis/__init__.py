@@ -13,9 +13,9 @@
 
 from envs.keys import decode_keys, goal_keys, key_layout, pair_keys, state_keys
 from analysis.measures import (CLOSED_THRESHOLD, ClosedOpen, Coverage, OffSupport, PairNovelty,
-                               closed_vs_open, coverage, critic_rank_correlation, ends_in_loop, off_support,
-                               optimality_ratio, pair_novelty, reachable_state_count, reachable_states,
-                               state_count, state_distances)
+                               closed_vs_open, coverage, critic_rank_correlation, ends_in_loop,
+                               failures_looping, off_support, optimality_ratio, pair_novelty,
+                               reachable_state_count, reachable_states, state_count, state_distances)
 from analysis.planner import (Plans, bfs_lengths, optimal_lengths, optimal_lengths_from, optimal_plans,
                               optimal_plans_from)
 from sb3_stitch.common.rollouts import Rollouts, rollout
@@ -27,8 +27,8 @@ from sb3_stitch.common.tracker import SupportTracker
 __all__ = [
     "CLOSED_THRESHOLD", "ClosedOpen", "Coverage", "KeyCounts", "OffSupport", "PairNovelty", "Plans",
     "Rollouts", "SupportIndex", "SupportTracker", "bfs_lengths", "closed_vs_open", "coverage",
-    "critic_rank_correlation", "decode_keys", "ends_in_loop", "final_summary", "final_values",
-    "find_run_dirs",
+    "critic_rank_correlation", "decode_keys", "ends_in_loop", "failures_looping", "final_summary",
+    "final_values", "find_run_dirs",
     "goal_keys", "iqm", "iqm_ci", "key_layout", "learning_curves", "load_model", "load_runs",
     "off_support", "optimal_lengths", "print_summary", "save_table", "summarize",
     "optimal_lengths_from", "optimal_plans", "optimal_plans_from", "optimality_ratio", "pair_keys",

@@ -103,7 +103,7 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
 
     Boltzmann success (the paper's metric) is the last training-time evaluation of ``evaluations.csv``;
     greedy success is the records' ``greedy_success`` (same number of episodes, measured at export),
-    and ``greedy_test_stuck`` the mean over seeds of the share of greedy test failures stuck in a loop
+    and ``greedy test stuck`` the mean over seeds of the share of greedy test failures stuck in a loop
     (``greedy_failures_looping``): where greedy success falls far below Boltzmann success, it says
     whether the greedy policy freezes rather than wanders.
     """
@@ -125,7 +125,7 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
         rows = greedy_iqm[greedy_iqm["split"] == split].set_index(keys)
         table[f"greedy {split}"] = rows["iqm"].reindex(table.index).round(3)
     stuck = greedy[greedy["split"] == "test"].groupby(keys)["greedy_failures_looping"].mean()
-    table["greedy_test_stuck"] = stuck.reindex(table.index).round(3)
+    table["greedy test stuck"] = stuck.reindex(table.index).round(3)
     table = table.join(converged(df).set_index(keys)[["train_at_80", "converged"]])
     table["train_at_80"] = table["train_at_80"].round(3)
     return table.reset_index()
@@ -215,7 +215,7 @@ SUPPORT_COLUMNS = {
     "off_fraction_successes": "off-support share of states, successes",
     "off_fraction_failures": "off-support share of states, failures",
     "first_off_step_failures": "first off-support step of failures (median)",
-    "first_off_step_successes": "first off-support step of successes (median)",
+    "first_off_step_successes": "first off-support step of successes, while solving (median)",
 }
 
 
@@ -239,8 +239,8 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     after the task was done says nothing about stitching), the success rate of the episodes that stayed
     and that left, the mean share of an episode's states that are off support for successes and for
     failures (where every episode leaves, as in Quarters with several boxes, how far it strays is what
-    separates them), and the median first off-support step (from 0)
-    of the failures and of the successes that left (whether failures leave the support earlier).
+    separates them), and the median first off-support step (from 0) of the failures and of the
+    successes that left before they were solved (whether failures leave the support earlier).
     """
     records = find_run_dirs(records)  # a list: read twice below
     figures = load_records(records)
@@ -253,6 +253,7 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     for (task, algo), group in episodes.groupby(["task", "algo"], sort=True):
         runs = test[(test["task"] == task) & (test["algo"] == algo)]
         success, left = group["success"].astype(bool), group["left_support"]
+        while_solving = group["left_before_solved"]
         rows.append({
             "task": task, "algo": algo,
             "support_coverage": runs["support_coverage"].mean(),
@@ -260,12 +261,12 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
             "test_closed_fraction": runs["test_closed_fraction"].mean(),
             "success": success.mean(), "left_support": left.mean(),
             "failures_left": left[~success].mean(),
-            "successes_left_solving": group.loc[success, "left_before_solved"].mean(),
+            "successes_left_solving": while_solving[success].mean(),
             "success_stayed": success[~left].mean(), "success_left": success[left].mean(),
             "off_fraction_successes": group.loc[success, "off_support_fraction"].mean(),
             "off_fraction_failures": group.loc[~success, "off_support_fraction"].mean(),
-            "first_off_step_failures": group.loc[left & ~success, "first_off_step"].median(),
-            "first_off_step_successes": group.loc[left & success, "first_off_step"].median(),
+            "first_off_step_failures": group.loc[while_solving & ~success, "first_off_step"].median(),
+            "first_off_step_successes": group.loc[while_solving & success, "first_off_step"].median(),
         })
     table = pd.DataFrame(rows)
     numbers = [column for column in SUPPORT_COLUMNS if column != "test_label"]

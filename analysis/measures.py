@@ -204,8 +204,7 @@ def off_support(rollouts: Rollouts, support: SupportIndex) -> OffSupport:
 
 
 def episode_table(split: str, rollouts: Rollouts, off: OffSupport) -> pd.DataFrame:
-    """One row per rolled-out episode of ``split``: its success, when it was first solved and left the
-    support.
+    """One row per rolled-out episode of ``split``: success, first solved and first off-support steps.
 
     The per-episode table that run records (``episodes.csv``) and reports (``rollout_episodes.csv``)
     both write, so the two read back the same way. Columns: ``split``, ``episode`` (from 0),
@@ -287,6 +286,11 @@ def ends_in_loop(rollouts: Rollouts, window: int = LOOP_WINDOW) -> np.ndarray:
     repeats = np.zeros(rollouts.states.shape[:2], dtype=bool)
     repeats[:, 2:] = (rollouts.states[:, 2:] == rollouts.states[:, :-2]).all(axis=2)
     return (repeats | ~in_window).all(axis=1)
+
+
+def failures_looping(rollouts: Rollouts, window: int = LOOP_WINDOW) -> float:
+    """The share of the failed episodes that end in a loop (:func:`ends_in_loop`); nan without failures."""
+    return _rate(ends_in_loop(rollouts, window)[~rollouts.success])
 
 
 # ---------------------------------------------------------------------------------- optimality

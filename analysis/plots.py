@@ -68,6 +68,12 @@ def _require(df: pd.DataFrame, columns: Sequence[str], name: str) -> None:
         raise ValueError(f"{name} is empty: nothing to plot")
 
 
+def _require_test_split(episodes: pd.DataFrame) -> None:
+    if "split" in episodes.columns and (episodes["split"] != "test").any():
+        raise ValueError(f"episodes must be test-split rows, "
+                         f"got the splits {sorted(episodes['split'].unique())}")
+
+
 def _figure(n_rows: int, n_cols: int, style: str = "whitegrid", **kwargs) -> tuple[Figure, np.ndarray]:
     """An Agg-backed figure with a ``(n_rows, n_cols)`` array of axes in a seaborn style."""
     fig = Figure(figsize=(PANEL_SIZE[0] * n_cols, PANEL_SIZE[1] * n_rows))
@@ -356,9 +362,7 @@ def plot_failure_causes(episodes: pd.DataFrame, path: str | Path | None = None) 
         left_support``) on tasks that differ only in their number of boxes.
     """
     _require(episodes, ("algo", "task", "success", "left_support"), "episodes")
-    if "split" in episodes.columns and (episodes["split"] != "test").any():
-        raise ValueError(f"episodes must be test-split rows, "
-                         f"got the splits {sorted(episodes['split'].unique())}")
+    _require_test_split(episodes)
     table = _by_box_count(episodes)
     success, left = table["success"].astype(bool), table["left_support"].astype(bool)
     outcome = np.select([success & ~left, success & left, ~success & ~left], OUTCOMES[:3], OUTCOMES[3])
@@ -381,35 +385,38 @@ def plot_failure_causes(episodes: pd.DataFrame, path: str | Path | None = None) 
 
 
 def plot_first_off_support(episodes: pd.DataFrame, path: str | Path | None = None) -> Figure:
-    """When test episodes first leave the training support, per box count, one panel per algorithm.
+    """When test episodes first leave the training support while solving, per box count and algorithm.
 
-    Box plots of the first off-support step (0 = the start state) of the episodes that left, successes
-    and failures side by side in their :func:`plot_failure_causes` colours: failures that leave earlier
-    than successes drifted off the support before the composed behaviour could finish.
+    Box plots of the first off-support step (0 = the start state) of the episodes that left before
+    they were solved (``left_before_solved``: episodes run on after the goal is reached, and a visit
+    after that says nothing about stitching), successes and failures side by side in their
+    :func:`plot_failure_causes` colours. A box count where no episode of an algorithm left while
+    solving has no box in its panel.
 
     Parameters
     ----------
     episodes : pandas.DataFrame
         Test-split rows of :func:`analysis.records.load_episodes` (``algo, task, success,
-        first_off_step``; -1 for an episode that never left) on tasks that differ only in their number
-        of boxes.
+        first_off_step, left_before_solved``) on tasks that differ only in their number of boxes.
     """
-    _require(episodes, ("algo", "task", "success", "first_off_step"), "episodes")
-    if "split" in episodes.columns and (episodes["split"] != "test").any():
-        raise ValueError(f"episodes must be test-split rows, "
-                         f"got the splits {sorted(episodes['split'].unique())}")
-    left = episodes[episodes["first_off_step"] >= 0]
+    _require(episodes, ("algo", "task", "success", "first_off_step", "left_before_solved"), "episodes")
+    _require_test_split(episodes)
+    table = _by_box_count(episodes)
+    left = table[table["left_before_solved"].astype(bool)]
     if left.empty:
-        raise ValueError("no episode left the training support: there is no first off-support step to plot")
-    left = _by_box_count(left)
+        raise ValueError("no episode left the training support before it was solved: "
+                         "there is no first off-support step to plot")
     outcomes = list(OUTCOMES[1::2])  # "success, left support", "failure, left support"
     left = left.assign(outcome=np.where(left["success"].astype(bool), *outcomes))
-    algos, counts = sorted(left["algo"].unique()), sorted(left["n_boxes"].unique())
+    algos, counts = sorted(table["algo"].unique()), sorted(table["n_boxes"].unique())
     fig, axes = _panels(len(algos))
     for ax, algo in zip(axes, algos):
-        sns.boxplot(left[left["algo"] == algo], x="n_boxes", y="first_off_step", hue="outcome", order=counts,
-                    hue_order=outcomes, palette=OUTCOME_COLORS, fliersize=2, legend=False, ax=ax)
-        ax.set(title=algo, xlabel="boxes", ylabel="first off-support step")
+        panel = left[left["algo"] == algo]
+        if not panel.empty:
+            sns.boxplot(panel, x="n_boxes", y="first_off_step", hue="outcome", order=counts,
+                        hue_order=outcomes, palette=OUTCOME_COLORS, fliersize=2, legend=False, ax=ax)
+        ax.set_xticks(range(len(counts)), [str(count) for count in counts])
+        ax.set(title=algo, xlabel="boxes", ylabel="first off-support step, before solved")
     # Built by hand: a panel without failures (or successes) would leave an outcome out of seaborn's.
     handles = [Patch(facecolor=OUTCOME_COLORS[name], label=name) for name in outcomes]
     axes[-1].legend(handles=handles, fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0),

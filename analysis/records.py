@@ -23,7 +23,7 @@ import argparse
 import json
 import shutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from analysis.measures import closed_vs_open, coverage, ends_in_loop, episode_table, off_support
+from analysis.measures import closed_vs_open, coverage, episode_table, failures_looping, off_support
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.tasks import task_from_id
@@ -54,7 +54,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
 
     Boltzmann rollouts (the paper's metric) give the per-episode table and the off-support figures;
     greedy rollouts (``deterministic=True``, the same layouts) give greedy success and the share of
-    greedy failures stuck in a loop (:func:`~analysis.measures.ends_in_loop`).
+    greedy failures stuck in a loop (:func:`~analysis.measures.failures_looping`).
     Each split uses its :func:`~sb3_stitch.common.evaluation.split_seed` in both. Only the splits the run
     evaluated during training (``eval.splits`` of its config) are measured: a tuning run's record never
     sees the test split.
@@ -80,8 +80,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
             closed = closed_vs_open(rollouts.init_grids, support)
         greedy = rollout(model, task.config(split), n_episodes, split_seed(seed, split), deterministic=True)
         per_split[split]["greedy_success"] = float(greedy.success.mean())
-        per_split[split]["greedy_failures_looping"] = float(ends_in_loop(greedy)[~greedy.success].mean()
-                                                            if not greedy.success.all() else np.nan)
+        per_split[split]["greedy_failures_looping"] = failures_looping(greedy)
     covered = coverage(support, task.config("train"))
     record = {
         "run": {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
@@ -145,6 +144,14 @@ def export_records(root: str | Path, out: str | Path, n_episodes: int = DEFAULT_
     return written
 
 
+def _check_current(record_dir: Path, fields: Iterable[str], required: Iterable[str]) -> None:
+    """Refuse a record exported before ``required`` fields were measured, rather than fail on a KeyError."""
+    missing = sorted(set(required) - set(fields))
+    if missing:
+        raise ValueError(f"{record_dir} lacks {missing}: it was exported by an older version; re-export it "
+                         f"from its run with python -m analysis.records")
+
+
 def _record_dirs(paths: str | Path | Sequence[str | Path]) -> list[Path]:
     """The record folders under ``paths``, each checked to hold ``record.json`` and ``episodes.csv``."""
     record_dirs = find_run_dirs(paths)
@@ -169,6 +176,7 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         record = json.loads((record_dir / RECORD_FILE).read_text())
         run, setup = record["run"], record["test_setup"] or {}
         for split, figures in record["splits"].items():
+            _check_current(record_dir, figures, ("greedy_success", "greedy_failures_looping"))
             rows.append({"algo": algo_label(run), "task": run["task_id"], "variant": run["variant"],
                          "seed": run["seed"], "split": split, **figures,
                          "support_states": record["support"]["n_states"],
@@ -185,17 +193,20 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
 
     Columns: ``algo`` (labelled as :func:`load_records` labels it), ``task``, ``variant``, ``seed``, then
     the episode columns (:func:`analysis.measures.episode_table`), ``left_support`` (the episode visited
-    a state off the training support) and ``left_before_solved`` (it did so before it was first solved,
-    or it was never solved: an off-support visit after the task was done cannot explain a failure to do it).
+    a state off the training support) and ``left_before_solved`` (it did so before it was first solved
+    or at the solved state itself, or it was never solved: an off-support visit after the task was done
+    cannot explain a failure to do it).
     """
     identity = ["algo", "task", "variant", "seed"]
     tables = []
     for record_dir in _record_dirs(paths):
         run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
         episodes = pd.read_csv(record_dir / EPISODES_FILE)
+        _check_current(record_dir, episodes.columns, ("first_off_step", "first_success_step"))
         left = episodes["first_off_step"] >= 0
         solved = episodes["first_success_step"]
-        solved_first = (solved >= 0) & (solved <= episodes["first_off_step"])
+        # A solved state that is itself off support counts as leaving while solving.
+        solved_first = (solved >= 0) & (solved < episodes["first_off_step"])
         tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
                                       seed=run["seed"], left_support=left,
                                       left_before_solved=left & ~solved_first))

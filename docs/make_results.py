@@ -110,7 +110,7 @@ def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None
     return markdown_table(one_task_less(table).rename(columns={
         "algo": "agent", "train": "train success", "test": "test success", "gap": "gap (train - test)",
         "n_seeds": "seeds", "train_at_80": "train at 80%",
-        "greedy_test_stuck": "greedy test failures stuck in a loop"}))
+        "greedy test stuck": "greedy test failures stuck in a loop"}))
 
 
 def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train",)) -> str:

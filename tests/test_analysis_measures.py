@@ -13,8 +13,9 @@ import pytest
 
 from envs.keys import state_keys
 from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
-                               ends_in_loop, episode_table, off_support, optimality_ratio, pair_novelty,
-                               reachable_state_count, reachable_states, state_count, state_distances)
+                               ends_in_loop, episode_table, failures_looping, off_support, optimality_ratio,
+                               pair_novelty, reachable_state_count, reachable_states, state_count,
+                               state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
 from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import SupportIndex
@@ -201,6 +202,9 @@ def test_an_episode_ends_in_a_loop_when_its_last_states_repeat_with_period_two_a
     assert ends_in_loop(rollouts, window=8)[4] and not ends_in_loop(rollouts, window=9)[4]
     with pytest.raises(ValueError, match="window must be a positive integer"):
         ends_in_loop(rollouts, window=0)
+    # Among the failures only: with the first (looping) episode a success, 1 of the 4 failures loops.
+    assert failures_looping(dataclasses.replace(rollouts, success=np.arange(5) == 0)) == 0.25
+    assert np.isnan(failures_looping(dataclasses.replace(rollouts, success=np.ones(5, bool))))
 
 
 def test_pair_novelty_on_a_hand_built_support() -> None:

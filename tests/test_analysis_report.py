@@ -301,22 +301,27 @@ def test_failure_causes_stack_the_four_outcomes_of_each_box_count():
         plots.plot_failure_causes(episodes.assign(split=["train"] + ["test"] * 7))
 
 
-def test_first_off_support_boxes_are_the_steps_of_the_episodes_that_left():
-    # One box: successes leave at steps 10 and 20, a failure at 4, and one episode never leaves (-1, not
-    # drawn). Three boxes: a failure leaves at 6, a success at 30.
-    episodes = pd.DataFrame({"algo": "gcdqn_td", "task": ["quarters-g6-b1"] * 4 + ["quarters-g6-b3"] * 2,
-                             "success": [1, 1, 0, 0, 0, 1], "first_off_step": [10, 20, 4, -1, 6, 30]})
-    (ax,) = plots.plot_first_off_support(episodes).axes
-    assert [label.get_text() for label in ax.get_xticklabels()] == ["1", "3"]
-    successes, failures = ax.containers
+def test_first_off_support_boxes_are_the_steps_of_the_episodes_that_left_while_solving():
+    # gcdqn_td, one box: successes leave at steps 10 and 20 while solving, another after it was solved
+    # (not drawn), a failure leaves at 4, one episode never leaves. Three boxes: a failure leaves at 6,
+    # a success at 30. crl never leaves while solving: its panel is empty, the legend still complete.
+    episodes = pd.DataFrame({
+        "algo": ["gcdqn_td"] * 7 + ["crl"] * 2,
+        "task": ["quarters-g6-b1"] * 5 + ["quarters-g6-b3"] * 2 + ["quarters-g6-b1"] * 2,
+        "success": [1, 1, 1, 0, 0, 0, 1, 1, 0], "first_off_step": [10, 20, 50, 4, -1, 6, 30, 60, -1],
+        "left_before_solved": [True, True, False, True, False, True, True, False, False]})
+    crl, dqn = plots.plot_first_off_support(episodes).axes
+    assert crl.get_title() == "crl" and not crl.containers
+    assert [label.get_text() for label in dqn.get_xticklabels()] == ["1", "3"]
+    successes, failures = dqn.containers
     assert [line.get_ydata()[0] for line in successes.medians] == [15.0, 30.0]
     assert [line.get_ydata()[0] for line in failures.medians] == [4.0, 6.0]
-    assert [text.get_text() for text in ax.get_legend().get_texts()] == ["success, left support",
-                                                                         "failure, left support"]
+    assert [text.get_text() for text in dqn.get_legend().get_texts()] == ["success, left support",
+                                                                          "failure, left support"]
     with pytest.raises(ValueError, match="no episode left"):
-        plots.plot_first_off_support(episodes.assign(first_off_step=-1))
+        plots.plot_first_off_support(episodes.assign(left_before_solved=False))
     with pytest.raises(ValueError, match="test-split rows"):
-        plots.plot_first_off_support(episodes.assign(split=["train"] + ["test"] * 5))
+        plots.plot_first_off_support(episodes.assign(split=["train"] + ["test"] * 8))
 
 
 def grid_observations(agent_cells, box_cells, n_cells=16):

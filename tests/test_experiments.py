@@ -14,7 +14,7 @@ import yaml
 from algo_fixtures import TINY_CONFIG
 from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, converged, experiment_table, replace_block,
                                   support_table, choose_settings, tuned_section, tuning_table)
-from analysis.records import export_records, load_records
+from analysis.records import export_records, load_episodes, load_records
 from analysis.runs import load_runs
 from analysis.stats import iqm, markdown_table
 from sb3_stitch.cli import main as cli_main
@@ -157,7 +157,7 @@ def records(tmp_path_factory) -> Path:
 def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence(records):
     table = experiment_table(records, reps=200)
     assert list(table.columns) == ["task", "algo", "train", "test", "gap", "n_seeds", "greedy train",
-                                   "greedy test", "greedy_test_stuck", "train_at_80", "converged"]
+                                   "greedy test", "greedy test stuck", "train_at_80", "converged"]
     (row,) = table.itertuples(index=False)
     assert row.algo == "gcdqn_td" and row.n_seeds == 3
     df = load_runs(records)
@@ -168,7 +168,7 @@ def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence
     assert row.task == "few_to_many-g3-b2-m1"
     assert 0.0 <= row._6 <= 1.0 and 0.0 <= row._7 <= 1.0  # greedy train / test IQM
     looping = load_records(records).query("split == 'test'")["greedy_failures_looping"]
-    assert looping.notna().any() and row.greedy_test_stuck == pytest.approx(looping.mean(), abs=5e-4)
+    assert looping.notna().any() and row._8 == pytest.approx(looping.mean(), abs=5e-4)
     assert experiment_table(iter([records]), reps=200).equals(table)  # an iterable is read once
 
 
@@ -234,10 +234,28 @@ def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_
     assert row["off-support share of states, failures"] == pytest.approx(1 / 3, abs=1e-3)
     assert row["test success, stayed"] == 0.5 and row["test success, left"] == 0.5
     assert row["first off-support step of failures (median)"] == 5.0
-    assert row["first off-support step of successes (median)"] == 14.5
+    assert row["first off-support step of successes, while solving (median)"] == 9.0  # seed 0's left after
     assert row["test set-up"] == "mixed"  # one seed closed, one open
     # No episode of crl left the support: the shares among those that left are undefined, not zero.
     assert np.isnan(table.loc["crl", "test success, left"]) and table.loc["crl", "test set-up"] == "open"
+
+
+def test_an_episode_left_before_solved_unless_it_was_solved_before_its_first_off_support_state(tmp_path):
+    # (success, first off-support step, first solved step): a success whose solved state is its first
+    # off-support state (a tie: it left while solving), a failure solved at 10 and lost that left at
+    # 30, a success that left at 3 and was solved at 8, a failure solved and lost on support, a failure
+    # never solved that left at 7.
+    episodes = [(1, 5, 5), (0, 30, 10), (1, 3, 8), (0, -1, 12), (0, 7, -1)]
+    record = fake_record(tmp_path, "gcdqn_td", "default", {"train": [1.0], "test": [0.4]})
+    with_episodes(record, episodes, coverage=1.0, label="closed", closed_fraction=1.0)
+    table = load_episodes(tmp_path)
+    assert table["left_support"].tolist() == [True, True, True, False, True]
+    assert table["left_before_solved"].tolist() == [True, False, True, False, True]
+    # A record exported before first solved steps were recorded is refused with what to do.
+    stale = pd.read_csv(record / "episodes.csv").drop(columns="first_success_step")
+    stale.to_csv(record / "episodes.csv", index=False)
+    with pytest.raises(ValueError, match=r"lacks \['first_success_step'\].*re-export"):
+        load_episodes(tmp_path)
 
 
 def test_the_support_table_needs_records_with_a_test_split(tmp_path):

@@ -16,9 +16,13 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.records import (COPIED_FILES, EPISODES_FILE, RECORD_FILE, export_record, export_records,
-                              load_episodes, load_records, main)
-from analysis.runs import load_runs
+from analysis.measures import failures_looping
+from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, RECORD_FILE, export_record,
+                              export_records, load_episodes, load_records, main)
+from analysis.runs import load_model, load_runs
+from envs.tasks import task_from_id
+from sb3_stitch.common.evaluation import evaluate_stitching, split_seed
+from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.run_state import INTERRUPTED, write_run_state
 
@@ -69,6 +73,15 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
         assert (rows.loc[rows["success"] == 1, "first_success_step"] > 0).all()
         assert (rows.loc[rows["first_success_step"] < 0, "success"] == 0).all()
     assert record["test_setup"]["label"] in ("closed", "open")
+    # Greedy figures: the greedy evaluation's success, and the loops among the greedy failures only.
+    model, task = load_model(run_dir), task_from_id(record["run"]["task_id"])
+    greedy_evaluation = evaluate_stitching(model, task, EPISODES, DEFAULT_SEED, deterministic=True)
+    for split, figures in record["splits"].items():
+        greedy = rollout(model, task.config(split), EPISODES, split_seed(DEFAULT_SEED, split),
+                         deterministic=True)
+        assert figures["greedy_success"] == greedy_evaluation[split].success
+        looping = failures_looping(greedy)
+        assert figures["greedy_failures_looping"] == (None if np.isnan(looping) else pytest.approx(looping))
     assert 0 < record["support"]["coverage"] <= 1 and record["support"]["n_states"] > 0
     assert record["run"] == {"algo": "gcdqn_td", "task_id": "few_to_many-g3-b2-m1", "variant": None,
                              "seed": 0, "n_timesteps": 400}
