@@ -415,7 +415,12 @@ def plot_first_off_support(episodes: pd.DataFrame, path: str | Path | None = Non
         if not panel.empty:
             sns.boxplot(panel, x="n_boxes", y="first_off_step", hue="outcome", order=counts,
                         hue_order=outcomes, palette=OUTCOME_COLORS, fliersize=2, legend=False, ax=ax)
+        # How many episodes each box summarises: a box of two episodes looks like one of two hundred.
+        for (count, outcome), steps in panel.groupby(["n_boxes", "outcome"])["first_off_step"]:
+            x = counts.index(count) + (-0.2 if outcome == outcomes[0] else 0.2)
+            ax.text(x, steps.max() + 2, f"n={len(steps)}", ha="center", va="bottom", fontsize="x-small")
         ax.set_xticks(range(len(counts)), [str(count) for count in counts])
+        ax.set_xlim(-0.5, len(counts) - 0.5)
         ax.set(title=algo, xlabel="boxes", ylabel="first off-support step, before solved")
     # Built by hand: a panel without failures (or successes) would leave an outcome out of seaborn's.
     handles = [Patch(facecolor=OUTCOME_COLORS[name], label=name) for name in outcomes]
