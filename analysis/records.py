@@ -34,9 +34,10 @@ from tqdm import tqdm
 from analysis.measures import closed_vs_open, coverage, episode_table, failures_looping, off_support
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
+from envs.config import EnvConfig
 from envs.tasks import task_from_id
 from sb3_stitch.common.evaluation import check_splits, split_seed
-from sb3_stitch.common.rollouts import rollout
+from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.run_state import STATE_FILE
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.runs import CONFIG_FILE, EVALUATIONS_FILE, SUPPORT_FILE
@@ -67,20 +68,11 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     support = SupportIndex.load(run_dir / SUPPORT_FILE)
     episodes, per_split, closed = [], {}, None
     for split in splits:
-        rollouts = rollout(model, task.config(split), n_episodes, split_seed(seed, split))
-        off = off_support(rollouts, support)
-        episodes.append(episode_table(split, rollouts, off))
-        per_split[split] = {
-            "success": float(rollouts.success.mean()),
-            "left_support": float((~off.stayed).mean()),
-            "off_support_fraction": float(off.off_fraction.mean()),
-            "success_stayed": off.success_stayed, "success_left": off.success_left,
-        }
+        per_split[split], table, rollouts = _measure_split(model, task.config(split), split, n_episodes,
+                                                           split_seed(seed, split), support)
+        episodes.append(table)
         if split == "test":
             closed = closed_vs_open(rollouts.init_grids, support)
-        greedy = rollout(model, task.config(split), n_episodes, split_seed(seed, split), deterministic=True)
-        per_split[split]["greedy_success"] = float(greedy.success.mean())
-        per_split[split]["greedy_failures_looping"] = failures_looping(greedy)
     covered = coverage(support, task.config("train"))
     record = {
         "run": {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
@@ -92,6 +84,23 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
         "splits": per_split,
     }
     return _json_ready(record), pd.concat(episodes, ignore_index=True)
+
+
+def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, seed: int,
+                   support: SupportIndex) -> tuple[dict[str, float], pd.DataFrame, Rollouts]:
+    """One split's record figures, its episode table and its Boltzmann rollouts (for the test label)."""
+    rollouts = rollout(model, config, n_episodes, seed)
+    off = off_support(rollouts, support)
+    greedy = rollout(model, config, n_episodes, seed, deterministic=True)
+    figures = {
+        "success": float(rollouts.success.mean()),
+        "left_support": float((~off.stayed).mean()),
+        "off_support_fraction": float(off.off_fraction.mean()),
+        "success_stayed": off.success_stayed, "success_left": off.success_left,
+        "greedy_success": float(greedy.success.mean()),
+        "greedy_failures_looping": failures_looping(greedy),
+    }
+    return figures, episode_table(split, rollouts, off), rollouts
 
 
 def _json_ready(value: Any) -> Any:
