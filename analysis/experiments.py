@@ -210,8 +210,8 @@ SUPPORT_COLUMNS = {
     "left_support": "test episodes leaving support",
     "failures_left": "failures that left support",
     "successes_left_solving": "successes that left support before solved",
-    "success_stayed": "test success, stayed",
-    "success_left": "test success, left",
+    "success_stayed": "test success, stayed while solving",
+    "success_left": "test success, left while solving",
     "off_fraction_successes": "off-support share of states, successes",
     "off_fraction_failures": "off-support share of states, failures",
     "first_off_step_failures": "first off-support step of failures (median)",
@@ -237,9 +237,9 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     rate, the share that visit a state never seen in training, that share among failures, the share of
     successes that did so before they were first solved (episodes run on after solving, and a visit
     after the task was done says nothing about stitching), the success rate of the episodes that stayed
-    and that left, the mean share of an episode's states that are off support for successes and for
-    failures (where every episode leaves, as in Quarters with several boxes, how far it strays is what
-    separates them), and the median first off-support step (from 0) of the failures and of the
+    on the support until solved and of those that left it while solving, the mean share of an
+    episode's states that are off support for successes and for failures (where every episode leaves,
+    as in Quarters with several boxes, how far it strays is what separates them), and the median first off-support step (from 0) of the failures and of the
     successes that left before they were solved (whether failures leave the support earlier).
     """
     records = find_run_dirs(records)  # a list: read twice below
@@ -262,7 +262,7 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
             "success": success.mean(), "left_support": left.mean(),
             "failures_left": left[~success].mean(),
             "successes_left_solving": while_solving[success].mean(),
-            "success_stayed": success[~left].mean(), "success_left": success[left].mean(),
+            "success_stayed": success[~while_solving].mean(), "success_left": success[while_solving].mean(),
             "off_fraction_successes": group.loc[success, "off_support_fraction"].mean(),
             "off_fraction_failures": group.loc[~success, "off_support_fraction"].mean(),
             "first_off_step_failures": group.loc[while_solving & ~success, "first_off_step"].median(),

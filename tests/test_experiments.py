@@ -232,12 +232,16 @@ def test_the_support_table_splits_failures_by_whether_they_left_the_support(tmp_
     # Episodes that left have off-support fraction 0.5 (with_episodes): successes 2 of 3, failures 2 of 3.
     assert row["off-support share of states, successes"] == pytest.approx(1 / 3, abs=1e-3)
     assert row["off-support share of states, failures"] == pytest.approx(1 / 3, abs=1e-3)
-    assert row["test success, stayed"] == 0.5 and row["test success, left"] == 0.5
+    # Left while solving: seed 0's failure, seed 1's success and failure that left; seed 0's success that
+    # left after it was solved stayed while solving.
+    assert row["test success, stayed while solving"] == pytest.approx(2 / 3, abs=1e-3)
+    assert row["test success, left while solving"] == pytest.approx(1 / 3, abs=1e-3)
     assert row["first off-support step of failures (median)"] == 5.0
     assert row["first off-support step of successes, while solving (median)"] == 9.0  # seed 0's left after
     assert row["test set-up"] == "mixed"  # one seed closed, one open
     # No episode of crl left the support: the shares among those that left are undefined, not zero.
-    assert np.isnan(table.loc["crl", "test success, left"]) and table.loc["crl", "test set-up"] == "open"
+    assert np.isnan(table.loc["crl", "test success, left while solving"])
+    assert table.loc["crl", "test set-up"] == "open"
 
 
 def test_an_episode_left_before_solved_unless_it_was_solved_before_its_first_off_support_state(tmp_path):
