@@ -239,8 +239,9 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     after the task was done says nothing about stitching), the success rate of the episodes that stayed
     on the support until solved and of those that left it while solving, the mean share of an
     episode's states that are off support for successes and for failures (where every episode leaves,
-    as in Quarters with several boxes, how far it strays is what separates them), and the median first off-support step (from 0) of the failures and of the
-    successes that left before they were solved (whether failures leave the support earlier).
+    as in Quarters with several boxes, how far it strays is what separates them), and the median first
+    off-support step (from 0) of the failures and of the successes that left before they were solved
+    (whether failures leave the support earlier).
     """
     records = find_run_dirs(records)  # a list: read twice below
     figures = load_records(records)
