@@ -34,8 +34,11 @@ from envs.tasks import task_from_id
 FIGURE_FORMATS = ("png", "pdf")
 SPLIT_STYLES = {"train": "-", "test": "--"}
 IDENTITY_LABEL = "x = y"
-# The outcomes of a test episode, by success and by whether it visited a state never seen in training.
-OUTCOMES = ("success, on support", "success, left support", "failure, on support", "failure, left support")
+# The outcomes of a test episode, by success and by whether it visited a state never seen in training
+# before it was solved (``left_before_solved``: episodes run on after the goal, and a visit after that
+# says nothing about stitching).
+OUTCOMES = ("success, on support while solving", "success, left while solving",
+            "failure, on support while solving", "failure, left while solving")
 OUTCOME_COLORS = dict(zip(OUTCOMES, ("#4c9f70", "#a6d8b4", "#8c8c8c", "#d1495b")))
 PANEL_SIZE = (4.5, 3.6)
 
@@ -352,19 +355,20 @@ def plot_failure_causes(episodes: pd.DataFrame, path: str | Path | None = None) 
     """Test episodes by outcome per box count, one panel per algorithm: the measured ood_example.
 
     Each bar splits the pooled test episodes of a box count into successes and failures that stayed on
-    the training support or left it (``OUTCOMES``). Red is the paper's explanation of failed exact
-    stitching (rollouts drift into states never seen in training); grey is a failure on known states.
+    the training support until solved or left it while solving (``OUTCOMES``). Red is the paper's
+    explanation of failed exact stitching (rollouts drift into states never seen in training); grey is
+    a failure on known states.
 
     Parameters
     ----------
     episodes : pandas.DataFrame
         Test-split rows of :func:`analysis.records.load_episodes` (``algo, task, success,
-        left_support``) on tasks that differ only in their number of boxes.
+        left_before_solved``) on tasks that differ only in their number of boxes.
     """
-    _require(episodes, ("algo", "task", "success", "left_support"), "episodes")
+    _require(episodes, ("algo", "task", "success", "left_before_solved"), "episodes")
     _require_test_split(episodes)
     table = _by_box_count(episodes)
-    success, left = table["success"].astype(bool), table["left_support"].astype(bool)
+    success, left = table["success"].astype(bool), table["left_before_solved"].astype(bool)
     outcome = np.select([success & ~left, success & left, ~success & ~left], OUTCOMES[:3], OUTCOMES[3])
     shares = (table.assign(outcome=outcome).groupby(["algo", "n_boxes"])["outcome"]
               .value_counts(normalize=True).unstack(fill_value=0.0)
@@ -406,7 +410,7 @@ def plot_first_off_support(episodes: pd.DataFrame, path: str | Path | None = Non
     if left.empty:
         raise ValueError("no episode left the training support before it was solved: "
                          "there is no first off-support step to plot")
-    outcomes = list(OUTCOMES[1::2])  # "success, left support", "failure, left support"
+    outcomes = list(OUTCOMES[1::2])  # the successes and the failures that left while solving
     left = left.assign(outcome=np.where(left["success"].astype(bool), *outcomes))
     algos, counts = sorted(table["algo"].unique()), sorted(table["n_boxes"].unique())
     fig, axes = _panels(len(algos))

@@ -284,19 +284,22 @@ def test_box_count_bars_give_train_and_test_per_box_count_and_algorithm():
 
 
 def test_failure_causes_stack_the_four_outcomes_of_each_box_count():
-    # One box: 2 successes on support, 1 success that left, 1 failure that left. Three boxes: 2 failures
-    # on support, 2 that left.
+    # One box: 2 successes on support while solving (one of them left afterwards), 1 success and 1
+    # failure that left while solving. Three boxes: 2 failures on support, 2 that left. The bars follow
+    # left_before_solved, not left_support (every episode here left at some point).
     episodes = pd.DataFrame({"algo": "gcdqn_td", "task": ["quarters-g6-b1"] * 4 + ["quarters-g6-b3"] * 4,
-                             "success": [1, 1, 1, 0, 0, 0, 0, 0],
-                             "left_support": [False, False, True, True, False, False, True, True]})
+                             "success": [1, 1, 1, 0, 0, 0, 0, 0], "left_support": True,
+                             "left_before_solved": [False, False, True, True, False, False, True, True]})
     (ax,) = plots.plot_failure_causes(episodes).axes
     by_outcome = {}
     for container, name in zip(ax.containers, plots.OUTCOMES):
         by_outcome[name] = [patch.get_height() for patch in container]
-    assert by_outcome == {"success, on support": [0.5, 0.0], "success, left support": [0.25, 0.0],
-                          "failure, on support": [0.0, 0.5], "failure, left support": [0.25, 0.5]}
-    with pytest.raises(ValueError, match="left_support"):
-        plots.plot_failure_causes(episodes.drop(columns="left_support"))
+    assert by_outcome == {"success, on support while solving": [0.5, 0.0],
+                          "success, left while solving": [0.25, 0.0],
+                          "failure, on support while solving": [0.0, 0.5],
+                          "failure, left while solving": [0.25, 0.5]}
+    with pytest.raises(ValueError, match="left_before_solved"):
+        plots.plot_failure_causes(episodes.drop(columns="left_before_solved"))
     with pytest.raises(ValueError, match="test-split rows"):
         plots.plot_failure_causes(episodes.assign(split=["train"] + ["test"] * 7))
 
@@ -316,8 +319,8 @@ def test_first_off_support_boxes_are_the_steps_of_the_episodes_that_left_while_s
     successes, failures = dqn.containers
     assert [line.get_ydata()[0] for line in successes.medians] == [15.0, 30.0]
     assert [line.get_ydata()[0] for line in failures.medians] == [4.0, 6.0]
-    assert [text.get_text() for text in dqn.get_legend().get_texts()] == ["success, left support",
-                                                                          "failure, left support"]
+    assert [text.get_text() for text in dqn.get_legend().get_texts()] == ["success, left while solving",
+                                                                          "failure, left while solving"]
     with pytest.raises(ValueError, match="no episode left"):
         plots.plot_first_off_support(episodes.assign(left_before_solved=False))
     with pytest.raises(ValueError, match="test-split rows"):
