@@ -22,6 +22,7 @@ from scipy.stats import spearmanr
 
 from envs.keys import box_counts, sorted_contains, state_keys, tagged_keys
 from analysis.planner import Problem, optimal_lengths, optimal_lengths_from, optimal_path_within, successors
+from envs.validation import check_positive_int
 from sb3_stitch.common.rollouts import Rollouts
 from sb3_stitch.common.support import SupportIndex
 from envs.codes import N_ACTIONS
@@ -278,8 +279,7 @@ def ends_in_loop(rollouts: Rollouts, window: int = LOOP_WINDOW) -> np.ndarray:
     An episode of fewer than ``window + 1`` steps never qualifies (its first two states have no state two
     steps before them).
     """
-    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
-        raise ValueError(f"window must be a positive integer, got {window!r}")
+    check_positive_int(window=window)
     steps = np.arange(rollouts.states.shape[1])
     last = rollouts.lengths[:, None]
     in_window = (steps > last - window) & (steps <= last)  # the last ``window`` states of each episode

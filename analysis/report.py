@@ -31,6 +31,7 @@ from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summar
                             markdown_table, print_table, save_table, success_overview)
 from envs import SPLITS
 from envs.tasks import task_from_id
+from envs.validation import check_positive_int
 from sb3_stitch.common.checkpoints import MODEL_FILE
 from sb3_stitch.common.evaluation import split_seed
 from sb3_stitch.common.rollouts import rollout
@@ -293,9 +294,7 @@ def write_report(run_dirs: str | Path | Iterable[str | Path], out_dir: str | Pat
     pathlib.Path
         The written ``report.md``.
     """
-    for name, value in (("rollout_episodes", rollout_episodes), ("value_states", value_states)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    check_positive_int(rollout_episodes=rollout_episodes, value_states=value_states)
     console = console or Console()
     run_dirs = find_run_dirs(run_dirs)  # a list: an iterable argument is read more than once below
     incomplete = incomplete_runs(run_dirs)

@@ -23,6 +23,7 @@ from rich.table import Table
 from rich.text import Text
 
 from analysis.runs import final_values
+from envs.validation import check_positive_int
 
 DEFAULT_REPS = 2000
 DEFAULT_SEED = 0
@@ -84,11 +85,6 @@ def _seeded_global_rng(seed: int) -> Iterator[None]:
         np.random.set_state(state)
 
 
-def _check_reps(reps: int) -> None:
-    if isinstance(reps, bool) or not isinstance(reps, (int, np.integer)) or reps < 1:
-        raise ValueError(f"reps must be a positive integer, got {reps!r}")
-
-
 def iqm(values: Sequence[float] | np.ndarray) -> float:
     """Interquartile mean (25% trimmed mean) of a 1-D array of per-seed values."""
     values = np.asarray(values, dtype=float)
@@ -127,7 +123,7 @@ def iqm_intervals(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = DEFA
         raise ValueError(f"scores must be a non-empty (n_runs, n_columns) matrix, got shape {scores.shape}")
     if np.isnan(scores).any():
         raise ValueError("scores must not hold NaN (drop missing seeds before bootstrapping)")
-    _check_reps(reps)
+    check_positive_int(reps=reps)
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
     library = _rliable_library()

@@ -11,6 +11,7 @@ from gymnasium import spaces
 from envs.codes import HAS_BOX, N_ACTIONS, N_CODES, box_key
 from envs.core import BoxMovingCore
 from envs.generators import Generator, make_generator
+from envs.validation import check_positive_int
 
 
 @dataclass(frozen=True)
@@ -53,8 +54,7 @@ class EnvConfig:
             self.n_moving_max, self.quarter_size, self.quarter_pairs, self.quarter_filter,
         )
         object.__setattr__(self, "level", level)
-        if not isinstance(self.episode_length, (int, np.integer)) or self.episode_length < 1:
-            raise ValueError(f"episode_length must be a positive integer, got {self.episode_length!r}")
+        check_positive_int(episode_length=self.episode_length)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvConfig:

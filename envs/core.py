@@ -12,6 +12,7 @@ import numpy as np
 
 from envs.codes import CODE_OF, N_ACTIONS, Action, decode, remove_targets
 from envs.generators import Generator, Layout
+from envs.validation import check_positive_int
 
 # Observation code of the agent's cell, indexed [box on the cell, carrying].
 _AGENT_CELL_CODE = np.array([[3, 4], [5, 11]], dtype=np.uint8)
@@ -82,10 +83,7 @@ class BoxMovingCore:
         terminate_on_success: bool = False,
         seed: int | None = None,
     ) -> None:
-        if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
-        if not isinstance(episode_length, (int, np.integer)) or episode_length < 1:
-            raise ValueError(f"episode_length must be a positive integer, got {episode_length!r}")
+        check_positive_int(n_envs=n_envs, episode_length=episode_length)
         self.n_envs = int(n_envs)
         self.generator = generator
         self.grid_size = generator.grid_size

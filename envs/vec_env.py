@@ -12,6 +12,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, Vec
 
 from envs.config import EnvConfig, compute_reward, goal_key
 from envs.render import grid_to_rgb, grid_to_text
+from envs.validation import check_positive_int
 
 
 class StepInfos(Sequence):
@@ -86,8 +87,9 @@ class BoxMovingVecEnv(VecEnv):
 
     def __init__(self, n_envs: int | Sequence[Callable[[], gym.Env]], seed: int | None = None,
                  render_mode: str | None = None, **env_kwargs: Any) -> None:
-        if not isinstance(n_envs, (int, np.integer)):
+        if isinstance(n_envs, Sequence):
             n_envs, env_kwargs = self._from_constructors(n_envs, env_kwargs)
+        check_positive_int(n_envs=n_envs)
         self.config = EnvConfig.from_kwargs(**env_kwargs)
         self.core = self.config.make_core(int(n_envs), seed)
         self.render_mode = render_mode

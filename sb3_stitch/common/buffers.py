@@ -39,7 +39,8 @@ from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer
 from stable_baselines3.common.type_aliases import TensorDict
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_stitch.common.spaces import GOAL_KEYS, check_goal_spaces
+from envs.validation import check_positive_int
+from sb3_stitch.common.spaces import check_goal_spaces
 
 # Canonical order of the relabeling sources: ``GoalReplaySamples.goal_sources`` indexes into it.
 GOAL_SOURCES = ("future", "random", "next", "env")
@@ -393,8 +394,7 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
         """
         if env is not None:
             raise ValueError("env must be None: GoalRelabelingReplayBuffer does not support VecNormalize")
-        if batch_size < 1:
-            raise ValueError(f"batch_size must be a positive integer, got {batch_size}")
+        check_positive_int(batch_size=batch_size)
         if self._compute_reward is None:
             raise RuntimeError("no reward function attached (the buffer was unpickled): "
                                "call set_reward_fn(compute_reward, goal_key) before sampling")

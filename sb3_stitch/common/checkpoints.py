@@ -37,6 +37,8 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from envs.validation import check_positive_int
+
 MODEL_FILE = "model.zip"
 BUFFER_FILE = "replay_buffer.pkl"
 STATE_FILE = "state.pkl"
@@ -242,8 +244,8 @@ class CheckpointCallback(BaseCallback):
                  max_interval: float | None = 600.0, parts: Mapping[str, Resumable] | None = None,
                  on_save=None, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if save_freq is not None and (isinstance(save_freq, bool) or save_freq < 1):
-            raise ValueError(f"save_freq must be None or a positive number of env steps, got {save_freq!r}")
+        if save_freq is not None:
+            check_positive_int(save_freq=save_freq)
         if max_interval is not None and max_interval <= 0:
             raise ValueError(f"max_interval must be None or positive seconds, got {max_interval!r}")
         self.directory = Path(directory)

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from envs.validation import check_positive_int
 from sb3_stitch.common.rollouts import rollout
 from envs.codes import HAS_BOX
 from envs.config import EnvConfig
@@ -135,11 +136,8 @@ class StitchingEvalCallback(BaseCallback):
                  splits: Sequence[str] = SPLITS) -> None:
         super().__init__(verbose)
         self.splits = check_splits(splits)
-        if eval_freq < 1:
-            raise ValueError(f"eval_freq must be >= 1, got {eval_freq}")
-        if n_eval_episodes < 1:
-            # Checked here rather than at the first evaluation, partway through training.
-            raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}")
+        # Checked here rather than at the first evaluation, partway through training.
+        check_positive_int(eval_freq=eval_freq, n_eval_episodes=n_eval_episodes)
         self.task = task
         self.eval_freq = eval_freq
         self.n_eval_episodes = n_eval_episodes

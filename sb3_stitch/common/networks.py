@@ -24,7 +24,6 @@ import contextlib
 import functools
 import math
 import platform
-from numbers import Integral
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
@@ -33,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from envs.codes import FACTORS_OF, N_CODES
+from envs.validation import check_positive_int
 
 ENCODINGS = ("raw", "scaled", "onehot", "factored")
 PRECISIONS = ("fp32", "bf16")
@@ -119,13 +119,6 @@ def shared_weight_casts(precision: str, device_type: str) -> contextlib.Abstract
     return torch.autocast(device_type, enabled=False)
 
 
-def _check_positive(**values: int) -> None:
-    """Raise ValueError naming the first size argument that is not a positive integer."""
-    for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, Integral) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
-
-
 class GridEncoding(nn.Module):
     """Map flattened grids of cell codes ``(..., C)`` to float features ``(..., C * k)``.
 
@@ -160,7 +153,7 @@ class GridEncoding(nn.Module):
 
     def out_dim(self, n_cells: int) -> int:
         """Length of the encoded feature vector of a grid with ``n_cells`` cells."""
-        _check_positive(n_cells=n_cells)
+        check_positive_int(n_cells=n_cells)
         return n_cells * self.features_per_cell
 
     def forward(self, cells: torch.Tensor) -> torch.Tensor:
@@ -206,7 +199,7 @@ class EnsembleLinear(nn.Module):
 
     def __init__(self, n_members: int, in_features: int, out_features: int) -> None:
         super().__init__()
-        _check_positive(n_members=n_members, in_features=in_features, out_features=out_features)
+        check_positive_int(n_members=n_members, in_features=in_features, out_features=out_features)
         self.n_members = n_members
         self.in_features = in_features
         self.out_features = out_features
@@ -256,7 +249,7 @@ class EnsembleLayerNorm(nn.Module):
 
     def __init__(self, n_members: int, dim: int, eps: float = 1e-5) -> None:
         super().__init__()
-        _check_positive(n_members=n_members, dim=dim)
+        check_positive_int(n_members=n_members, dim=dim)
         self.n_members = n_members
         self.dim = dim
         self.eps = eps
@@ -349,9 +342,9 @@ class EnsembleMLP(EnsembleNetwork):
         precision: str = "fp32",
     ) -> None:
         super().__init__(n_members, precision)
-        _check_positive(in_dim=in_dim, out_dim=out_dim)
+        check_positive_int(in_dim=in_dim, out_dim=out_dim)
         for i, size in enumerate(hidden_sizes):
-            _check_positive(**{f"hidden_sizes[{i}]": size})
+            check_positive_int(**{f"hidden_sizes[{i}]": size})
         layers: list[nn.Module] = []
         width = in_dim
         for size in hidden_sizes:
@@ -378,7 +371,7 @@ class ResidualBlock(nn.Module):
 
     def __init__(self, n_members: int, width: int, depth: int) -> None:
         super().__init__()
-        _check_positive(block_depth=depth)
+        check_positive_int(block_depth=depth)
         self.inner = nn.Sequential(*(m for _ in range(depth) for m in _dense_block(n_members, width, width)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -419,7 +412,7 @@ class EnsembleResidualNet(EnsembleNetwork):
         precision: str = "fp32",
     ) -> None:
         super().__init__(n_members, precision)
-        _check_positive(in_dim=in_dim, out_dim=out_dim, width=width, n_blocks=n_blocks)
+        check_positive_int(in_dim=in_dim, out_dim=out_dim, width=width, n_blocks=n_blocks)
         self.stem = nn.Sequential(*_dense_block(n_members, in_dim, width))
         self.blocks = nn.Sequential(*(ResidualBlock(n_members, width, block_depth) for _ in range(n_blocks)))
         self.head = EnsembleLinear(n_members, width, out_dim)

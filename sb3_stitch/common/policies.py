@@ -18,6 +18,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 
+from envs.validation import check_positive_int
 from sb3_stitch.common.networks import GridEncoding, make_ensemble_network, shared_weight_casts
 from sb3_stitch.common.temperature import BoltzmannTemperature
 
@@ -104,8 +105,7 @@ class GoalConditionedPolicy(BasePolicy):
             optimizer_kwargs = {"fused": True}
         super().__init__(observation_space, action_space, optimizer_class=optimizer_class,
                          optimizer_kwargs=optimizer_kwargs)
-        if not isinstance(n_critics, int) or n_critics < 1:
-            raise ValueError(f"n_critics must be a positive integer, got {n_critics!r}")
+        check_positive_int(n_critics=n_critics)
         if target_entropy >= np.log(action_space.n):
             raise ValueError(f"target_entropy must be below ln(n_actions) = {np.log(action_space.n):.3f}, "
                              f"got {target_entropy}")

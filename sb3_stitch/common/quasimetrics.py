@@ -14,6 +14,8 @@ from collections.abc import Callable, Iterator
 
 import torch as th
 
+from envs.validation import check_positive_int
+
 # Pairs (one component of one (x_p, y_r) pair each) per block of the CPU MRN kernel: its buffers of
 # n_dims x 2**15 float32 values (512 KiB for 4 dimensions) stay in a core's L2 cache. Measured on one
 # thread at batch 256: 2**14 and 2**17 are 20-25% slower (per-op dispatch, cache misses).
@@ -71,8 +73,7 @@ def mrn_distance(x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor
     ValueError
         If ``n_components`` is not a positive integer or ``d`` is not a multiple of ``2 * n_components``.
     """
-    if isinstance(n_components, bool) or not isinstance(n_components, int) or n_components < 1:
-        raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
+    check_positive_int(n_components=n_components)
     width = x.shape[-1]
     if width % (2 * n_components) or y.shape[-1] != width:
         raise ValueError(f"embedding widths must be equal multiples of 2 * n_components = "

@@ -17,6 +17,7 @@ import torch as th
 from tqdm import tqdm
 
 from envs.config import EnvConfig
+from envs.validation import check_positive_int
 
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray] | Any
 
@@ -98,8 +99,7 @@ def rollout(policy: Policy, env_config: EnvConfig, n_episodes: int, seed: int,
     progress_bar : bool
         Show a tqdm bar over the episode steps (all episodes advance together).
     """
-    if not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
-        raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+    check_positive_int(n_episodes=n_episodes)
     with th.random.fork_rng():
         th.manual_seed(seed)
         return _play(policy, env_config.for_evaluation(), int(n_episodes), seed, deterministic, progress_bar)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from envs.keys import box_counts, goal_keys, key_layout, pair_keys, state_keys
+from envs.validation import check_positive_int
 
 FILE_NAME = "train_support.npz"
 _FORMAT = "sb3-stitch-support"
@@ -39,8 +40,7 @@ class KeyCounts:
     """
 
     def __init__(self, dtype: np.dtype, stage_size: int = _STAGE_SIZE) -> None:
-        if not isinstance(stage_size, (int, np.integer)) or stage_size < 1:
-            raise ValueError(f"stage_size must be a positive integer, got {stage_size!r}")
+        check_positive_int(stage_size=stage_size)
         self.dtype = np.dtype(dtype)
         self.stage_size = int(stage_size)
         self._keys = np.zeros(0, dtype=self.dtype)

@@ -21,6 +21,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from envs.keys import goal_keys, grid_size_of, state_keys
+from envs.validation import check_positive_int
 from sb3_stitch.common.support import SupportIndex
 
 
@@ -42,8 +43,7 @@ class SupportTracker(BaseCallback):
     def __init__(self, run_dir: str | os.PathLike | None = None, track_pairs: bool = False,
                  buffer_size: int = 1 << 16, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if not isinstance(buffer_size, (int, np.integer)) or buffer_size < 1:
-            raise ValueError(f"buffer_size must be a positive integer, got {buffer_size!r}")
+        check_positive_int(buffer_size=buffer_size)
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.track_pairs = bool(track_pairs)
         self.buffer_size = int(buffer_size)

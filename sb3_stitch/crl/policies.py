@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 
+from envs.validation import check_positive_int
 from sb3_stitch.common.networks import EnsembleLinear, EnsembleMLP, EnsembleNetwork, EnsembleResidualNet
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.quasimetrics import euclidean_distances, mrn_distance
@@ -109,9 +110,7 @@ class ContrastivePolicy(GoalConditionedPolicy):
         n_components: int = 8,
         **kwargs: Any,
     ) -> None:
-        for name, value in (("repr_dim", repr_dim), ("n_components", n_components)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        check_positive_int(repr_dim=repr_dim, n_components=n_components)
         if energy not in ENERGIES:
             raise ValueError(f"energy must be one of {ENERGIES}, got {energy!r}")
         if energy == "mrn" and repr_dim % (2 * n_components):
