@@ -5,7 +5,7 @@
 - :func:`experiment_table`: an experiment's final IQM [95% CI] per agent on train, test and the gap,
   greedy success next to it, and whether the training curve had stopped rising;
 - :func:`support_table`: where test rollouts leave the training support, per task and agent, and how
-  that splits successes from failures;
+  that splits successes from failures; :func:`first_failures`: the example failure drawn for each;
 - :func:`choose_settings` and :func:`tuned_section`: each agent's choice over one or more tuning
   studies, and the config section it stands for, from which the committed ``zoo_configs/cpu/tuned*/``
   files are written (``docs/write_tuned_configs.py``);
@@ -274,6 +274,18 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     numbers = [column for column in SUPPORT_COLUMNS if column != "test_label"]
     table[numbers] = table[numbers].astype(float).round(3)
     return table.rename(columns=SUPPORT_COLUMNS)
+
+
+def first_failures(examples: pd.DataFrame) -> pd.DataFrame:
+    """Per (agent, task), the first failed test episode of the lowest seed that has one.
+
+    ``examples`` holds rows of :func:`analysis.records.load_examples`, which keep the first failure of
+    each kind; taking the first of those leaves no room to pick a telling one. Rows come sorted by
+    agent, then task.
+    """
+    failures = examples[~examples["success"].astype(bool)]
+    return (failures.sort_values(["algo", "task", "seed", "episode"]).groupby(["algo", "task"]).head(1)
+            .reset_index(drop=True))
 
 
 def replace_block(text: str, name: str, content: str) -> str:

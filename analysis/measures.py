@@ -20,14 +20,14 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
-from envs.keys import box_counts, sorted_contains, state_keys, tagged_keys
 from analysis.planner import Problem, optimal_lengths, optimal_lengths_from, optimal_path_within, successors
+from envs.codes import HAS_TARGET, N_ACTIONS
+from envs.config import EnvConfig
+from envs.generators import QUARTER_PAIRS, DefaultGenerator, QuartersGenerator
+from envs.keys import box_counts, sorted_contains, state_keys, tagged_keys
 from envs.validation import check_positive_int
 from sb3_stitch.common.rollouts import Rollouts
 from sb3_stitch.common.support import SupportIndex
-from envs.codes import N_ACTIONS
-from envs.config import EnvConfig
-from envs.generators import QUARTER_PAIRS, DefaultGenerator, QuartersGenerator
 
 # A set-up is "closed" when at least this fraction of its test episodes has an optimal solution on the
 # training support. Not 1.0: with finite training data a handful of unlucky episodes should not flip
@@ -220,6 +220,55 @@ def episode_table(split: str, rollouts: Rollouts, off: OffSupport) -> pd.DataFra
                          "off_support_fraction": np.round(off.off_fraction, 4),
                          "first_off_step": off.first_off_step,
                          "first_success_step": rollouts.first_success})
+
+
+def left_while_solving(first_off_step: np.ndarray, first_success_step: np.ndarray) -> np.ndarray:
+    """Per episode, whether it left the training support before it was first solved.
+
+    Episodes run on after the goal is reached, and an off-support visit after that cannot explain a
+    failure to reach it. A solved state that is itself off support counts as leaving while solving, and
+    so does any off-support visit of an episode never solved.
+
+    Parameters
+    ----------
+    first_off_step, first_success_step : (E,) integer arrays
+        The first state off support and the first solved state (0 = the start; -1 if none), as in
+        :func:`episode_table`.
+    """
+    first_off, solved = np.asarray(first_off_step), np.asarray(first_success_step)
+    return (first_off >= 0) & ~((solved >= 0) & (solved < first_off))
+
+
+# The test episodes a record keeps whole, for pictures (the paper's figure ood_example): the first
+# failure that left the support while solving, the first failure that never left it, and the first
+# success that left it while solving.
+EXAMPLE_KINDS = ("failure_left", "failure_stayed", "success_left")
+
+
+def example_episodes(rollouts: Rollouts, off: OffSupport) -> dict[str, np.ndarray]:
+    """The first episode of each of :data:`EXAMPLE_KINDS` (the kinds that occur), with what a picture needs.
+
+    The first rather than a chosen one, so an example is a fact of the rollouts, not a pick.
+
+    Returns
+    -------
+    dict of arrays, one row per example:
+        ``kind`` (str), ``episode`` (index among the rollouts), ``states`` (T + 1, C) uint8,
+        ``on_support`` (T + 1,) bool, ``targets`` (C,) bool, ``length``, ``first_off_step``,
+        ``first_success_step`` and ``success``.
+    """
+    success = np.asarray(rollouts.success, dtype=bool)
+    left = left_while_solving(off.first_off_step, rollouts.first_success)
+    masks = {"failure_left": ~success & left, "failure_stayed": ~success & off.stayed,
+             "success_left": success & left}
+    kinds = [kind for kind in EXAMPLE_KINDS if masks[kind].any()]
+    episodes = np.array([int(np.argmax(masks[kind])) for kind in kinds], dtype=np.int64)
+    targets = HAS_TARGET[rollouts.init_grids.reshape(rollouts.n_episodes, -1)]
+    return {"kind": np.array(kinds, dtype=str), "episode": episodes,
+            "states": rollouts.states[episodes], "on_support": off.on_support[episodes],
+            "targets": targets[episodes], "length": rollouts.lengths[episodes],
+            "first_off_step": off.first_off_step[episodes],
+            "first_success_step": rollouts.first_success[episodes], "success": success[episodes]}
 
 
 class PairNovelty(NamedTuple):

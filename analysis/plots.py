@@ -23,12 +23,13 @@ import seaborn as sns
 from matplotlib import MatplotlibDeprecationWarning
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Patch
+from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import EngFormatter
 
 from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves
-from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES
+from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES, with_targets
+from envs.render import grid_to_rgb
 from envs.tasks import task_from_id
 
 FIGURE_FORMATS = ("png", "pdf")
@@ -430,6 +431,82 @@ def plot_first_off_support(episodes: pd.DataFrame, path: str | Path | None = Non
     handles = [Patch(facecolor=OUTCOME_COLORS[name], label=name) for name in outcomes]
     axes[-1].legend(handles=handles, fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0),
                     borderaxespad=0)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+EXAMPLE_TITLES = {"failure_left": "failure, left while solving", "failure_stayed": "failure, never left",
+                  "success_left": "success, left while solving"}
+
+
+def example_steps(length: int, first_off_step: int, first_success_step: int) -> dict[int, str]:
+    """The steps an example episode is drawn at, each with what happens there.
+
+    The start and the end; the last state on the support and the first off it, when the episode left
+    it; the first solved state, when it was solved; for an episode that never left, its middle and the
+    state before the end (a failure on known states usually ends in a loop, which these two show).
+    """
+    steps = {0: "start"}
+    if first_off_step >= 0:
+        if first_off_step > 0:
+            steps[first_off_step - 1] = "last on support"
+        steps[first_off_step] = "first off support"
+    else:
+        steps.setdefault(length // 2, "")
+        steps.setdefault(length - 1, "")
+    if first_success_step >= 0:
+        steps[first_success_step] = ", ".join(filter(None, (steps.get(first_success_step), "solved")))
+    steps.setdefault(length, "end")
+    return dict(sorted(steps.items()))
+
+
+def quarter_corners(task_id: str) -> list[tuple[int, int, int]]:
+    """``(row, column, size)`` of each quarter of a Quarters task (none for other regimes), for outlines."""
+    task = task_from_id(task_id)
+    if task.regime != "quarters":
+        return []
+    params = dict(task.params)
+    n = params["grid_size"]
+    q = params["quarter_size"] or n // 2
+    return [(row, col, q) for row in (0, n - q) for col in (0, n - q)]
+
+
+def plot_example_episodes(examples: pd.DataFrame, path: str | Path | None = None) -> Figure:
+    """Whole test episodes as frames, one row per example: what an agent did where it left the support.
+
+    The paper shows this as one picture (figure ood_example). Frames show the grid with its targets
+    (yellow), boxes (brown) and the agent (red disc); a frame whose state training never visited has a
+    red border and says so; on Quarters tasks the quarters are outlined. ``examples`` holds rows of
+    :func:`analysis.records.load_examples`.
+    """
+    _require(examples, ("algo", "task", "seed", "kind", "episode", "states", "on_support", "targets",
+                        "length", "first_off_step", "first_success_step"), "examples")
+    rows = [(row, example_steps(int(row.length), int(row.first_off_step), int(row.first_success_step)))
+            for row in examples.itertuples()]
+    n_cols = max(len(steps) for _, steps in rows)
+    fig = Figure(figsize=(1.9 * n_cols, 2.3 * len(rows)))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(rows), n_cols, squeeze=False)
+    off_color = OUTCOME_COLORS["failure, left while solving"]
+    cell = 16  # pixels
+    for ax_row, (row, steps) in zip(axes, rows):
+        size = int(round(np.sqrt(row.states.shape[-1])))
+        for ax, (step, what) in zip(ax_row, steps.items()):
+            ax.imshow(grid_to_rgb(with_targets(row.states[step], row.targets).reshape(size, size), cell))
+            for top, left, q in quarter_corners(row.task):
+                ax.add_patch(Rectangle((left * cell - 0.5, top * cell - 0.5), q * cell, q * cell, fill=False,
+                                       edgecolor="#505050", linewidth=1.5))
+            off = not row.on_support[step]
+            label = what if not off or "off support" in what else ", ".join(filter(None, (what, "off support")))
+            ax.set_title(f"t = {step}\n{label}", fontsize="small", color=off_color if off else "black")
+            ax.set_xticks([]), ax.set_yticks([])
+            for spine in ax.spines.values():
+                spine.set(color=off_color if off else "#a0a0a0", linewidth=3 if off else 1)
+        for ax in ax_row[len(steps):]:
+            ax.set_axis_off()
+        ax_row[0].set_ylabel(f"{row.algo}, {n_boxes(row.task)} box{'es' if n_boxes(row.task) > 1 else ''}\n"
+                             f"seed {row.seed}, episode {row.episode}\n{EXAMPLE_TITLES[row.kind]}",
+                             fontsize="small")
     fig.tight_layout()
     return _finish(fig, path)
 

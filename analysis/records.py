@@ -11,7 +11,9 @@ fresh machine, so they are committed as records: per run, a folder with
   coverage, the closed / open label of the test split, and the off-support statistics of the test
   rollouts;
 - ``episodes.csv``: one row per rolled-out episode (split, success, off-support fraction, first step
-  off support, first solved step), for the off-support figures.
+  off support, first solved step), for the off-support figures;
+- ``examples.npz`` (runs evaluated on the test split): a few whole test episodes, the first of each
+  kind of :data:`analysis.measures.EXAMPLE_KINDS`, for pictures of what an agent did off support.
 
 ``python -m analysis.records RUN_ROOT --out docs/results/<experiment>`` exports every complete run
 under ``RUN_ROOT``, keeping its path below the root.
@@ -31,7 +33,8 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from analysis.measures import closed_vs_open, coverage, episode_table, failures_looping, off_support
+from analysis.measures import (OffSupport, closed_vs_open, coverage, episode_table, example_episodes,
+                               failures_looping, left_while_solving, off_support)
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.config import EnvConfig
@@ -44,14 +47,16 @@ from sb3_stitch.runs import CONFIG_FILE, EVALUATIONS_FILE, SUPPORT_FILE
 
 RECORD_FILE = "record.json"
 EPISODES_FILE = "episodes.csv"
+EXAMPLES_FILE = "examples.npz"
 COPIED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, STATE_FILE)
 DEFAULT_EPISODES = 200  # per split, as the training-time evaluation of the results
 DEFAULT_SEED = 20_000  # a layout stream that neither training (seed) nor its evaluation (seed + 10,000) uses
 
 
 def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED
-                ) -> tuple[dict[str, Any], pd.DataFrame]:
-    """The record figures of one run (``record.json``) and its per-episode table (``episodes.csv``).
+                ) -> tuple[dict[str, Any], pd.DataFrame, dict[str, np.ndarray] | None]:
+    """The record figures of one run (``record.json``), its per-episode table (``episodes.csv``) and its
+    example test episodes (``examples.npz``; None when the run has no test split).
 
     Boltzmann rollouts (the paper's metric) give the per-episode table and the off-support figures;
     greedy rollouts (``deterministic=True``, the same layouts) give greedy success and the share of
@@ -66,13 +71,14 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     splits = check_splits(config.get("eval", {}).get("splits", SPLITS))
     model = load_model(run_dir)
     support = SupportIndex.load(run_dir / SUPPORT_FILE)
-    episodes, per_split, closed = [], {}, None
+    episodes, per_split, closed, examples = [], {}, None, None
     for split in splits:
-        per_split[split], table, rollouts = _measure_split(model, task.config(split), split, n_episodes,
-                                                           split_seed(seed, split), support)
+        per_split[split], table, rollouts, off = _measure_split(model, task.config(split), split, n_episodes,
+                                                                split_seed(seed, split), support)
         episodes.append(table)
         if split == "test":
             closed = closed_vs_open(rollouts.init_grids, support)
+            examples = example_episodes(rollouts, off)
     covered = coverage(support, task.config("train"))
     record = {
         "run": {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
@@ -83,12 +89,13 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
                                                    "closed_fraction": closed.closed_fraction},
         "splits": per_split,
     }
-    return _json_ready(record), pd.concat(episodes, ignore_index=True)
+    return _json_ready(record), pd.concat(episodes, ignore_index=True), examples
 
 
-def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, seed: int,
-                   support: SupportIndex) -> tuple[dict[str, float], pd.DataFrame, Rollouts]:
-    """One split's record figures, its episode table and its Boltzmann rollouts (for the test label)."""
+def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, seed: int, support: SupportIndex
+                   ) -> tuple[dict[str, float], pd.DataFrame, Rollouts, OffSupport]:
+    """One split's record figures, its episode table, and its Boltzmann rollouts with their off-support
+    statistics (for the test label and examples)."""
     rollouts = rollout(model, config, n_episodes, seed)
     off = off_support(rollouts, support)
     greedy = rollout(model, config, n_episodes, seed, deterministic=True)
@@ -100,7 +107,7 @@ def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, s
         "greedy_success": float(greedy.success.mean()),
         "greedy_failures_looping": failures_looping(greedy),
     }
-    return figures, episode_table(split, rollouts, off), rollouts
+    return figures, episode_table(split, rollouts, off), rollouts, off
 
 
 def _json_ready(value: Any) -> Any:
@@ -121,7 +128,7 @@ def export_record(run_dir: str | Path, record_dir: str | Path, n_episodes: int =
     status = dict(incomplete_runs([run_dir]))
     if run_dir in status:
         raise ValueError(f"{run_dir} is {status[run_dir]}: only complete runs are recorded")
-    record, episodes = measure_run(run_dir, n_episodes, seed)
+    record, episodes, examples = measure_run(run_dir, n_episodes, seed)
     if record_dir.exists():
         shutil.rmtree(record_dir)
     record_dir.mkdir(parents=True)
@@ -129,6 +136,8 @@ def export_record(run_dir: str | Path, record_dir: str | Path, n_episodes: int =
         shutil.copy2(run_dir / name, record_dir / name)
     (record_dir / RECORD_FILE).write_text(json.dumps(record, indent=1) + "\n")
     episodes.to_csv(record_dir / EPISODES_FILE, index=False)
+    if examples is not None:
+        np.savez_compressed(record_dir / EXAMPLES_FILE, **examples)
     return record_dir
 
 
@@ -202,9 +211,8 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
 
     Columns: ``algo`` (labelled as :func:`load_records` labels it), ``task``, ``variant``, ``seed``, then
     the episode columns (:func:`analysis.measures.episode_table`), ``left_support`` (the episode visited
-    a state off the training support) and ``left_before_solved`` (it did so before it was first solved
-    or at the solved state itself, or it was never solved: an off-support visit after the task was done
-    cannot explain a failure to do it).
+    a state off the training support) and ``left_before_solved``
+    (:func:`~analysis.measures.left_while_solving`).
     """
     identity = ["algo", "task", "variant", "seed"]
     tables = []
@@ -212,15 +220,38 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
         episodes = pd.read_csv(record_dir / EPISODES_FILE)
         _check_current(record_dir, episodes.columns, ("first_off_step", "first_success_step"))
-        left = episodes["first_off_step"] >= 0
-        solved = episodes["first_success_step"]
-        # A solved state that is itself off support counts as leaving while solving.
-        solved_first = (solved >= 0) & (solved < episodes["first_off_step"])
-        tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
-                                      seed=run["seed"], left_support=left,
-                                      left_before_solved=left & ~solved_first))
+        tables.append(episodes.assign(
+            algo=algo_label(run), task=run["task_id"], variant=run["variant"], seed=run["seed"],
+            left_support=episodes["first_off_step"] >= 0,
+            left_before_solved=left_while_solving(episodes["first_off_step"], episodes["first_success_step"])))
     table = pd.concat(tables, ignore_index=True)
     return table[[*identity, *(column for column in table.columns if column not in identity)]]
+
+
+def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
+    """The ``examples.npz`` episodes of every record under ``paths``: one row per example.
+
+    Columns: the run's identity (as :func:`load_records` labels it), then the example's fields
+    (:func:`analysis.measures.example_episodes`); ``states``, ``on_support`` and ``targets`` hold one
+    array per row. Every record must have been exported with its test split by this version.
+    """
+    identity = ["algo", "task", "variant", "seed"]
+    rows = []
+    for record_dir in _record_dirs(paths):
+        path = record_dir / EXAMPLES_FILE
+        if not path.is_file():
+            raise FileNotFoundError(f"{record_dir} lacks {EXAMPLES_FILE}: it was exported by an older version "
+                                    f"or without the test split; re-export it from its run with "
+                                    f"python -m analysis.records")
+        run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
+        with np.load(path) as examples:
+            fields = {key: examples[key] for key in examples.files}
+        for i in range(len(fields["kind"])):
+            rows.append({"algo": algo_label(run), "task": run["task_id"], "variant": run["variant"],
+                         "seed": run["seed"], **{key: value[i] for key, value in fields.items()}})
+    columns = [*identity, "kind", "episode", "states", "on_support", "targets", "length", "first_off_step",
+               "first_success_step", "success"]
+    return pd.DataFrame(rows, columns=columns).astype({"kind": str})
 
 
 def main(argv: Sequence[str] | None = None) -> int:

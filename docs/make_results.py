@@ -20,9 +20,9 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import (TUNED_CONFIGS, choose_settings, experiment_table, replace_block,
-                                  support_table, tuning_table)
-from analysis.records import load_episodes
+from analysis.experiments import (TUNED_CONFIGS, choose_settings, experiment_table, first_failures,
+                                  replace_block, support_table, tuning_table)
+from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
 
@@ -137,8 +137,9 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
     """Where test rollouts leave the training support, per task and agent (issue 13's experiment 2).
 
     Writes ``<name>.csv`` and, ``with_figures``, the figures ``failure_causes`` (test episodes by outcome
-    per box count), ``first_off_support`` (when the episodes that left first did, by outcome) and
-    ``off_support_vs_success`` (per run: mean off-support share of states against test success) into
+    per box count), ``first_off_support`` (when the episodes that left first did, by outcome),
+    ``off_support_vs_success`` (per run: mean off-support share of states against test success) and
+    ``example_failures_<agent>`` (per box count, the agent's first test failure drawn as frames) into
     ``figures/<name>/``.
     """
     table = support_table(roots)
@@ -151,6 +152,8 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
         per_run = test.groupby(["task", "algo", "seed"],
                                as_index=False)[["off_support_fraction", "success"]].mean()
         plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
+        for algo, examples in first_failures(load_examples(roots)).groupby("algo"):
+            plots.plot_example_episodes(examples, path=out / "figures" / name / f"example_failures_{algo}")
     return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))
 
 

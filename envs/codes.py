@@ -123,6 +123,24 @@ def remove_targets(grids: np.ndarray) -> np.ndarray:
     return WITHOUT_TARGET[np.asarray(grids, dtype=np.intp)]
 
 
+def with_targets(observations: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Code grids (int8) of observations with their targets put back: the inverse of :func:`remove_targets`.
+
+    An episode's targets never move, so its observations and the target mask of its start grid say
+    everything a picture of it needs (where the boxes are and where they had to go).
+
+    Parameters
+    ----------
+    observations : (..., C) integer array
+        Observation codes (targets removed).
+    targets : (..., C) bool array
+        Target cells, broadcast against ``observations``.
+    """
+    factors = FACTORS_OF[np.asarray(observations, dtype=np.intp)].astype(np.intp)
+    target = np.broadcast_to(np.asarray(targets, dtype=bool), factors.shape[:-1]).astype(np.intp)
+    return CODE_OF[factors[..., 0], target, factors[..., 2], factors[..., 3]]
+
+
 def box_key(observations: np.ndarray) -> np.ndarray:
     """uint64 bitmask of the cells holding a box, for observations (..., C) with C <= 64.
 

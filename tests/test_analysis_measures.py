@@ -13,9 +13,9 @@ import pytest
 
 from envs.keys import state_keys
 from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
-                               ends_in_loop, episode_table, failures_looping, off_support, optimality_ratio,
-                               pair_novelty, reachable_state_count, reachable_states, state_count,
-                               state_distances)
+                               ends_in_loop, episode_table, example_episodes, failures_looping,
+                               left_while_solving, off_support, optimality_ratio, pair_novelty,
+                               reachable_state_count, reachable_states, state_count, state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
 from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import SupportIndex
@@ -181,6 +181,48 @@ def test_the_episode_table_has_each_episodes_success_and_first_steps() -> None:
     assert table.to_dict("list") == {"split": ["test", "test"], "episode": [0, 1], "success": [1, 0],
                                      "off_support_fraction": [0.0, 0.3333], "first_off_step": [-1, 2],
                                      "first_success_step": [3, -1]}
+
+
+def test_leaving_while_solving_is_an_off_support_visit_not_after_the_first_solved_state() -> None:
+    # never left; left, never solved; left before solving; left at the solved state; left after solving
+    first_off = np.array([-1, 4, 2, 5, 6])
+    first_success = np.array([3, -1, 5, 5, 5])
+    assert left_while_solving(first_off, first_success).tolist() == [False, True, True, True, False]
+
+
+def test_examples_are_the_first_episode_of_each_kind() -> None:
+    # Six 3-step episodes of a 3x3 grid; the agent (code 4) walks along a row, one row per episode pair.
+    paths = [(0, 1, 2, 2), (3, 4, 5, 5), (0, 1, 2, 2), (3, 4, 5, 5), (6, 7, 8, 8), (6, 7, 8, 8)]
+    states = np.zeros((6, 4, 9), dtype=np.uint8)
+    for e, path in enumerate(paths):
+        states[e, np.arange(4), list(path)] = 4
+    init_grids = np.zeros((6, 3, 3), np.int8)
+    init_grids[:, 2, 2] = 2  # a target in the corner
+    rollouts = Rollouts(states, np.zeros((6, 9), np.uint8), np.zeros((6, 3), np.int8),
+                        np.zeros((6, 3), np.float32), np.full(6, 3), np.array([-1, -1, -1, -1, 3, 1]),
+                        np.array([False, False, False, False, True, True]), init_grids)
+    support = SupportIndex(3)
+    support.add(states[0])  # episodes 0 and 2 stay on support; 1, 3, 4 and 5 leave at step 0
+    off = off_support(rollouts, support)
+    examples = example_episodes(rollouts, off)
+    # failures: 0, 2 stayed; 1, 3 left (never solved). Successes: 4 left before solving at 3; 5 solved
+    # at 1 after leaving at 0. So: first failure that left = 1, that stayed = 0, success that left = 4.
+    assert examples["kind"].tolist() == ["failure_left", "failure_stayed", "success_left"]
+    assert examples["episode"].tolist() == [1, 0, 4]
+    np.testing.assert_array_equal(examples["states"], states[[1, 0, 4]])
+    np.testing.assert_array_equal(examples["on_support"], off.on_support[[1, 0, 4]])
+    assert examples["targets"].shape == (3, 9) and examples["targets"][:, 8].all()
+    assert examples["targets"].sum() == 3
+    assert examples["first_off_step"].tolist() == [0, -1, 0]
+    assert examples["first_success_step"].tolist() == [-1, -1, 3]
+    assert examples["success"].tolist() == [False, False, True] and examples["length"].tolist() == [3, 3, 3]
+    # A kind that does not occur is left out, and no example leaves the arrays empty but well-shaped.
+    solved = dataclasses.replace(rollouts, success=np.ones(6, bool), first_success=np.full(6, 3))
+    assert example_episodes(solved, off)["kind"].tolist() == ["success_left"]
+    everywhere = SupportIndex(3)
+    everywhere.add(states.reshape(-1, 9))
+    none = example_episodes(solved, off_support(solved, everywhere))
+    assert none["kind"].tolist() == [] and none["states"].shape == (0, 4, 9)
 
 
 def test_an_episode_ends_in_a_loop_when_its_last_states_repeat_with_period_two_at_most() -> None:

@@ -16,6 +16,7 @@ from matplotlib.container import ErrorbarContainer
 
 from analysis import plots, report
 from analysis.__main__ import main
+from analysis.experiments import first_failures
 from analysis.runs import (COLUMNS, final_values, find_run_dirs, incomplete_runs, load_model, load_runs,
                            read_config)
 from analysis.stats import final_summary
@@ -325,6 +326,58 @@ def test_first_off_support_boxes_are_the_steps_of_the_episodes_that_left_while_s
         plots.plot_first_off_support(episodes.assign(left_before_solved=False))
     with pytest.raises(ValueError, match="test-split rows"):
         plots.plot_first_off_support(episodes.assign(split=["train"] + ["test"] * 8))
+
+
+def test_example_frames_are_the_start_the_steps_around_leaving_and_solving_and_the_end():
+    assert plots.example_steps(100, 12, -1) == {0: "start", 11: "last on support", 12: "first off support",
+                                                100: "end"}
+    assert plots.example_steps(100, 0, 40) == {0: "first off support", 40: "solved", 100: "end"}
+    assert plots.example_steps(100, 5, 5) == {0: "start", 4: "last on support",
+                                              5: "first off support, solved", 100: "end"}
+    # Never left: the middle and the state before the end show the loop it ends in.
+    assert plots.example_steps(100, -1, -1) == {0: "start", 50: "", 99: "", 100: "end"}
+
+
+def example_rows() -> pd.DataFrame:
+    """Two example episodes of a 4x4 Quarters task, 6 steps each: the agent (code 3) walks along row 0."""
+    states = np.zeros((2, 7, 16), dtype=np.uint8)
+    states[:, np.arange(7), [0, 1, 2, 3, 7, 11, 15]] = 3
+    on_support = np.ones((2, 7), bool)
+    on_support[0, 4:] = False  # the first example leaves at step 4 and never comes back
+    targets = np.zeros((2, 16), bool)
+    targets[:, 15] = True
+    return pd.DataFrame({"algo": ["gcdqn_td", "crl"], "task": ["quarters-g4-b1", "quarters-g4-b1"],
+                         "seed": [0, 2], "kind": ["failure_left", "failure_stayed"], "episode": [3, 0],
+                         "states": list(states), "on_support": list(on_support), "targets": list(targets),
+                         "length": [6, 6], "first_off_step": [4, -1], "first_success_step": [-1, -1],
+                         "success": [False, False]})
+
+
+def test_example_episodes_draw_one_row_per_example_and_mark_off_support_frames():
+    fig = plots.plot_example_episodes(example_rows())
+    axes = np.array(fig.axes).reshape(2, 4)
+    assert [ax.get_title() for ax in axes[0]] == ["t = 0\nstart", "t = 3\nlast on support",
+                                                  "t = 4\nfirst off support", "t = 6\nend, off support"]
+    assert [ax.get_title() for ax in axes[1]] == ["t = 0\nstart", "t = 3\n", "t = 5\n", "t = 6\nend"]
+    off = {ax.get_title() for ax in fig.axes if ax.spines["top"].get_linewidth() == 3}
+    assert off == {"t = 4\nfirst off support", "t = 6\nend, off support"}
+    assert "failure, left while solving" in axes[0, 0].get_ylabel()
+    assert "crl, 1 box" in axes[1, 0].get_ylabel() and "seed 2, episode 0" in axes[1, 0].get_ylabel()
+    # The frame is the grid at that step: at t = 4 the agent (red) is in row 1, column 3.
+    frame = axes[0, 2].get_images()[0].get_array()
+    assert tuple(frame[16 + 8, 3 * 16 + 8]) == (210, 40, 40)
+    assert len(axes[0, 0].patches) == 4  # the four quarters outlined
+    with pytest.raises(ValueError, match="examples lacks the columns"):
+        plots.plot_example_episodes(example_rows().drop(columns="targets"))
+
+
+def test_first_failures_take_the_lowest_seed_and_the_first_episode():
+    rows = pd.DataFrame({"algo": ["crl", "crl", "crl", "crl", "dqn"], "task": ["b1", "b1", "b1", "b2", "b1"],
+                         "seed": [1, 0, 0, 0, 3], "episode": [0, 9, 4, 2, 1],
+                         "success": [False, False, False, True, False]})
+    chosen = first_failures(rows)
+    assert chosen[["algo", "task", "seed", "episode"]].values.tolist() == [["crl", "b1", 0, 4],
+                                                                          ["dqn", "b1", 3, 1]]
 
 
 def grid_observations(agent_cells, box_cells, n_cells=16):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from envs import BoxMovingEnv, compute_reward
-from envs.codes import remove_targets
+from envs.codes import HAS_TARGET, remove_targets, with_targets
 
 UP, DOWN, LEFT, RIGHT, PICK_UP, PUT_DOWN = range(6)
 MOVES = (UP, DOWN, LEFT, RIGHT)
@@ -271,6 +271,15 @@ def test_remove_targets_table() -> None:
     codes = np.arange(12)
     np.testing.assert_array_equal(remove_targets(codes), [WITHOUT_TARGET[c] for c in range(12)])
     assert remove_targets(codes).dtype == np.uint8
+
+
+def test_with_targets_puts_back_what_remove_targets_hid() -> None:
+    codes = np.arange(12, dtype=np.int8)
+    np.testing.assert_array_equal(with_targets(remove_targets(codes), HAS_TARGET[codes]), codes)
+    # One target mask for a batch of observations (an episode's targets never move).
+    grids = np.array([[3, 2, 10], [0, 6, 1]], dtype=np.int8)
+    np.testing.assert_array_equal(with_targets(remove_targets(grids), np.array([False, True, True])),
+                                  [[3, 2, 10], [0, 6, 10]])
 
 
 @pytest.mark.parametrize("agent_code", AGENT_CODES)

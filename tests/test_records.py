@@ -16,9 +16,9 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.measures import failures_looping
-from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, RECORD_FILE, export_record,
-                              export_records, load_episodes, load_records, main)
+from analysis.measures import EXAMPLE_KINDS, failures_looping
+from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, RECORD_FILE, export_record,
+                              export_records, load_episodes, load_examples, load_records, main)
 from analysis.runs import load_model, load_runs
 from envs.tasks import task_from_id
 from sb3_stitch.common.evaluation import evaluate_stitching, split_seed
@@ -50,7 +50,8 @@ def run_of(root: Path, variant: str | None = None) -> Path:
 def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp_path):
     run_dir = run_of(runs_root)
     record_dir = export_record(run_dir, tmp_path / "record", n_episodes=EPISODES)
-    assert sorted(p.name for p in record_dir.iterdir()) == sorted([*COPIED_FILES, RECORD_FILE, EPISODES_FILE])
+    assert sorted(p.name for p in record_dir.iterdir()) == sorted([*COPIED_FILES, RECORD_FILE, EPISODES_FILE,
+                                                                   EXAMPLES_FILE])
     for name in COPIED_FILES:
         assert (record_dir / name).read_bytes() == (run_dir / name).read_bytes()
     record = json.loads((record_dir / RECORD_FILE).read_text())
@@ -85,6 +86,33 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
     assert 0 < record["support"]["coverage"] <= 1 and record["support"]["n_states"] > 0
     assert record["run"] == {"algo": "gcdqn_td", "task_id": "few_to_many-g3-b2-m1", "variant": None,
                              "seed": 0, "n_timesteps": 400}
+
+
+def test_examples_are_whole_test_episodes_of_the_records_rollouts(runs_root, tmp_path):
+    run_dir = run_of(runs_root)
+    record_dir = export_record(run_dir, tmp_path / "record", n_episodes=EPISODES)
+    examples = load_examples(record_dir)
+    assert len(examples) >= 1 and set(examples["kind"]) <= set(EXAMPLE_KINDS)
+    assert list(examples.columns[:4]) == ["algo", "task", "variant", "seed"]
+    # The same Boltzmann rollouts as the test rows of episodes.csv: each example is the first of its kind.
+    model, task = load_model(run_dir), task_from_id("few_to_many-g3-b2-m1")
+    test = rollout(model, task.config("test"), EPISODES, split_seed(DEFAULT_SEED, "test"))
+    episodes = load_episodes(record_dir).query("split == 'test'")
+    kinds = {"failure_left": (episodes["success"] == 0) & episodes["left_before_solved"],
+             "failure_stayed": (episodes["success"] == 0) & ~episodes["left_support"],
+             "success_left": (episodes["success"] == 1) & episodes["left_before_solved"]}
+    assert sorted(examples["kind"]) == sorted(kind for kind, mask in kinds.items() if mask.any())
+    for row in examples.itertuples():
+        assert row.episode == episodes.loc[kinds[row.kind], "episode"].min()
+        np.testing.assert_array_equal(row.states, test.states[row.episode])
+        assert row.first_off_step == episodes["first_off_step"].iloc[row.episode]
+        assert row.on_support[max(row.first_off_step, 0)] == (row.first_off_step < 0)
+        assert row.targets.sum() == 2  # two boxes, two targets
+    # A tuning record has no test split, hence no examples; asking for them says why.
+    tuning = export_record(run_of(runs_root, "tuning"), tmp_path / "tuning", n_episodes=EPISODES)
+    assert not (tuning / EXAMPLES_FILE).exists()
+    with pytest.raises(FileNotFoundError, match="lacks examples.npz.*re-export"):
+        load_examples(tuning)
 
 
 def test_a_record_reads_back_as_a_complete_run(runs_root, tmp_path):
