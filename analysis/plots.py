@@ -497,7 +497,9 @@ def plot_example_episodes(examples: pd.DataFrame, path: str | Path | None = None
                 ax.add_patch(Rectangle((left * cell - 0.5, top * cell - 0.5), q * cell, q * cell, fill=False,
                                        edgecolor="#505050", linewidth=1.5))
             off = not row.on_support[step]
-            label = what if not off or "off support" in what else ", ".join(filter(None, (what, "off support")))
+            label = what
+            if off and "off support" not in what:
+                label = ", ".join(filter(None, (what, "off support")))
             ax.set_title(f"t = {step}\n{label}", fontsize="small", color=off_color if off else "black")
             ax.set_xticks([]), ax.set_yticks([])
             for spine in ax.spines.values():

@@ -92,8 +92,8 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     return _json_ready(record), pd.concat(episodes, ignore_index=True), examples
 
 
-def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, seed: int, support: SupportIndex
-                   ) -> tuple[dict[str, float], pd.DataFrame, Rollouts, OffSupport]:
+def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, seed: int,
+                   support: SupportIndex) -> tuple[dict[str, float], pd.DataFrame, Rollouts, OffSupport]:
     """One split's record figures, its episode table, and its Boltzmann rollouts with their off-support
     statistics (for the test label and examples)."""
     rollouts = rollout(model, config, n_episodes, seed)
@@ -220,10 +220,10 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
         episodes = pd.read_csv(record_dir / EPISODES_FILE)
         _check_current(record_dir, episodes.columns, ("first_off_step", "first_success_step"))
-        tables.append(episodes.assign(
-            algo=algo_label(run), task=run["task_id"], variant=run["variant"], seed=run["seed"],
-            left_support=episodes["first_off_step"] >= 0,
-            left_before_solved=left_while_solving(episodes["first_off_step"], episodes["first_success_step"])))
+        left_before_solved = left_while_solving(episodes["first_off_step"], episodes["first_success_step"])
+        tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
+                                      seed=run["seed"], left_support=episodes["first_off_step"] >= 0,
+                                      left_before_solved=left_before_solved))
     table = pd.concat(tables, ignore_index=True)
     return table[[*identity, *(column for column in table.columns if column not in identity)]]
 
@@ -240,8 +240,8 @@ def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     for record_dir in _record_dirs(paths):
         path = record_dir / EXAMPLES_FILE
         if not path.is_file():
-            raise FileNotFoundError(f"{record_dir} lacks {EXAMPLES_FILE}: it was exported by an older version "
-                                    f"or without the test split; re-export it from its run with "
+            raise FileNotFoundError(f"{record_dir} lacks {EXAMPLES_FILE}: it was exported by an older "
+                                    f"version or without the test split; re-export it from its run with "
                                     f"python -m analysis.records")
         run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
         with np.load(path) as examples:

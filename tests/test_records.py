@@ -17,8 +17,8 @@ import yaml
 
 from algo_fixtures import TINY_CONFIG
 from analysis.measures import EXAMPLE_KINDS, failures_looping
-from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, RECORD_FILE, export_record,
-                              export_records, load_episodes, load_examples, load_records, main)
+from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, RECORD_FILE,
+                              export_record, export_records, load_episodes, load_examples, load_records, main)
 from analysis.runs import load_model, load_runs
 from envs.tasks import task_from_id
 from sb3_stitch.common.evaluation import evaluate_stitching, split_seed

@@ -48,7 +48,8 @@ def test_a_fractional_batch_size_is_refused():
         model.replay_buffer.sample(2.5)
 
 
-@pytest.mark.parametrize("kwargs, name", [({"eval_freq": 0.5}, "eval_freq"), ({"eval_freq": True}, "eval_freq"),
+@pytest.mark.parametrize("kwargs, name", [({"eval_freq": 0.5}, "eval_freq"),
+                                          ({"eval_freq": True}, "eval_freq"),
                                           ({"n_eval_episodes": 2.0}, "n_eval_episodes")])
 def test_the_eval_callback_takes_whole_counts(kwargs, name):
     with pytest.raises(ValueError, match=f"{name} must be a positive integer"):
