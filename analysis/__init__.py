@@ -11,16 +11,16 @@
   they load matplotlib and seaborn, which training processes do not need).
 """
 
-from envs.keys import decode_keys, goal_keys, key_layout, pair_keys, state_keys
 from analysis.measures import (CLOSED_THRESHOLD, ClosedOpen, Coverage, OffSupport, PairNovelty,
                                closed_vs_open, coverage, critic_rank_correlation, ends_in_loop,
                                failures_looping, off_support, optimality_ratio, pair_novelty,
                                reachable_state_count, reachable_states, state_count, state_distances)
 from analysis.planner import (Plans, bfs_lengths, optimal_lengths, optimal_lengths_from, optimal_plans,
                               optimal_plans_from)
-from sb3_stitch.common.rollouts import Rollouts, rollout
 from analysis.runs import final_values, find_run_dirs, load_model, load_runs
 from analysis.stats import final_summary, iqm, iqm_ci, learning_curves, print_summary, save_table, summarize
+from envs.keys import decode_keys, goal_keys, key_layout, pair_keys, state_keys
+from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import KeyCounts, SupportIndex
 from sb3_stitch.common.tracker import SupportTracker
 

@@ -29,10 +29,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from envs.keys import sorted_contains, state_keys, tagged_keys
 from envs.codes import N_ACTIONS, Action, decode
 from envs.core import BoxMovingCore
 from envs.generators import DefaultGenerator, Layout
+from envs.keys import sorted_contains, state_keys, tagged_keys
 
 # Observation code of the agent's cell, indexed [box on the cell, carrying].
 _AGENT_CELL_CODE = np.array([[3, 4], [5, 11]], dtype=np.uint8)

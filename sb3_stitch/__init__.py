@@ -1,10 +1,10 @@
 """sb3-stitch: goal-conditioned TD and MC critics for studying experience stitching, in SB3's style."""
 
 import envs  # noqa: F401  (registers the BoxMoving gymnasium ids)
-from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer
-from sb3_stitch.common.evaluation import StitchingEvalCallback, evaluate_stitching
 from sb3_stitch.clearning import CLearning
 from sb3_stitch.cmd import CMD
+from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer
+from sb3_stitch.common.evaluation import StitchingEvalCallback, evaluate_stitching
 from sb3_stitch.crl import CRL
 from sb3_stitch.dqn import GCDQN
 

@@ -11,15 +11,15 @@ from itertools import product
 import numpy as np
 import pytest
 
-from envs.keys import state_keys
 from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
                                ends_in_loop, episode_table, example_episodes, failures_looping,
                                left_while_solving, off_support, optimality_ratio, pair_novelty,
                                reachable_state_count, reachable_states, state_count, state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
+from envs import EnvConfig, make_task
+from envs.keys import state_keys
 from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import SupportIndex
-from envs import EnvConfig, make_task
 
 OBSERVATION_CODES = (0, 1, 3, 4, 5, 11)
 BOXES_OF_CODE = {0: 0, 1: 1, 3: 0, 4: 1, 5: 1, 11: 2}  # boxes on the cell plus a carried one

@@ -15,12 +15,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from envs.keys import state_keys
 from analysis.planner import (MAX_MOVING_BOXES, bfs_lengths, optimal_lengths, optimal_lengths_from,
                               optimal_path_within, optimal_plans, optimal_plans_from)
 from envs.codes import encode, remove_targets
 from envs.core import BoxMovingCore
 from envs.generators import DefaultGenerator
+from envs.keys import state_keys
 from envs.tasks import make_task
 
 GOLDEN = Path("/work/shared/golden/box_moving_golden.npz")

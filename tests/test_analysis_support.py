@@ -14,12 +14,12 @@ import pytest
 from stable_baselines3 import DQN
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from envs import BoxMovingVecEnv, EnvConfig, make_task
+from envs.codes import box_key
 from envs.keys import (box_counts, decode_keys, goal_keys, key_layout, pair_keys, sorted_contains,
                            state_keys, tagged_keys)
 from sb3_stitch.common.support import FILE_NAME, KeyCounts, SupportIndex
 from sb3_stitch.common.tracker import SupportTracker
-from envs import BoxMovingVecEnv, EnvConfig, make_task
-from envs.codes import box_key
 
 # Observation code of the agent's cell, by (box under the agent, carrying).
 AGENT_CODE = {(False, False): 3, (False, True): 4, (True, False): 5, (True, True): 11}

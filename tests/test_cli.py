@@ -17,15 +17,15 @@ import torch
 import yaml
 from PIL import Image
 
-from sb3_stitch.common.support import SupportIndex
 from envs import SPLITS, make_task
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli import main
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments
-from sb3_stitch.runs import algo_class_of
 from sb3_stitch.cli.train import add_train_arguments, resolve
 from sb3_stitch.common.evaluation import METRICS
+from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.config import CONFIG_DIR
+from sb3_stitch.runs import algo_class_of
 
 from algo_fixtures import TINY_CONFIG
 

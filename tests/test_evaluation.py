@@ -16,12 +16,12 @@ from stable_baselines3.common.logger import Logger
 
 from algo_fixtures import BRIEF_TRAINING, SMALL, tiny_task
 from analysis.planner import optimal_lengths, optimal_plans_from
-from sb3_stitch.common.rollouts import rollout
 from envs import make_task
 from envs.codes import HAS_BOX, Action
 from sb3_stitch import GCDQN, StitchingEvalCallback, evaluate_stitching
 from sb3_stitch.common import evaluation
 from sb3_stitch.common.evaluation import METRICS, SplitResult, evaluation_rows, rollout_split, split_seed
+from sb3_stitch.common.rollouts import rollout
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

@@ -21,9 +21,9 @@ from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLE
                               export_record, export_records, load_episodes, load_examples, load_records, main)
 from analysis.runs import load_model, load_runs
 from envs.tasks import task_from_id
+from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.evaluation import evaluate_stitching, split_seed
 from sb3_stitch.common.rollouts import rollout
-from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.run_state import INTERRUPTED, write_run_state
 
 EPISODES = 12

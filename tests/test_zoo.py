@@ -23,11 +23,11 @@ from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.save_util import load_from_pkl
 
-import sb3_stitch.zoo.__main__ as zoo_main
 from envs import PAPER_TASKS, BoxMovingVecEnv, env_id
 from sb3_stitch import ALGORITHMS, GoalRelabelingReplayBuffer
-from sb3_stitch.zoo import EpisodeMonitor, make_box_moving_vec_env, register
 from sb3_stitch.config import CONFIG_DIR, check_section, load_config_file, model_kwargs
+from sb3_stitch.zoo import EpisodeMonitor, make_box_moving_vec_env, register
+import sb3_stitch.zoo.__main__ as zoo_main
 
 from algo_fixtures import TINY_CONFIG
 

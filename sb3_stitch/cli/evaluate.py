@@ -14,11 +14,11 @@ import numpy as np
 from rich.console import Console
 
 from envs import SPLITS, save_gif
+from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
 from envs.config import EnvConfig
 from sb3_stitch import runs
 from sb3_stitch.cli.options import positive_int, report_error
 from sb3_stitch.cli.tables import print_results
-from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
 from sb3_stitch.common.evaluation import evaluate_stitching
 from sb3_stitch.common.rollouts import rollout
 

@@ -20,21 +20,21 @@ import torch as th
 from rich.console import Console
 from tqdm import TqdmExperimentalWarning
 
-from sb3_stitch.common.tracker import SupportTracker
 from envs import REGIMES, SPLITS, Task, env_id, make_task
 from sb3_stitch import ALGORITHMS, StitchingEvalCallback
 from sb3_stitch import runs
 from sb3_stitch.cli.options import non_negative_int, positive_int, report_error
 from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
-from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
-from sb3_stitch.common.off_policy import TARGETS, check_device
+from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.networks import PRECISIONS
+from sb3_stitch.common.off_policy import TARGETS, check_device
 from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_logger import PROGRESS_FILE, RunLogState
 from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING, read_run_state,
                                          write_run_state)
+from sb3_stitch.common.tracker import SupportTracker
 from sb3_stitch.config import (
     SCALES, ConfigError, apply_overrides, check_section, config_path, constructor_parameters,
     load_config_file, model_kwargs, parse_params, select_section,

@@ -16,11 +16,11 @@ from typing import Any, Protocol
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from envs.validation import check_positive_int
-from sb3_stitch.common.rollouts import rollout
 from envs.codes import HAS_BOX
 from envs.config import EnvConfig
 from envs.tasks import SPLITS, Task
+from envs.validation import check_positive_int
+from sb3_stitch.common.rollouts import rollout
 
 METRICS = ("success", "success_any", "boxes_on_target", "first_success_step")
 

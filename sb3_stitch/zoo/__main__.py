@@ -33,8 +33,8 @@ from collections.abc import Callable, Sequence
 from rl_zoo3.exp_manager import ExperimentManager
 
 from sb3_stitch import ALGORITHMS
-from sb3_stitch.zoo import is_box_moving, make_box_moving_vec_env, register
 from sb3_stitch.config import ConfigError, check_section, config_path, load_config_file, select_section
+from sb3_stitch.zoo import is_box_moving, make_box_moving_vec_env, register
 
 # rl-zoo's entry points, imported on use: ``rl_zoo3.enjoy`` needs packages (requests) that training does not.
 COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy"}
