@@ -240,9 +240,13 @@ def left_while_solving(first_off_step: np.ndarray, first_success_step: np.ndarra
 
 
 # The test episodes a record keeps whole, for pictures (the paper's figure ood_example): the first
-# failure that left the support while solving, the first failure that never left it, and the first
-# success that left it while solving.
-EXAMPLE_KINDS = ("failure_left", "failure_stayed", "success_left")
+# failure that left the support while solving, the first failure that did not (it stayed on the
+# support, or left it only after solving the task and undoing it), and the first success that left it
+# while solving. The two failure kinds split every failure, as the failure-causes figure does.
+EXAMPLE_KINDS = ("failure_left", "failure_on_support", "success_left")
+# The fields of each example (:func:`example_episodes`), which analysis.records.load_examples reads.
+EXAMPLE_FIELDS = ("kind", "episode", "states", "on_support", "targets", "length", "first_off_step",
+                  "first_success_step", "success")
 
 
 def example_episodes(rollouts: Rollouts, off: OffSupport) -> dict[str, np.ndarray]:
@@ -252,14 +256,14 @@ def example_episodes(rollouts: Rollouts, off: OffSupport) -> dict[str, np.ndarra
 
     Returns
     -------
-    dict of arrays, one row per example:
+    dict of arrays, one row per example, keyed by :data:`EXAMPLE_FIELDS`:
         ``kind`` (str), ``episode`` (index among the rollouts), ``states`` (T + 1, C) uint8,
         ``on_support`` (T + 1,) bool, ``targets`` (C,) bool, ``length``, ``first_off_step``,
         ``first_success_step`` and ``success``.
     """
     success = np.asarray(rollouts.success, dtype=bool)
     left = left_while_solving(off.first_off_step, rollouts.first_success)
-    masks = {"failure_left": ~success & left, "failure_stayed": ~success & off.stayed,
+    masks = {"failure_left": ~success & left, "failure_on_support": ~success & ~left,
              "success_left": success & left}
     kinds = [kind for kind in EXAMPLE_KINDS if masks[kind].any()]
     episodes = np.array([int(np.argmax(masks[kind])) for kind in kinds], dtype=np.int64)

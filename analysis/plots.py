@@ -435,8 +435,7 @@ def plot_first_off_support(episodes: pd.DataFrame, path: str | Path | None = Non
     return _finish(fig, path)
 
 
-EXAMPLE_TITLES = {"failure_left": "failure, left while solving", "failure_stayed": "failure, never left",
-                  "success_left": "success, left while solving"}
+EXAMPLE_TITLES = {"failure_left": OUTCOMES[3], "failure_on_support": OUTCOMES[2], "success_left": OUTCOMES[1]}
 
 
 def example_steps(length: int, first_off_step: int, first_success_step: int) -> dict[int, str]:
@@ -445,19 +444,22 @@ def example_steps(length: int, first_off_step: int, first_success_step: int) -> 
     The start and the end; the last state on the support and the first off it, when the episode left
     it; the first solved state, when it was solved; for an episode that never left, its middle and the
     state before the end (a failure on known states usually ends in a loop, which these two show).
+    Labels of one step are joined (``"start, first off support"``).
     """
-    steps = {0: "start"}
+    labels: dict[int, list[str]] = {}
+    marks = [(0, "start")]
     if first_off_step >= 0:
         if first_off_step > 0:
-            steps[first_off_step - 1] = "last on support"
-        steps[first_off_step] = "first off support"
+            marks.append((first_off_step - 1, "last on support"))
+        marks.append((first_off_step, "first off support"))
     else:
-        steps.setdefault(length // 2, "")
-        steps.setdefault(length - 1, "")
+        marks += [(length // 2, ""), (length - 1, "")]
     if first_success_step >= 0:
-        steps[first_success_step] = ", ".join(filter(None, (steps.get(first_success_step), "solved")))
-    steps.setdefault(length, "end")
-    return dict(sorted(steps.items()))
+        marks.append((first_success_step, "solved"))
+    marks.append((length, "end"))
+    for step, label in marks:
+        labels.setdefault(step, []).append(label)
+    return {step: ", ".join(filter(None, labels[step])) for step in sorted(labels)}
 
 
 def quarter_corners(task_id: str) -> list[tuple[int, int, int]]:

@@ -33,8 +33,8 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from analysis.measures import (OffSupport, closed_vs_open, coverage, episode_table, example_episodes,
-                               failures_looping, left_while_solving, off_support)
+from analysis.measures import (EXAMPLE_FIELDS, OffSupport, closed_vs_open, coverage, episode_table,
+                               example_episodes, failures_looping, left_while_solving, off_support)
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.config import EnvConfig
@@ -50,6 +50,7 @@ EPISODES_FILE = "episodes.csv"
 EXAMPLES_FILE = "examples.npz"
 COPIED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, STATE_FILE)
 DEFAULT_EPISODES = 200  # per split, as the training-time evaluation of the results
+IDENTITY = ("algo", "task", "variant", "seed")  # the run columns of the loaded tables, first
 DEFAULT_SEED = 20_000  # a layout stream that neither training (seed) nor its evaluation (seed + 10,000) uses
 
 
@@ -214,7 +215,6 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     a state off the training support) and ``left_before_solved``
     (:func:`~analysis.measures.left_while_solving`).
     """
-    identity = ["algo", "task", "variant", "seed"]
     tables = []
     for record_dir in _record_dirs(paths):
         run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
@@ -225,7 +225,7 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
                                       seed=run["seed"], left_support=episodes["first_off_step"] >= 0,
                                       left_before_solved=left_before_solved))
     table = pd.concat(tables, ignore_index=True)
-    return table[[*identity, *(column for column in table.columns if column not in identity)]]
+    return table[[*IDENTITY, *(column for column in table.columns if column not in IDENTITY)]]
 
 
 def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
@@ -235,7 +235,6 @@ def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     (:func:`analysis.measures.example_episodes`); ``states``, ``on_support`` and ``targets`` hold one
     array per row. Every record must have been exported with its test split by this version.
     """
-    identity = ["algo", "task", "variant", "seed"]
     rows = []
     for record_dir in _record_dirs(paths):
         path = record_dir / EXAMPLES_FILE
@@ -249,9 +248,7 @@ def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         for i in range(len(fields["kind"])):
             rows.append({"algo": algo_label(run), "task": run["task_id"], "variant": run["variant"],
                          "seed": run["seed"], **{key: value[i] for key, value in fields.items()}})
-    columns = [*identity, "kind", "episode", "states", "on_support", "targets", "length", "first_off_step",
-               "first_success_step", "success"]
-    return pd.DataFrame(rows, columns=columns).astype({"kind": str})
+    return pd.DataFrame(rows, columns=[*IDENTITY, *EXAMPLE_FIELDS]).astype({"kind": str})
 
 
 def main(argv: Sequence[str] | None = None) -> int:

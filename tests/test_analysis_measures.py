@@ -11,10 +11,11 @@ from itertools import product
 import numpy as np
 import pytest
 
-from analysis.measures import (CLOSED_THRESHOLD, closed_vs_open, coverage, critic_rank_correlation,
-                               ends_in_loop, episode_table, example_episodes, failures_looping,
-                               left_while_solving, off_support, optimality_ratio, pair_novelty,
-                               reachable_state_count, reachable_states, state_count, state_distances)
+from analysis.measures import (CLOSED_THRESHOLD, EXAMPLE_FIELDS, closed_vs_open, coverage,
+                               critic_rank_correlation, ends_in_loop, episode_table, example_episodes,
+                               failures_looping, left_while_solving, off_support, optimality_ratio,
+                               pair_novelty, reachable_state_count, reachable_states, state_count,
+                               state_distances)
 from analysis.planner import optimal_lengths, optimal_plans
 from envs import EnvConfig, make_task
 from envs.keys import state_keys
@@ -199,22 +200,24 @@ def test_examples_are_the_first_episode_of_each_kind() -> None:
     init_grids = np.zeros((6, 3, 3), np.int8)
     init_grids[:, 2, 2] = 2  # a target in the corner
     rollouts = Rollouts(states, np.zeros((6, 9), np.uint8), np.zeros((6, 3), np.int8),
-                        np.zeros((6, 3), np.float32), np.full(6, 3), np.array([-1, -1, -1, -1, 3, 1]),
+                        np.zeros((6, 3), np.float32), np.full(6, 3), np.array([1, -1, -1, -1, 3, 1]),
                         np.array([False, False, False, False, True, True]), init_grids)
     support = SupportIndex(3)
-    support.add(states[0])  # episodes 0 and 2 stay on support; 1, 3, 4 and 5 leave at step 0
+    support.add(states[0, :2])  # episodes 0 and 2 leave the support at step 2; 1, 3, 4 and 5 at step 0
     off = off_support(rollouts, support)
     examples = example_episodes(rollouts, off)
-    # failures: 0, 2 stayed; 1, 3 left (never solved). Successes: 4 left before solving at 3; 5 solved
-    # at 1 after leaving at 0. So: first failure that left = 1, that stayed = 0, success that left = 4.
-    assert examples["kind"].tolist() == ["failure_left", "failure_stayed", "success_left"]
+    assert tuple(examples) == EXAMPLE_FIELDS
+    # Failures: 0 solved at step 1 and left at 2 (after solving: on support while solving), 2 left at 2,
+    # 1 and 3 at 0 (never solved). Successes: 4 left before solving at 3; 5 solved at 1 after leaving at
+    # 0. So: first failure that left = 1, on support while solving = 0, success that left = 4.
+    assert examples["kind"].tolist() == ["failure_left", "failure_on_support", "success_left"]
     assert examples["episode"].tolist() == [1, 0, 4]
     np.testing.assert_array_equal(examples["states"], states[[1, 0, 4]])
     np.testing.assert_array_equal(examples["on_support"], off.on_support[[1, 0, 4]])
     assert examples["targets"].shape == (3, 9) and examples["targets"][:, 8].all()
     assert examples["targets"].sum() == 3
-    assert examples["first_off_step"].tolist() == [0, -1, 0]
-    assert examples["first_success_step"].tolist() == [-1, -1, 3]
+    assert examples["first_off_step"].tolist() == [0, 2, 0]
+    assert examples["first_success_step"].tolist() == [-1, 1, 3]
     assert examples["success"].tolist() == [False, False, True] and examples["length"].tolist() == [3, 3, 3]
     # A kind that does not occur is left out, and no example leaves the arrays empty but well-shaped.
     solved = dataclasses.replace(rollouts, success=np.ones(6, bool), first_success=np.full(6, 3))

@@ -331,7 +331,9 @@ def test_first_off_support_boxes_are_the_steps_of_the_episodes_that_left_while_s
 def test_example_frames_are_the_start_the_steps_around_leaving_and_solving_and_the_end():
     assert plots.example_steps(100, 12, -1) == {0: "start", 11: "last on support", 12: "first off support",
                                                 100: "end"}
-    assert plots.example_steps(100, 0, 40) == {0: "first off support", 40: "solved", 100: "end"}
+    assert plots.example_steps(100, 0, 40) == {0: "start, first off support", 40: "solved", 100: "end"}
+    assert plots.example_steps(100, 100, 100) == {0: "start", 99: "last on support",
+                                                  100: "first off support, solved, end"}
     assert plots.example_steps(100, 5, 5) == {0: "start", 4: "last on support",
                                               5: "first off support, solved", 100: "end"}
     # Never left: the middle and the state before the end show the loop it ends in.
@@ -347,7 +349,7 @@ def example_rows() -> pd.DataFrame:
     targets = np.zeros((2, 16), bool)
     targets[:, 15] = True
     return pd.DataFrame({"algo": ["gcdqn_td", "crl"], "task": ["quarters-g4-b1", "quarters-g4-b1"],
-                         "seed": [0, 2], "kind": ["failure_left", "failure_stayed"], "episode": [3, 0],
+                         "seed": [0, 2], "kind": ["failure_left", "failure_on_support"], "episode": [3, 0],
                          "states": list(states), "on_support": list(on_support), "targets": list(targets),
                          "length": [6, 6], "first_off_step": [4, -1], "first_success_step": [-1, -1],
                          "success": [False, False]})

@@ -99,7 +99,7 @@ def test_examples_are_whole_test_episodes_of_the_records_rollouts(runs_root, tmp
     test = rollout(model, task.config("test"), EPISODES, split_seed(DEFAULT_SEED, "test"))
     episodes = load_episodes(record_dir).query("split == 'test'")
     kinds = {"failure_left": (episodes["success"] == 0) & episodes["left_before_solved"],
-             "failure_stayed": (episodes["success"] == 0) & ~episodes["left_support"],
+             "failure_on_support": (episodes["success"] == 0) & ~episodes["left_before_solved"],
              "success_left": (episodes["success"] == 1) & episodes["left_before_solved"]}
     assert sorted(examples["kind"]) == sorted(kind for kind, mask in kinds.items() if mask.any())
     for row in examples.itertuples():
