@@ -20,8 +20,8 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import (TUNED_CONFIGS, choose_settings, experiment_table, first_failures,
-                                  replace_block, support_table, tuning_table)
+from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings, experiment_table,
+                                  first_failures, replace_block, support_table, tuning_table)
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
@@ -133,10 +133,22 @@ def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train"
     return markdown_table(wide.reset_index().rename(columns={"timesteps": "env steps"}))
 
 
+# The support table's columns (analysis.experiments.SUPPORT_COLUMNS) shown as two tables, each
+# narrow enough to read without scrolling: whether test episodes leave the support, then how the
+# episodes that leave while solving differ from those that do not.
+SUPPORT_PARTS = {
+    "leaving the support": ("support_coverage", "test_label", "test_closed_fraction", "success",
+                            "left_support", "failures_left", "successes_left_solving"),
+    "while solving": ("success_stayed_solving", "success_left_solving", "off_fraction_successes",
+                      "off_fraction_failures", "first_off_step_failures", "first_off_step_successes"),
+}
+
+
 def support_block(name: str, roots: list[Path], with_figures: bool = True) -> str:
     """Where test rollouts leave the training support, per task and agent (issue 13's experiment 2).
 
-    Writes ``<name>.csv`` and, ``with_figures``, the figures ``failure_causes`` (test episodes by outcome
+    The table comes as the two parts of :data:`SUPPORT_PARTS`, one below the other. Writes
+    ``<name>.csv`` (all columns) and, ``with_figures``, the figures ``failure_causes`` (test episodes by outcome
     per box count), ``first_off_support`` (when the episodes that left first did, by outcome),
     ``off_support_vs_success`` (per run: mean off-support share of states against test success) and
     ``example_failures_<agent>`` (per box count, the agent's first test failure drawn as frames) into
@@ -154,7 +166,11 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
         plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
         for algo, examples in first_failures(load_examples(roots)).groupby("algo"):
             plots.plot_example_episodes(examples, path=out / "figures" / name / f"example_failures_{algo}")
-    return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))
+    shown = one_task_less(table).rename(columns={"algo": "agent"})
+    identity = [column for column in ("task", "agent") if column in shown.columns]
+    parts = [f"*{part}:*\n\n" + markdown_table(shown[[*identity, *(SUPPORT_COLUMNS[key] for key in keys)]])
+             for part, keys in SUPPORT_PARTS.items()]
+    return "\n\n".join(parts)
 
 
 BLOCKS = {

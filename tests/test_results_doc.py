@@ -48,3 +48,10 @@ def test_a_changed_record_changes_the_page(make_results, monkeypatch):
     monkeypatch.setattr(make_results, "BLOCKS", {"mc_vs_td_5x5": make_results.BLOCKS["mc_vs_td_5x5"]})
     make_results.main()
     assert make_results.DOCUMENT.read_text() != (DOCS / "results.md").read_text()
+
+
+def test_the_support_tables_parts_show_every_column_once(make_results):
+    from analysis.experiments import SUPPORT_COLUMNS
+
+    shown = [key for keys in make_results.SUPPORT_PARTS.values() for key in keys]
+    assert sorted(shown) == sorted(SUPPORT_COLUMNS) and len(shown) == len(set(shown))
