@@ -168,7 +168,8 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
             plots.plot_example_episodes(examples, path=out / "figures" / name / f"example_failures_{algo}")
     shown = one_task_less(table).rename(columns={"algo": "agent"})
     identity = [column for column in ("task", "agent") if column in shown.columns]
-    parts = [f"*{part}:*\n\n" + markdown_table(shown[[*identity, *(SUPPORT_COLUMNS[key] for key in keys)]])
+    parts = [f"*{part}:*\n\n"
+             + markdown_table(shown[[*identity, *(SUPPORT_COLUMNS[key] for key in keys)]])
              for part, keys in SUPPORT_PARTS.items()]
     return "\n\n".join(parts)
 
