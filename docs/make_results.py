@@ -148,8 +148,8 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
     """Where test rollouts leave the training support, per task and agent (issue 13's experiment 2).
 
     The table comes as the two parts of :data:`SUPPORT_PARTS`, one below the other. Writes
-    ``<name>.csv`` (all columns) and, ``with_figures``, the figures ``failure_causes`` (test episodes by outcome
-    per box count), ``first_off_support`` (when the episodes that left first did, by outcome),
+    ``<name>.csv`` (all columns) and, ``with_figures``, the figures ``failure_causes`` (test episodes
+    by outcome per box count), ``first_off_support`` (when the episodes that left first did, by outcome),
     ``off_support_vs_success`` (per run: mean off-support share of states against test success) and
     ``example_failures_<agent>`` (per box count, the agent's first test failure drawn as frames) into
     ``figures/<name>/``.
