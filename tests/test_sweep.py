@@ -13,6 +13,7 @@ import signal
 import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pandas as pd
 import pytest
@@ -23,6 +24,7 @@ from sb3_stitch.cli import main
 from sb3_stitch.common.checkpoints import latest_checkpoint
 from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, STATE_FILE, read_run_state, write_run_state
 from sb3_stitch.config import CONFIG_DIR
+from sb3_stitch.sweep.progress import TrialProgress, time_left
 from sb3_stitch.sweep.spec import SpecError, expand, load_spec
 from sb3_stitch.sweep.trial import trial_log_path
 
@@ -157,6 +159,19 @@ def test_two_trials_in_one_run_directory_are_refused(conf, tmp_path):
         expand(tiny_spec(conf, conf=[str(conf), str(copy)]), out=tmp_path)
 
 
+def test_time_left_falls_back_from_the_trials_rate_to_its_task_then_its_agent():
+    trials = [SimpleNamespace(algo_label=algo, task_id=task, n_timesteps=1000)
+              for algo, task in (("dqn", "a"), ("dqn", "a"), ("dqn", "a"), ("dqn", "b"), ("crl", "a"))]
+    progress = [TrialProgress(state=COMPLETE, steps=1000, total=1000, steps_per_s=10.0,
+                              checkpointed_steps=1000),
+                TrialProgress(state=INTERRUPTED, steps=600, total=1000, steps_per_s=30.0,
+                              checkpointed_steps=400),
+                TrialProgress(), TrialProgress(), TrialProgress()]
+    # The interrupted trial resumes from its checkpoint (400, not 600) at its own rate; the new trial of
+    # task a takes the median of task a's rates (20), the one of task b its agent's (20); crl has none.
+    assert time_left(trials, progress) == [0.0, 20.0, 50.0, 50.0, None]
+
+
 def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):
     spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
@@ -174,8 +189,15 @@ def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsy
     write_run_state(done.run_dir, COMPLETE, 400, 400)
     write_run_state(stopped.run_dir, INTERRUPTED, 100, 400)
     (corrupt.run_dir / STATE_FILE).write_text("{")
+    # The complete run trained at 20 env steps/s; its last progress row (the closing update) has no rate.
+    progress = "time/total_timesteps,time/fps,train/loss\n400,20,0.1\n,,0.2\n"
+    (done.run_dir / "progress.csv").write_text(progress)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
+    # The stopped trial of the same agent and task has 300 steps left at that rate; crl has no rate yet.
+    assert re.search(r"interrupted at 100 / 400 env steps\s*│\s*15 s", out)
+    assert re.search(r"complete at 400 / 400 env steps\s*│\s*-", out)
+    assert "plus 2 trials of agents with no measured rate yet" in out
     # A begun run without a run state is resumed by the sweep (planned_action), not skipped.
     assert "4 trials (1 to skip, 2 to resume, 0 to start, 1 unreadable)" in out
     assert "complete at 400 / 400 env steps" in out and "interrupted at 100 / 400 env steps" in out

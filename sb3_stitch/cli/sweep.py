@@ -8,6 +8,8 @@ trials run as Ray tasks (:mod:`sb3_stitch.sweep.runner`); at the end the complet
 from __future__ import annotations
 
 import argparse
+import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -44,31 +46,60 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                              "interrupted ones resume, new ones start")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the trials, each with what --resume would do with it (skip, resume, "
-                             "start) and its run state, and exit")
+                             "start), its run state and the time it still needs at the rates measured so "
+                             "far, and exit")
     return parser
 
 
-def print_trials(sweep: Sweep, console: Console) -> None:
+def format_duration(seconds: float | None) -> str:
+    """``"?"`` (unknown), ``"-"`` (nothing left), seconds below a minute, minutes below an hour, hours."""
+    if seconds is None:
+        return "?"
+    if seconds == 0:
+        return "-"
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 3600 else f"{seconds / 3600:.1f} h"
+
+
+def time_left_summary(left: Sequence[float | None], concurrency: int) -> str:
+    """What the trials still need in all: trial-hours, and wall-clock hours at ``concurrency`` at a time."""
+    known = [seconds for seconds in left if seconds is not None]
+    hours = sum(known) / 3600
+    line = (f"time left at the measured rates: {hours:.1f} trial-hours, about {hours / concurrency:.1f} h "
+            f"with {concurrency} trial{'s' if concurrency > 1 else ''} at a time")
+    unknown = len(left) - len(known)
+    if unknown:
+        line += f", plus {unknown} trial{'s' if unknown > 1 else ''} of agents with no measured rate yet"
+    return line
+
+
+def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     """The trials in the order they start, each with what ``--resume`` would do with it and why.
 
     The action (skip a complete run, resume a begun one from its checkpoint, start) is the sweep's own
     rule (:func:`sb3_stitch.sweep.trial.planned_action`), so a sweep continued over sessions can be
-    planned from the dry run alone.
+    planned from the dry run alone; so is its cost: each trial's time left
+    (:func:`sb3_stitch.sweep.progress.time_left`) and their sum, at ``concurrency`` trials at a time.
     """
     from sb3_stitch.common.run_state import read_run_state
+    from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left
     from sb3_stitch.sweep.trial import RESUME, SKIP, START, planned_action
 
-    rows, counts = [], {SKIP: 0, RESUME: 0, START: 0, "unreadable": 0}
+    rows, progress, counts = [], [], {SKIP: 0, RESUME: 0, START: 0, "unreadable": 0}
     for trial in sweep.trials:
         try:
             state = read_run_state(trial.run_dir)
         except ValueError as error:  # the sweep itself would stop on this trial
-            action, detail = "unreadable", str(error)
+            action, detail, info = "unreadable", str(error), TrialProgress()
         else:
             action = planned_action(trial.run_dir, state)
             detail = state.describe() if state else ("no run state" if action == RESUME else "not started")
+            info = read_progress(trial.run_dir)
         counts[action] += 1
         rows.append((trial, action, detail))
+        progress.append(info)
+    left = time_left(sweep.trials, progress)
     summary = ", ".join(f"{counts[action]} to {action}" for action in (SKIP, RESUME, START))
     if counts["unreadable"]:
         summary += f", {counts['unreadable']} unreadable"
@@ -76,11 +107,13 @@ def print_trials(sweep: Sweep, console: Console) -> None:
     # in a column that repeats the other four and folds over several lines in a terminal.
     table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials ({summary})",
                   caption=f"run directories: {sweep.out}/<algo>/<task>/<variant>/seed_<seed>")
-    for column in ("#", "algo", "task", "variant", "seed", "action", "state"):
+    for column in ("#", "algo", "task", "variant", "seed", "action", "state", "time left"):
         table.add_column(column, overflow="fold")
-    for i, (trial, action, detail) in enumerate(rows, 1):
-        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), action, detail)
+    for i, ((trial, action, detail), seconds) in enumerate(zip(rows, left), 1):
+        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), action, detail,
+                      format_duration(seconds))
     console.print(table)
+    console.print(time_left_summary(left, concurrency), markup=False, highlight=False, soft_wrap=True)
 
 
 def summarize_sweep(out: Path, console: Console) -> None:
@@ -117,7 +150,9 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
         return report_error("sweep", error)
     out = sweep.out
     if args.dry_run:
-        print_trials(sweep, console)
+        # What runs at once here: --max-concurrent, else as many trials as this machine's CPUs hold.
+        concurrency = args.max_concurrent or max(1, int((os.cpu_count() or 1) // args.cpus_per_trial))
+        print_trials(sweep, console, concurrency)
         return 0
     from sb3_stitch.sweep.runner import existing_trials, run_sweep
 

@@ -63,6 +63,7 @@ class Trial:
     seed: int
     run_dir: Path
     argv: tuple[str, ...] = field(repr=False)
+    n_timesteps: int = field(repr=False)  # the env-step budget its config and options resolve to
 
     @property
     def name(self) -> str:
@@ -261,4 +262,4 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: lis
         raise SpecError(f"{where} ({label}, {task_id}, {variant}): {error}") from None
     resolved_label = algo_label(algo, request.hyperparams)
     run_dir = out / resolved_label / task.task_id / variant / f"seed_{seed}"
-    return Trial(resolved_label, task.task_id, variant, seed, run_dir, tuple(argv))
+    return Trial(resolved_label, task.task_id, variant, seed, run_dir, tuple(argv), request.n_timesteps)
