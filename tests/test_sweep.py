@@ -177,6 +177,7 @@ def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "4 trials (0 to skip, 0 to resume, 4 to start)" in out and not (tmp_path / "out").exists()
+    assert "time left: not known until a trial of each agent has trained for a while" in out
 
 
 def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsys, monkeypatch):

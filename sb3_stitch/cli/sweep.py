@@ -65,6 +65,8 @@ def format_duration(seconds: float | None) -> str:
 def time_left_summary(left: Sequence[float | None], concurrency: int) -> str:
     """What the trials still need in all: trial-hours, and wall-clock hours at ``concurrency`` at a time."""
     known = [seconds for seconds in left if seconds is not None]
+    if not known:
+        return "time left: not known until a trial of each agent has trained for a while"
     hours = sum(known) / 3600
     line = (f"time left at the measured rates: {hours:.1f} trial-hours, about {hours / concurrency:.1f} h "
             f"with {concurrency} trial{'s' if concurrency > 1 else ''} at a time")
