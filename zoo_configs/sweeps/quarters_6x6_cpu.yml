@@ -8,9 +8,9 @@
 # snapshot, answered at full scale by sweeps/quarters_6x6.yml.
 # Order: box count by box count (so a session that stops part-way leaves whole box counts done), DQN-TD
 # first within each; C-learning TD, which the issue asks for only if the budget allows, last.
-# Cost (one thread per trial, two at a time; 6x6 rates of the probe and the tuning study): per seed and
-# box count DQN ~10 min, C-learning ~20, CRL ~37; about 23 CPU-hours without C-learning TD, 29 with it:
-# run it over sessions with --resume, committing records as they come.
+# Cost (one thread per trial, two at a time), measured on the 1- and 2-box trials: per seed and box
+# count DQN-TD 9-13 min, C-learning MC 11-20, CRL 21-39; --dry-run gives the time left at these rates.
+# About 20 CPU-hours in all: run it over sessions with --resume, committing records as they come.
 #   sb3-stitch sweep zoo_configs/sweeps/quarters_6x6_cpu.yml --out runs/quarters_6x6_cpu [--resume]
 #   python -m analysis.records runs/quarters_6x6_cpu --out docs/results/quarters_6x6_cpu --skip-existing
 # On a fresh machine, first copy the committed records into the out folder
