@@ -6,6 +6,8 @@
   greedy success next to it, and whether the training curve had stopped rising;
 - :func:`support_table`: where test rollouts leave the training support, per task and agent, and how
   that splits successes from failures; :func:`first_failures`: the example failure drawn for each;
+- :func:`length_table`: the train/test gap next to the gap left at equal optimal solution lengths
+  (whether test tasks fail because they are longer);
 - :func:`choose_settings` and :func:`tuned_section`: each agent's choice over one or more tuning
   studies, and the config section it stands for, from which the committed ``zoo_configs/cpu/tuned*/``
   files are written (``docs/write_tuned_configs.py``);
@@ -274,6 +276,66 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     numbers = [column for column in SUPPORT_COLUMNS if column != "test_label"]
     table[numbers] = table[numbers].astype(float).round(3)
     return table.rename(columns=SUPPORT_COLUMNS)
+
+
+LENGTH_COLUMNS = {
+    "train": "train success", "test": "test success", "gap": "gap (train - test)",
+    "train_length": "train optimal length (median)", "test_length": "test optimal length (median)",
+    "shared": "test episodes at lengths train has", "matched_train": "train success, matched lengths",
+    "matched_test": "test success, matched lengths", "matched_gap": "gap at matched lengths",
+}
+
+
+def length_matched(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per (task, agent), the train/test gap before and after matching the splits' task lengths.
+
+    A test split whose tasks take more steps (Quarters' diagonal transfers against its adjacent ones)
+    could fail more for that reason alone. Matching is direct standardization: the success rate of each
+    optimal solution length, on each split, averaged with the weights of the train split's lengths, over
+    the lengths both splits have; the gap that remains is not a horizon effect. Episodes of all seeds
+    are pooled (each seed rolls out as many episodes), so these are episode rates, not IQMs over seeds.
+
+    Parameters
+    ----------
+    episodes : pandas.DataFrame
+        Rows of :func:`analysis.records.load_episodes` with both splits and ``optimal_length``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``task``, ``algo`` and the keys of :data:`LENGTH_COLUMNS`; ``shared`` is the share of test
+        episodes whose length the train split also has (the matched figures are NaN without one).
+    """
+    missing = {"task", "algo", "split", "success", "optimal_length"} - set(episodes.columns)
+    if missing:
+        raise ValueError(f"episodes lack the columns {sorted(missing)}; records exported before optimal "
+                         f"lengths were measured need a re-export (python -m analysis.records)")
+    rows = []
+    for (task, algo), group in episodes.groupby(["task", "algo"], sort=True):
+        by_split = {split: group[group["split"] == split] for split in ("train", "test")}
+        if any(part.empty for part in by_split.values()):
+            raise ValueError(f"{algo} on {task}: length matching needs episodes of both splits")
+        rates = {split: part.groupby("optimal_length")["success"].mean() for split, part in by_split.items()}
+        shared = rates["train"].index.intersection(rates["test"].index)
+        weights = by_split["train"]["optimal_length"].value_counts().reindex(shared)
+        matched = {split: float(np.average(rates[split][shared], weights=weights)) if len(shared) else np.nan
+                   for split in rates}
+        train, test = (float(by_split[split]["success"].mean()) for split in ("train", "test"))
+        rows.append({"task": task, "algo": algo, "train": train, "test": test, "gap": train - test,
+                     "train_length": float(by_split["train"]["optimal_length"].median()),
+                     "test_length": float(by_split["test"]["optimal_length"].median()),
+                     "shared": float(by_split["test"]["optimal_length"].isin(shared).mean()),
+                     "matched_train": matched["train"], "matched_test": matched["test"],
+                     "matched_gap": matched["train"] - matched["test"]})
+    return pd.DataFrame(rows)
+
+
+def length_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
+    """:func:`length_matched` of the records' episodes, rounded, with readable column names."""
+    table = length_matched(load_episodes(find_run_dirs(records)))
+    numbers = list(LENGTH_COLUMNS)
+    table[numbers] = table[numbers].astype(float).round(3)
+    return table.rename(columns=LENGTH_COLUMNS)
 
 
 def first_failures(examples: pd.DataFrame) -> pd.DataFrame:

@@ -204,7 +204,8 @@ def off_support(rollouts: Rollouts, support: SupportIndex) -> OffSupport:
                       _rate(rollouts.success[~stayed]))
 
 
-def episode_table(split: str, rollouts: Rollouts, off: OffSupport) -> pd.DataFrame:
+def episode_table(split: str, rollouts: Rollouts, off: OffSupport,
+                  optimal_length: np.ndarray | None = None) -> pd.DataFrame:
     """One row per rolled-out episode of ``split``: success, first solved and first off-support steps.
 
     The per-episode table that run records (``episodes.csv``) and reports (``rollout_episodes.csv``)
@@ -213,13 +214,18 @@ def episode_table(split: str, rollouts: Rollouts, off: OffSupport) -> pd.DataFra
     ``first_off_step`` (the first state off support, 0 = the start; -1 if the episode stayed on support)
     and ``first_success_step`` (the first solved state on the same scale; -1 if never solved). Episodes
     run on after they are solved, so the two steps together say whether an episode left the support
-    while solving or only afterwards.
+    while solving or only afterwards. Given ``optimal_length`` (the planner's fewest steps from each
+    start, e.g. :func:`analysis.planner.optimal_lengths` of ``rollouts.init_grids``), a last column
+    ``optimal_length`` holds it: how long a task is, to compare splits whose tasks differ in length.
     """
-    return pd.DataFrame({"split": split, "episode": np.arange(len(rollouts.success)),
-                         "success": np.asarray(rollouts.success).astype(int),
-                         "off_support_fraction": np.round(off.off_fraction, 4),
-                         "first_off_step": off.first_off_step,
-                         "first_success_step": rollouts.first_success})
+    table = pd.DataFrame({"split": split, "episode": np.arange(len(rollouts.success)),
+                          "success": np.asarray(rollouts.success).astype(int),
+                          "off_support_fraction": np.round(off.off_fraction, 4),
+                          "first_off_step": off.first_off_step,
+                          "first_success_step": rollouts.first_success})
+    if optimal_length is not None:
+        table["optimal_length"] = np.asarray(optimal_length, dtype=np.int64)
+    return table
 
 
 def left_while_solving(first_off_step: np.ndarray, first_success_step: np.ndarray) -> np.ndarray:

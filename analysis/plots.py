@@ -300,6 +300,38 @@ def plot_off_support_vs_success(table: pd.DataFrame, path: str | Path | None = N
     return _finish(fig, path)
 
 
+MIN_EPISODES_PER_LENGTH = 20  # pooled episodes a point of plot_success_by_length needs
+
+
+def plot_success_by_length(episodes: pd.DataFrame, path: str | Path | None = None) -> Figure:
+    """Success rate per optimal solution length, train (solid) and test (dashed), one panel per task.
+
+    Where the test curve lies below the train curve at the same length, the gap is not a matter of the
+    test tasks being longer. Episodes of all seeds are pooled; a length is drawn where a split has at
+    least :data:`MIN_EPISODES_PER_LENGTH` episodes of it. ``episodes`` holds rows of
+    :func:`analysis.records.load_episodes` (``task``, ``algo``, ``split``, ``success``,
+    ``optimal_length``).
+    """
+    _require(episodes, ("task", "algo", "split", "success", "optimal_length"), "episodes")
+    rates = (episodes.groupby(["task", "algo", "split", "optimal_length"])["success"]
+             .agg(["mean", "size"]).reset_index())
+    rates = rates[rates["size"] >= MIN_EPISODES_PER_LENGTH]
+    if rates.empty:
+        raise ValueError(f"no optimal length has {MIN_EPISODES_PER_LENGTH} episodes of one split")
+    palette = _palette(rates["algo"])
+    tasks = sorted(episodes["task"].unique())
+    fig, axes = _panels(len(tasks), sharey=True)
+    for ax, task in zip(axes, tasks):
+        for (algo, split), curve in rates[rates["task"] == task].groupby(["algo", "split"]):
+            ax.plot(curve["optimal_length"], curve["mean"], SPLIT_STYLES[split], marker="o", markersize=3,
+                    color=palette[algo], label=f"{algo} {split}")
+        ax.set(title=task, xlabel="optimal solution length (steps)", ylabel="success rate",
+               ylim=(-0.05, 1.05))
+    axes[-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
 def n_boxes(task_id: str) -> int:
     """The number of boxes of a task id (``quarters-g6-b3`` -> 3)."""
     return int(dict(task_from_id(task_id).params)["n_boxes"])

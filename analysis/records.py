@@ -11,7 +11,7 @@ fresh machine, so they are committed as records: per run, a folder with
   coverage, the closed / open label of the test split, and the off-support statistics of the test
   rollouts;
 - ``episodes.csv``: one row per rolled-out episode (split, success, off-support fraction, first step
-  off support, first solved step), for the off-support figures;
+  off support, first solved step, optimal solution length), for the off-support and length figures;
 - ``examples.npz`` (runs evaluated on the test split): a few whole test episodes, the first of each
   kind of :data:`analysis.measures.EXAMPLE_KINDS`, for pictures of what an agent did off support.
 
@@ -35,6 +35,7 @@ from tqdm import tqdm
 
 from analysis.measures import (EXAMPLE_FIELDS, OffSupport, closed_vs_open, coverage, episode_table,
                                example_episodes, failures_looping, left_while_solving, off_support)
+from analysis.planner import optimal_lengths
 from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
 from envs import SPLITS
 from envs.config import EnvConfig
@@ -108,7 +109,7 @@ def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, s
         "greedy_success": float(greedy.success.mean()),
         "greedy_failures_looping": failures_looping(greedy),
     }
-    return figures, episode_table(split, rollouts, off), rollouts, off
+    return figures, episode_table(split, rollouts, off, optimal_lengths(rollouts.init_grids)), rollouts, off
 
 
 def _json_ready(value: Any) -> Any:

@@ -21,7 +21,7 @@ import pandas as pd
 
 from analysis import plots
 from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings, experiment_table,
-                                  first_failures, replace_block, support_table, tuning_table)
+                                  first_failures, length_table, replace_block, support_table, tuning_table)
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
@@ -174,6 +174,16 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
     return "\n\n".join(parts)
 
 
+def length_block(name: str, roots: list[Path]) -> str:
+    """The gap before and after matching task lengths (``<name>.csv``), and the figure
+    ``figures/<name>/success_by_length`` (success per optimal solution length, per split)."""
+    table = length_table(roots)
+    out = sweep_dir(roots)
+    table.to_csv(out / f"{name}.csv", index=False)
+    plots.plot_success_by_length(load_episodes(roots), path=out / "figures" / name / "success_by_length")
+    return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))
+
+
 BLOCKS = {
     "tuning": (lambda: [RESULTS / TUNING], tuning_block),
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
@@ -200,6 +210,8 @@ BLOCKS = {
                                lambda roots: support_block("probe_quarters_support", roots)),
     "exact_support": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
                       lambda roots: support_block("exact_support", roots)),
+    "exact_length": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
+                     lambda roots: length_block("exact_length", roots)),
 }
 
 

@@ -182,6 +182,9 @@ def test_the_episode_table_has_each_episodes_success_and_first_steps() -> None:
     assert table.to_dict("list") == {"split": ["test", "test"], "episode": [0, 1], "success": [1, 0],
                                      "off_support_fraction": [0.0, 0.3333], "first_off_step": [-1, 2],
                                      "first_success_step": [3, -1]}
+    with_lengths = episode_table("test", rollouts, off_support(rollouts, support), np.array([7, 9]))
+    assert list(with_lengths.columns) == [*table.columns, "optimal_length"]
+    assert with_lengths["optimal_length"].tolist() == [7, 9]
 
 
 def test_leaving_while_solving_is_an_off_support_visit_not_after_the_first_solved_state() -> None:

@@ -328,6 +328,24 @@ def test_first_off_support_boxes_are_the_steps_of_the_episodes_that_left_while_s
         plots.plot_first_off_support(episodes.assign(split=["train"] + ["test"] * 8))
 
 
+def test_success_by_length_draws_each_split_where_a_length_has_enough_episodes():
+    n = plots.MIN_EPISODES_PER_LENGTH
+    episodes = pd.DataFrame({
+        "task": "quarters-g6-b1", "algo": "crl",
+        "split": ["train"] * (3 * n) + ["test"] * (2 * n + 1),
+        "optimal_length": [5] * n + [6] * (2 * n) + [6] * (2 * n) + [9],  # one test episode of length 9
+        "success": [1] * n + [1, 0] * n + [0, 1, 0, 0] * (n // 2) + [1]})
+    ax = plots.plot_success_by_length(episodes).axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert set(lines) == {"crl train", "crl test"}
+    assert list(lines["crl train"].get_xdata()) == [5, 6]
+    assert list(lines["crl train"].get_ydata()) == [1.0, 0.5]
+    assert list(lines["crl test"].get_xdata()) == [6]  # length 9 has too few episodes to draw
+    assert list(lines["crl test"].get_ydata()) == [0.25] and lines["crl test"].get_linestyle() == "--"
+    with pytest.raises(ValueError, match="lacks the columns"):
+        plots.plot_success_by_length(episodes.drop(columns="optimal_length"))
+
+
 def test_example_frames_are_the_start_the_steps_around_leaving_and_solving_and_the_end():
     assert plots.example_steps(100, 12, -1) == {0: "start", 11: "last on support", 12: "first off support",
                                                 100: "end"}

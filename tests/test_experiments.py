@@ -12,8 +12,9 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, converged, experiment_table, replace_block,
-                                  support_table, choose_settings, tuned_section, tuning_table)
+from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings, converged,
+                                  experiment_table, length_matched, replace_block, support_table,
+                                  tuned_section, tuning_table)
 from analysis.records import export_records, load_episodes, load_records
 from analysis.runs import load_runs
 from analysis.stats import iqm, markdown_table
@@ -289,3 +290,31 @@ def test_blocks_are_replaced_between_their_markers_only():
     assert replace_block(updated, "a", "new table") == updated  # rebuilding twice changes nothing
     with pytest.raises(ValueError, match="no '<!-- results:c -->'"):
         replace_block(text, "c", "x")
+
+
+def test_length_matching_compares_the_splits_at_the_lengths_both_have():
+    # crl: train has lengths 5 (2 episodes, both solved) and 6 (4 episodes, half solved); test has 6
+    # (2 episodes, none solved) and 7 (2 episodes, both solved). Only length 6 is shared: matched train
+    # 0.5, matched test 0.0, while the raw rates are 4/6 and 2/4.
+    episodes = pd.DataFrame({
+        "task": "quarters-g6-b1", "algo": "crl",
+        "split": ["train"] * 6 + ["test"] * 4,
+        "optimal_length": [5, 5, 6, 6, 6, 6, 6, 6, 7, 7],
+        "success": [1, 1, 1, 0, 1, 0, 0, 0, 1, 1]})
+    row = length_matched(episodes).iloc[0]
+    assert row["train"] == pytest.approx(4 / 6) and row["test"] == pytest.approx(0.5)
+    assert row["gap"] == pytest.approx(4 / 6 - 0.5)
+    assert row["train_length"] == 6.0 and row["test_length"] == 6.5 and row["shared"] == 0.5
+    assert (row["matched_train"], row["matched_test"], row["matched_gap"]) == (0.5, 0.0, 0.5)
+    # Weights follow the train split's length mix: with a second shared length, 5 weighs 2 and 6 weighs 4.
+    both = pd.concat([episodes, episodes.iloc[[0, 1]].assign(split="test", success=0)])
+    row = length_matched(both).iloc[0]
+    assert row["matched_train"] == pytest.approx((2 * 1.0 + 4 * 0.5) / 6)
+    assert row["matched_test"] == pytest.approx(0.0)
+    # No shared length: no matched figures. Records without optimal lengths are refused by name.
+    apart = episodes.assign(optimal_length=[5, 5, 6, 6, 6, 6, 8, 8, 7, 7])
+    assert np.isnan(length_matched(apart).iloc[0]["matched_gap"])
+    with pytest.raises(ValueError, match="optimal_length.*re-export"):
+        length_matched(episodes.drop(columns="optimal_length"))
+    with pytest.raises(ValueError, match="needs episodes of both splits"):
+        length_matched(episodes[episodes["split"] == "train"])

@@ -17,6 +17,7 @@ import yaml
 
 from algo_fixtures import TINY_CONFIG
 from analysis.measures import EXAMPLE_KINDS, failures_looping
+from analysis.planner import optimal_lengths
 from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, RECORD_FILE,
                               export_record, export_records, load_episodes, load_examples, load_records, main)
 from analysis.runs import load_model, load_runs
@@ -74,6 +75,12 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
         assert (rows.loc[rows["success"] == 1, "first_success_step"] > 0).all()
         assert (rows.loc[rows["first_success_step"] < 0, "success"] == 0).all()
     assert record["test_setup"]["label"] in ("closed", "open")
+    # Each episode's optimal solution length, from the planner, for the length-matched gap.
+    for split in ("train", "test"):
+        starts = rollout(load_model(run_dir), task_from_id(record["run"]["task_id"]).config(split), EPISODES,
+                         split_seed(DEFAULT_SEED, split)).init_grids
+        np.testing.assert_array_equal(episodes.loc[episodes["split"] == split, "optimal_length"],
+                                      optimal_lengths(starts))
     # Greedy figures: the greedy evaluation's success, and the loops among the greedy failures only.
     model, task = load_model(run_dir), task_from_id(record["run"]["task_id"])
     greedy_evaluation = evaluate_stitching(model, task, EPISODES, DEFAULT_SEED, deterministic=True)
