@@ -28,7 +28,7 @@ import pandas as pd
 
 from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, find_run_dirs, load_runs
-from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, iqm, summarize
+from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, iqm, iqm_ci, summarize
 from sb3_stitch.cli.train import add_train_arguments, resolve_section
 from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.spec import load_spec
@@ -279,21 +279,37 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
 
 
 LENGTH_COLUMNS = {
-    "train": "train success", "test": "test success", "gap": "gap (train - test)",
-    "train_length": "train optimal length (median)", "test_length": "test optimal length (median)",
-    "shared": "test episodes at lengths train has", "matched_train": "train success, matched lengths",
-    "matched_test": "test success, matched lengths", "matched_gap": "gap at matched lengths",
+    "gap": "gap (train - test)", "train_length": "train optimal length (median)",
+    "test_length": "test optimal length (median)", "shared": "test episodes at shared lengths",
+    "matched_gap": "gap at matched lengths (train's mix)",
+    "matched_gap_test_mix": "gap at matched lengths (test's mix)",
+    "matched_gap_seeds": "gap at matched lengths, per seed (IQM [95% CI])",
 }
+MIN_CELL_EPISODES = 10  # pooled episodes a length needs on each split to count as shared
 
 
-def length_matched(episodes: pd.DataFrame) -> pd.DataFrame:
+def _standardized(rates: pd.DataFrame, weights: pd.Series) -> float:
+    """Train minus test success, each averaged over lengths with ``weights``; lengths where a split has
+    no episode (one seed's thinner cells) are left out and the weights renormalised."""
+    both = rates.reindex(weights.index).dropna()
+    if both.empty:
+        return float("nan")
+    w = weights.reindex(both.index)
+    return float(np.average(both["train"], weights=w) - np.average(both["test"], weights=w))
+
+
+def length_matched(episodes: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
+                   ) -> pd.DataFrame:
     """Per (task, agent), the train/test gap before and after matching the splits' task lengths.
 
     A test split whose tasks take more steps (Quarters' diagonal transfers against its adjacent ones)
     could fail more for that reason alone. Matching is direct standardization: the success rate of each
-    optimal solution length, on each split, averaged with the weights of the train split's lengths, over
-    the lengths both splits have; the gap that remains is not a horizon effect. Episodes of all seeds
-    are pooled (each seed rolls out as many episodes), so these are episode rates, not IQMs over seeds.
+    optimal solution length, on each split, averaged with the same weights over the lengths both splits
+    have (at least :data:`MIN_CELL_EPISODES` pooled episodes each); the gap that remains is not a
+    horizon effect. The weights are the train split's length mix, and as a check the test split's. The
+    pooled figures treat every episode alike (each seed rolls out as many); the per-seed one computes
+    the train-mix gap per seed, on the same lengths and weights, and gives its IQM over seeds with a 95%
+    stratified bootstrap CI, as the experiment tables do.
 
     Parameters
     ----------
@@ -303,39 +319,52 @@ def length_matched(episodes: pd.DataFrame) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        ``task``, ``algo`` and the keys of :data:`LENGTH_COLUMNS`; ``shared`` is the share of test
-        episodes whose length the train split also has (the matched figures are NaN without one).
+        ``task``, ``algo``, ``train`` and ``test`` (pooled success), ``gap``, the median lengths, ``shared``
+        (the share of test episodes at shared lengths), ``matched_train`` / ``matched_test`` / ``matched_gap``
+        (train's mix), ``matched_gap_test_mix``, ``matched_gap_seeds`` (the IQM [CI] string) and
+        ``n_seeds``. The matched figures are NaN (n/a) where no length is shared.
     """
-    missing = {"task", "algo", "split", "success", "optimal_length"} - set(episodes.columns)
+    missing = {"task", "algo", "seed", "split", "success", "optimal_length"} - set(episodes.columns)
     if missing:
         raise ValueError(f"episodes lack the columns {sorted(missing)}; records exported before optimal "
                          f"lengths were measured need a re-export (python -m analysis.records)")
     rows = []
     for (task, algo), group in episodes.groupby(["task", "algo"], sort=True):
-        by_split = {split: group[group["split"] == split] for split in ("train", "test")}
-        if any(part.empty for part in by_split.values()):
+        if set(group["split"]) < {"train", "test"}:
             raise ValueError(f"{algo} on {task}: length matching needs episodes of both splits")
-        rates = {split: part.groupby("optimal_length")["success"].mean() for split, part in by_split.items()}
-        shared = rates["train"].index.intersection(rates["test"].index)
-        weights = by_split["train"]["optimal_length"].value_counts().reindex(shared)
-        matched = {split: float(np.average(rates[split][shared], weights=weights)) if len(shared) else np.nan
-                   for split in rates}
-        train, test = (float(by_split[split]["success"].mean()) for split in ("train", "test"))
-        rows.append({"task": task, "algo": algo, "train": train, "test": test, "gap": train - test,
-                     "train_length": float(by_split["train"]["optimal_length"].median()),
-                     "test_length": float(by_split["test"]["optimal_length"].median()),
-                     "shared": float(by_split["test"]["optimal_length"].isin(shared).mean()),
-                     "matched_train": matched["train"], "matched_test": matched["test"],
-                     "matched_gap": matched["train"] - matched["test"]})
+        cells = group.groupby(["optimal_length", "split"])["success"].agg(["mean", "size"]).unstack("split")
+        counts = cells["size"].reindex(columns=["train", "test"]).fillna(0)
+        shared = counts.index[(counts >= MIN_CELL_EPISODES).all(axis=1)]
+        rates = cells["mean"].reindex(index=shared, columns=["train", "test"])
+        matched = {mix: _standardized(rates, counts.loc[shared, mix]) for mix in ("train", "test")}
+        per_seed = [_standardized(part.groupby(["optimal_length", "split"])["success"].mean()
+                                  .unstack("split").reindex(columns=["train", "test"]),
+                                  counts.loc[shared, "train"])
+                    for _, part in group.groupby("seed")]
+        per_seed = [value for value in per_seed if not np.isnan(value)]
+        interval = (dict(zip(("iqm", "ci_low", "ci_high"), iqm_ci(per_seed, reps, seed))) if per_seed
+                    else {"iqm": float("nan")})
+        train, test = (group.loc[group["split"] == split, "success"] for split in ("train", "test"))
+        lengths = {split: group.loc[group["split"] == split, "optimal_length"] for split in ("train", "test")}
+        matched_train = (float(np.average(rates["train"], weights=counts.loc[shared, "train"]))
+                         if len(shared) else float("nan"))
+        rows.append({"task": task, "algo": algo, "train": train.mean(), "test": test.mean(),
+                     "gap": train.mean() - test.mean(), "train_length": float(lengths["train"].median()),
+                     "test_length": float(lengths["test"].median()),
+                     "shared": float(lengths["test"].isin(shared).mean()),
+                     "matched_train": matched_train, "matched_test": matched_train - matched["train"],
+                     "matched_gap": matched["train"], "matched_gap_test_mix": matched["test"],
+                     "matched_gap_seeds": format_interval(pd.Series(interval)), "n_seeds": len(per_seed)})
     return pd.DataFrame(rows)
 
 
 def length_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
-    """:func:`length_matched` of the records' episodes, rounded, with readable column names."""
+    """:func:`length_matched` of the records' episodes, rounded (the CSV keeps every column)."""
     table = length_matched(load_episodes(find_run_dirs(records)))
-    numbers = list(LENGTH_COLUMNS)
+    numbers = [column for column in table.columns
+               if column not in ("task", "algo", "matched_gap_seeds", "n_seeds")]
     table[numbers] = table[numbers].astype(float).round(3)
-    return table.rename(columns=LENGTH_COLUMNS)
+    return table
 
 
 def first_failures(examples: pd.DataFrame) -> pd.DataFrame:

@@ -20,8 +20,9 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings, experiment_table,
-                                  first_failures, length_table, replace_block, support_table, tuning_table)
+from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings,
+                                  experiment_table, first_failures, length_table, replace_block,
+                                  support_table, tuning_table)
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
@@ -181,7 +182,8 @@ def length_block(name: str, roots: list[Path]) -> str:
     out = sweep_dir(roots)
     table.to_csv(out / f"{name}.csv", index=False)
     plots.plot_success_by_length(load_episodes(roots), path=out / "figures" / name / "success_by_length")
-    return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))
+    shown = table[["task", "algo", *LENGTH_COLUMNS]].rename(columns={"algo": "agent", **LENGTH_COLUMNS})
+    return markdown_table(one_task_less(shown))
 
 
 BLOCKS = {

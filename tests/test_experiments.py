@@ -292,28 +292,38 @@ def test_blocks_are_replaced_between_their_markers_only():
         replace_block(text, "c", "x")
 
 
+def cells(split: str, *lengths: tuple[int, int, int]) -> pd.DataFrame:
+    """Episodes of one split: ``(optimal length, episodes, successes)`` per length, for two seeds alike."""
+    rows = [(length, int(i < wins)) for length, n, wins in lengths for i in range(n)]
+    one = pd.DataFrame(rows, columns=["optimal_length", "success"]).assign(split=split)
+    return pd.concat([one.assign(seed=0), one.assign(seed=1)], ignore_index=True)
+
+
 def test_length_matching_compares_the_splits_at_the_lengths_both_have():
-    # crl: train has lengths 5 (2 episodes, both solved) and 6 (4 episodes, half solved); test has 6
-    # (2 episodes, none solved) and 7 (2 episodes, both solved). Only length 6 is shared: matched train
-    # 0.5, matched test 0.0, while the raw rates are 4/6 and 2/4.
-    episodes = pd.DataFrame({
-        "task": "quarters-g6-b1", "algo": "crl",
-        "split": ["train"] * 6 + ["test"] * 4,
-        "optimal_length": [5, 5, 6, 6, 6, 6, 6, 6, 7, 7],
-        "success": [1, 1, 1, 0, 1, 0, 0, 0, 1, 1]})
-    row = length_matched(episodes).iloc[0]
-    assert row["train"] == pytest.approx(4 / 6) and row["test"] == pytest.approx(0.5)
-    assert row["gap"] == pytest.approx(4 / 6 - 0.5)
-    assert row["train_length"] == 6.0 and row["test_length"] == 6.5 and row["shared"] == 0.5
-    assert (row["matched_train"], row["matched_test"], row["matched_gap"]) == (0.5, 0.0, 0.5)
-    # Weights follow the train split's length mix: with a second shared length, 5 weighs 2 and 6 weighs 4.
-    both = pd.concat([episodes, episodes.iloc[[0, 1]].assign(split="test", success=0)])
-    row = length_matched(both).iloc[0]
-    assert row["matched_train"] == pytest.approx((2 * 1.0 + 4 * 0.5) / 6)
-    assert row["matched_test"] == pytest.approx(0.0)
+    # Train: length 5, 10 episodes all solved; length 6, 20 half solved. Test: length 6, 10 with 3 solved;
+    # length 7, 10 all solved; length 9, 9 episodes (too few to count). Per seed; two seeds alike.
+    train = cells("train", (5, 10, 10), (6, 20, 10))
+    test = cells("test", (6, 10, 3), (7, 10, 10), (9, 9, 9))
+    row = length_matched(pd.concat([train, test]).assign(task="quarters-g6-b1", algo="crl")).iloc[0]
+    assert row["train"] == pytest.approx(20 / 30) and row["test"] == pytest.approx(22 / 29)
+    assert row["train_length"] == 6.0 and row["test_length"] == 7.0
+    assert row["shared"] == pytest.approx(10 / 29)  # only length 6 is shared
+    assert row["matched_train"] == pytest.approx(0.5) and row["matched_test"] == pytest.approx(0.3)
+    assert row["matched_gap"] == pytest.approx(0.2) == row["matched_gap_test_mix"]
+    # With length 5 shared too (20 test episodes, half solved), the two mixes weigh the lengths
+    # differently: train's 10 : 20, test's 20 : 10.
+    test = cells("test", (5, 20, 10), (6, 10, 3), (7, 10, 10))
+    row = length_matched(pd.concat([train, test]).assign(task="quarters-g6-b1", algo="crl")).iloc[0]
+    assert row["matched_gap"] == pytest.approx((10 * 1.0 + 20 * 0.5) / 30 - (10 * 0.5 + 20 * 0.3) / 30)
+    test_mix = (20 * 1.0 + 10 * 0.5) / 30 - (20 * 0.5 + 10 * 0.3) / 30
+    assert row["matched_gap_test_mix"] == pytest.approx(test_mix)
+    # Both seeds alike: the per-seed IQM is the pooled gap, with a CI of zero width.
+    assert row["n_seeds"] == 2 and row["matched_gap_seeds"] == "0.300 [0.300, 0.300]"
     # No shared length: no matched figures. Records without optimal lengths are refused by name.
-    apart = episodes.assign(optimal_length=[5, 5, 6, 6, 6, 6, 8, 8, 7, 7])
-    assert np.isnan(length_matched(apart).iloc[0]["matched_gap"])
+    apart = pd.concat([train, cells("test", (7, 10, 10))]).assign(task="quarters-g6-b1", algo="crl")
+    row = length_matched(apart).iloc[0]
+    assert np.isnan(row["matched_gap"]) and row["matched_gap_seeds"] == "n/a" and row["n_seeds"] == 0
+    episodes = pd.concat([train, test]).assign(task="quarters-g6-b1", algo="crl")
     with pytest.raises(ValueError, match="optimal_length.*re-export"):
         length_matched(episodes.drop(columns="optimal_length"))
     with pytest.raises(ValueError, match="needs episodes of both splits"):

@@ -160,16 +160,28 @@ def test_two_trials_in_one_run_directory_are_refused(conf, tmp_path):
 
 
 def test_time_left_falls_back_from_the_trials_rate_to_its_task_then_its_agent():
-    trials = [SimpleNamespace(algo_label=algo, task_id=task, n_timesteps=1000)
-              for algo, task in (("dqn", "a"), ("dqn", "a"), ("dqn", "a"), ("dqn", "b"), ("crl", "a"))]
-    progress = [TrialProgress(state=COMPLETE, steps=1000, total=1000, steps_per_s=10.0,
-                              checkpointed_steps=1000),
-                TrialProgress(state=INTERRUPTED, steps=600, total=1000, steps_per_s=30.0,
-                              checkpointed_steps=400),
-                TrialProgress(), TrialProgress(), TrialProgress()]
-    # The interrupted trial resumes from its checkpoint (400, not 600) at its own rate; the new trial of
-    # task a takes the median of task a's rates (20), the one of task b its agent's (20); crl has none.
-    assert time_left(trials, progress) == [0.0, 20.0, 50.0, 50.0, None]
+    spec = [*[("dqn", "a", "default")] * 4, ("dqn", "b", "default"), ("dqn", "c", "big"), ("dqn", "b", "big"),
+            ("dqn", "b", "tiny"), ("dqn", "a", "default"), ("crl", "a", "default")]
+    trials = [SimpleNamespace(algo_label=algo, task_id=task, variant=variant, n_timesteps=1200)
+              for algo, task, variant in spec]
+    progress = [
+        TrialProgress(state=COMPLETE, steps=1000, total=1000, steps_per_s=10.0, elapsed=500),
+        # Resumed from its checkpoint (400, not the 600 it reached), up to the budget it records.
+        TrialProgress(state=INTERRUPTED, steps=600, total=1000, steps_per_s=30.0, elapsed=300,
+                      resume_from=400),
+        TrialProgress(state="running", steps=300, total=1000, steps_per_s=80.0, elapsed=200, resume_from=200),
+        TrialProgress(),  # new: the median of its agent, task and variant (10, 30, 80)
+        TrialProgress(),  # task b: its agent and variant's median, the same rates
+        TrialProgress(state="running", steps=100, total=1200, steps_per_s=60.0, elapsed=150),
+        TrialProgress(),  # dqn big on task b: dqn big's median (60)
+        TrialProgress(),  # dqn tiny: none measured, dqn's median (10, 30, 60, 80)
+        # Its own rate after 30 s is warm-up: the group's median instead, from its checkpoint at 100.
+        TrialProgress(state="running", steps=150, total=1000, steps_per_s=1000.0, elapsed=30,
+                      resume_from=100),
+        TrialProgress(),  # crl: no rate anywhere
+    ]
+    assert time_left(trials, progress) == pytest.approx([0.0, 20.0, 10.0, 40.0, 40.0, 20.0, 20.0, 1200 / 45,
+                                                         30.0, None])
 
 
 def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):
@@ -191,12 +203,13 @@ def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsy
     write_run_state(stopped.run_dir, INTERRUPTED, 100, 400)
     (corrupt.run_dir / STATE_FILE).write_text("{")
     # The complete run trained at 20 env steps/s; its last progress row (the closing update) has no rate.
-    progress = "time/total_timesteps,time/fps,train/loss\n400,20,0.1\n,,0.2\n"
+    progress = "time/total_timesteps,time/fps,time/time_elapsed,train/loss\n400,20,200,0.1\n,,,0.2\n"
     (done.run_dir / "progress.csv").write_text(progress)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    # The stopped trial of the same agent and task has 300 steps left at that rate; crl has no rate yet.
-    assert re.search(r"interrupted at 100 / 400 env steps\s*│\s*15 s", out)
+    # The stopped trial of the same agent and task has no checkpoint: 400 steps left at that rate. crl
+    # has no rate yet, and the unreadable trial none to give.
+    assert re.search(r"interrupted at 100 / 400 env steps\s*│\s*20 s", out)
     assert re.search(r"complete at 400 / 400 env steps\s*│\s*-", out)
     assert "plus 2 trials of agents with no measured rate yet" in out
     # A begun run without a run state is resumed by the sweep (planned_action), not skipped.

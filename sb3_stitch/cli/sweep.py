@@ -67,8 +67,11 @@ def time_left_summary(left: Sequence[float | None], concurrency: int) -> str:
     known = [seconds for seconds in left if seconds is not None]
     if not known:
         return "time left: not known until a trial of each agent has trained for a while"
-    hours = sum(known) / 3600
-    line = (f"time left at the measured rates: {hours:.1f} trial-hours, about {hours / concurrency:.1f} h "
+    pending = [seconds for seconds in known if seconds > 0]
+    hours = sum(pending) / 3600
+    # Never less than the longest trial, and fewer trials than slots leave slots idle.
+    wall = max([*pending, sum(pending) / max(1, min(concurrency, len(pending)))]) / 3600
+    line = (f"time left at the measured rates: {hours:.1f} trial-hours, about {wall:.1f} h "
             f"with {concurrency} trial{'s' if concurrency > 1 else ''} at a time")
     unknown = len(left) - len(known)
     if unknown:
@@ -97,11 +100,13 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
         else:
             action = planned_action(trial.run_dir, state)
             detail = state.describe() if state else ("no run state" if action == RESUME else "not started")
-            info = read_progress(trial.run_dir)
+            info = read_progress(trial.run_dir, resume_point=True)
         counts[action] += 1
         rows.append((trial, action, detail))
         progress.append(info)
-    left = time_left(sweep.trials, progress)
+    # The sweep stops on an unreadable trial rather than training it: it has no time left to give.
+    left = [None if action == "unreadable" else seconds
+            for (_, action, _), seconds in zip(rows, time_left(sweep.trials, progress))]
     summary = ", ".join(f"{counts[action]} to {action}" for action in (SKIP, RESUME, START))
     if counts["unreadable"]:
         summary += f", {counts['unreadable']} unreadable"

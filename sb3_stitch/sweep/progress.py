@@ -17,14 +17,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from sb3_stitch.common.checkpoints import latest_checkpoint
 from sb3_stitch.common.run_logger import PROGRESS_FILE
 from sb3_stitch.common.run_state import COMPLETE, read_run_state
-from sb3_stitch.runs import EVALUATIONS_FILE
+from sb3_stitch.runs import CHECKPOINT_DIR, EVALUATIONS_FILE
 
 if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Trial
 
 _TAIL_BYTES = 8192
+# A process's own rate counts once it has trained this long: just after a start or a resume, SB3's
+# time/fps is mostly warm-up (buffer filling, the first evaluation).
+MIN_RATE_SECONDS = 120.0
 
 
 @dataclass(frozen=True)
@@ -36,7 +40,8 @@ class TrialProgress:
     train: float | None = None
     test: float | None = None
     attempts: int = 0
-    checkpointed_steps: int = 0  # env steps the run state records: where a resume continues from
+    elapsed: float = 0.0  # seconds the latest process had trained at the row its rate comes from
+    resume_from: int = 0  # env steps a resume continues from (read_progress(resume_point=True))
 
 
 def header_and_tail(path: Path, n_lines: int = 1) -> tuple[list[str], list[list[str]]]:
@@ -53,12 +58,15 @@ def header_and_tail(path: Path, n_lines: int = 1) -> tuple[list[str], list[list[
     return next(csv.reader([header])) if header else [], rows
 
 
-def read_progress(run_dir: str | os.PathLike, attempts: int = 0) -> TrialProgress:
+def read_progress(run_dir: str | os.PathLike, attempts: int = 0, resume_point: bool = False
+                  ) -> TrialProgress:
+    """What the run directory says of a trial; ``resume_point`` also reads where a resume would start
+    (its latest checkpoint; the run state's step count is later for a run that failed mid-way)."""
     run_dir = Path(run_dir)
     state = read_run_state(run_dir)
     if state is None:
         return TrialProgress(attempts=attempts)
-    steps, rate = state.num_timesteps, 0.0
+    steps, rate, elapsed = state.num_timesteps, 0.0, 0.0
     # The last rows, not the last row: the final one of a run holds the closing update and evaluation
     # alone, without the time/ columns.
     header, rows = header_and_tail(run_dir / PROGRESS_FILE, n_lines=4)
@@ -68,6 +76,7 @@ def read_progress(run_dir: str | os.PathLike, attempts: int = 0) -> TrialProgres
         try:
             steps = max(steps, int(float(timed[-1]["time/total_timesteps"])))
             rate = float(timed[-1]["time/fps"])
+            elapsed = float(timed[-1].get("time/time_elapsed") or 0.0)
         except ValueError:
             pass
     train = test = None
@@ -77,17 +86,22 @@ def read_progress(run_dir: str | os.PathLike, attempts: int = 0) -> TrialProgres
             train = float(value)
         elif metric == "success" and split == "test":
             test = float(value)
-    return TrialProgress(state.state, steps, state.n_timesteps, rate, train, test, attempts,
-                         state.num_timesteps)
+    resume_from = 0
+    if resume_point and not state.is_complete:
+        checkpoint = latest_checkpoint(run_dir / CHECKPOINT_DIR, verify_hashes=False)
+        resume_from = checkpoint.num_timesteps if checkpoint else 0
+    return TrialProgress(state.state, steps, state.n_timesteps, rate, train, test, attempts, elapsed,
+                         resume_from)
 
 
 def time_left(trials: Sequence[Trial], progress: Sequence[TrialProgress]) -> list[float | None]:
     """Seconds each trial still needs if the sweep is resumed now; None where no rate is known yet.
 
-    A begun trial continues from the env steps its run state records (its last checkpoint) up to the
-    budget recorded there, a new one from 0 up to the trial's budget. Its rate is its own (env steps
-    per second of its latest process, SB3's ``time/fps``, which includes evaluations), else the median
-    rate of the sweep's trials of the same agent and task, else of the same agent: one agent's cost per
+    A begun trial continues from its ``resume_from`` up to the budget its run state records, a new one
+    from 0 up to the trial's budget. Its rate is its own (env steps per second of its latest process,
+    SB3's ``time/fps``, which includes evaluations) once that process has trained
+    :data:`MIN_RATE_SECONDS`; else the median rate of the sweep's measured trials of the same agent,
+    task and variant, else of the same agent and variant, else of the same agent: one agent's cost per
     step barely depends on the seed, so a sweep's first trials say what the rest will cost. Complete
     trials need 0.
 
@@ -95,21 +109,26 @@ def time_left(trials: Sequence[Trial], progress: Sequence[TrialProgress]) -> lis
     ----------
     trials : sequence of Trial
     progress : sequence of TrialProgress
-        :func:`read_progress` of each trial's run directory, in the same order.
+        :func:`read_progress` of each trial's run directory (``resume_point=True``), in the same order.
     """
-    by_task: dict[tuple[str, str], list[float]] = defaultdict(list)
-    by_algo: dict[str, list[float]] = defaultdict(list)
+    def keys(trial: Trial) -> tuple[tuple[str, ...], ...]:
+        return ((trial.algo_label, trial.task_id, trial.variant), (trial.algo_label, trial.variant),
+                (trial.algo_label,))
+
+    measured: dict[tuple[str, ...], list[float]] = defaultdict(list)
     for trial, info in zip(trials, progress):
-        if info.steps_per_s > 0:
-            by_task[trial.algo_label, trial.task_id].append(info.steps_per_s)
-            by_algo[trial.algo_label].append(info.steps_per_s)
+        if info.steps_per_s > 0 and info.elapsed >= MIN_RATE_SECONDS:
+            for key in keys(trial):
+                measured[key].append(info.steps_per_s)
     left: list[float | None] = []
     for trial, info in zip(trials, progress):
         if info.state == COMPLETE:
             left.append(0.0)
             continue
-        rates = ([info.steps_per_s] if info.steps_per_s > 0
-                 else by_task.get((trial.algo_label, trial.task_id)) or by_algo.get(trial.algo_label))
-        steps = max((info.total or trial.n_timesteps) - info.checkpointed_steps, 0)
-        left.append(steps / statistics.median(rates) if rates else None)
+        if info.steps_per_s > 0 and info.elapsed >= MIN_RATE_SECONDS:
+            rate = info.steps_per_s
+        else:
+            rate = next((statistics.median(measured[key]) for key in keys(trial) if measured.get(key)), None)
+        steps = max((info.total or trial.n_timesteps) - info.resume_from, 0)
+        left.append(steps / rate if rate else None)
     return left

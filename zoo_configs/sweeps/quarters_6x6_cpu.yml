@@ -10,7 +10,8 @@
 # first within each; C-learning TD, which the issue asks for only if the budget allows, last.
 # Cost (one thread per trial, two at a time), measured on the 1- and 2-box trials: per seed and box
 # count DQN-TD 9-13 min, C-learning MC 11-20, CRL 21-39; --dry-run gives the time left at these rates.
-# About 20 CPU-hours in all: run it over sessions with --resume, committing records as they come.
+# About 20 CPU-hours without C-learning TD: run it over sessions with --resume, committing records
+# as they come.
 #   sb3-stitch sweep zoo_configs/sweeps/quarters_6x6_cpu.yml --out runs/quarters_6x6_cpu [--resume]
 #   python -m analysis.records runs/quarters_6x6_cpu --out docs/results/quarters_6x6_cpu --skip-existing
 # On a fresh machine, first copy the committed records into the out folder
