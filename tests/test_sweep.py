@@ -25,6 +25,7 @@ from sb3_stitch.common.checkpoints import latest_checkpoint
 from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, STATE_FILE, read_run_state, write_run_state
 from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.progress import TrialProgress, time_left
+from sb3_stitch.sweep.runner import SweepResult, progress_table
 from sb3_stitch.sweep.spec import SpecError, expand, load_spec
 from sb3_stitch.sweep.trial import trial_log_path
 
@@ -182,6 +183,20 @@ def test_time_left_falls_back_from_the_trials_rate_to_its_task_then_its_agent():
     ]
     assert time_left(trials, progress) == pytest.approx([0.0, 20.0, 10.0, 40.0, 40.0, 20.0, 20.0, 1200 / 45,
                                                          30.0, None])
+
+
+def test_the_live_table_costs_running_trials_from_where_they_are(conf, tmp_path):
+    sweep = load_spec(write_spec(tmp_path / "spec.yml", tiny_spec(conf)), out=tmp_path / "out")
+    done, running, pending, failed = sweep.trials
+    result = SweepResult(states={done.name: "complete", running.name: "running", failed.name: "failed"})
+    progress = {done.name: TrialProgress(state=COMPLETE, steps=800, total=800, steps_per_s=4.0, elapsed=200),
+                running.name: TrialProgress(state="running", steps=500, total=800, steps_per_s=0.05,
+                                            elapsed=150)}
+    # The running trial: 300 steps left (not 800: it goes on from step 500) at its own 0.05/s, 6000 s;
+    # the pending crl trial has no crl rate; the failed one is not retried.
+    table = progress_table(sweep, result, progress, time.monotonic(), slots=1)
+    assert table.caption.endswith("time left at the measured rates: 1.7 trial-hours, about 1.7 h with 1 "
+                                  "trial at a time, plus 1 trial of agents with no measured rate yet")
 
 
 def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):

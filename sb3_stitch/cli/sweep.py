@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -51,34 +50,6 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     return parser
 
 
-def format_duration(seconds: float | None) -> str:
-    """``"?"`` (unknown), ``"-"`` (nothing left), seconds below a minute, minutes below an hour, hours."""
-    if seconds is None:
-        return "?"
-    if seconds == 0:
-        return "-"
-    if seconds < 60:
-        return f"{seconds:.0f} s"
-    return f"{seconds / 60:.0f} min" if seconds < 3600 else f"{seconds / 3600:.1f} h"
-
-
-def time_left_summary(left: Sequence[float | None], concurrency: int) -> str:
-    """What the trials still need in all: trial-hours, and wall-clock hours at ``concurrency`` at a time."""
-    known = [seconds for seconds in left if seconds is not None]
-    if not known:
-        return "time left: not known until a trial of each agent has trained for a while"
-    pending = [seconds for seconds in known if seconds > 0]
-    hours = sum(pending) / 3600
-    # Never less than the longest trial, and fewer trials than slots leave slots idle.
-    wall = max([*pending, sum(pending) / max(1, min(concurrency, len(pending)))]) / 3600
-    line = (f"time left at the measured rates: {hours:.1f} trial-hours, about {wall:.1f} h "
-            f"with {concurrency} trial{'s' if concurrency > 1 else ''} at a time")
-    unknown = len(left) - len(known)
-    if unknown:
-        line += f", plus {unknown} trial{'s' if unknown > 1 else ''} of agents with no measured rate yet"
-    return line
-
-
 def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     """The trials in the order they start, each with what ``--resume`` would do with it and why.
 
@@ -88,7 +59,8 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     (:func:`sb3_stitch.sweep.progress.time_left`) and their sum, at ``concurrency`` trials at a time.
     """
     from sb3_stitch.common.run_state import read_run_state
-    from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left
+    from sb3_stitch.sweep.progress import (TrialProgress, format_duration, read_progress, time_left,
+                                           time_left_summary)
     from sb3_stitch.sweep.trial import RESUME, SKIP, START, planned_action
 
     rows, progress, counts = [], [], {SKIP: 0, RESUME: 0, START: 0, "unreadable": 0}

@@ -132,3 +132,31 @@ def time_left(trials: Sequence[Trial], progress: Sequence[TrialProgress]) -> lis
         steps = max((info.total or trial.n_timesteps) - info.resume_from, 0)
         left.append(steps / rate if rate else None)
     return left
+
+
+def format_duration(seconds: float | None) -> str:
+    """``"?"`` (unknown), ``"-"`` (nothing left), seconds below a minute, minutes below an hour, hours."""
+    if seconds is None:
+        return "?"
+    if seconds == 0:
+        return "-"
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 3600 else f"{seconds / 3600:.1f} h"
+
+
+def time_left_summary(left: Sequence[float | None], concurrency: int) -> str:
+    """What the trials still need in all: trial-hours, and wall-clock hours at ``concurrency`` at a time."""
+    known = [seconds for seconds in left if seconds is not None]
+    if not known:
+        return "time left: not known until a trial of each agent has trained for a while"
+    pending = [seconds for seconds in known if seconds > 0]
+    hours = sum(pending) / 3600
+    # Never less than the longest trial, and fewer trials than slots leave slots idle.
+    wall = max([*pending, sum(pending) / max(1, min(concurrency, len(pending)))]) / 3600
+    line = (f"time left at the measured rates: {hours:.1f} trial-hours, about {wall:.1f} h "
+            f"with {concurrency} trial{'s' if concurrency > 1 else ''} at a time")
+    unknown = len(left) - len(known)
+    if unknown:
+        line += f", plus {unknown} trial{'s' if unknown > 1 else ''} of agents with no measured rate yet"
+    return line

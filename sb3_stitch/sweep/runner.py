@@ -19,7 +19,7 @@ import os
 import signal
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
@@ -27,8 +27,8 @@ from rich.live import Live
 from rich.table import Table
 
 from sb3_stitch.cli.signals import STOP_SIGNALS
-from sb3_stitch.common.run_state import read_run_state
-from sb3_stitch.sweep.progress import TrialProgress, read_progress
+from sb3_stitch.common.run_state import COMPLETE, read_run_state
+from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left, time_left_summary
 from sb3_stitch.sweep.trial import SKIP, attempts_so_far, planned_action, run_trial
 
 if TYPE_CHECKING:
@@ -78,25 +78,30 @@ def init_ray(address: str | None) -> None:
 
 
 def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialProgress],
-                   started: float) -> Table:
-    """The live table: one row per trial, and the time left in the caption."""
+                   started: float, slots: int = 1) -> Table:
+    """The live table: one row per trial, and in the caption the time left, as the dry run computes it
+    (:func:`~sb3_stitch.sweep.progress.time_left`) with ``slots`` trials at a time."""
     table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials", expand=False)
     for column in ("trial", "state", "env steps", "steps/s", "train", "test", "retries"):
         table.add_column(column, justify="left" if column in ("trial", "state") else "right")
-    remaining_steps, rate = 0, 0.0
+    costed = []
     for trial in sweep.trials:
         info = progress.get(trial.name) or TrialProgress()
         state = result.states.get(trial.name, info.state or "pending")
-        rate += info.steps_per_s if state == "running" else 0.0
-        if state not in ("complete", "skipped", "failed"):
-            remaining_steps += max(info.total - info.steps, 0) if info.total else 0
+        # A running trial goes on from where it is; one this sweep is done with (complete, skipped or
+        # failed: failures are reported, not retried) costs nothing more.
+        if state == "running":
+            costed.append(replace(info, resume_from=info.steps))
+        else:
+            finished = state in ("complete", "skipped", "failed")
+            costed.append(replace(info, state=COMPLETE) if finished else info)
         table.add_row(trial.name, state, f"{info.steps:,} / {info.total:,}" if info.total else "-",
                       f"{info.steps_per_s:,.0f}" if info.steps_per_s else "-",
                       f"{info.train:.3f}" if info.train is not None else "-",
                       f"{info.test:.3f}" if info.test is not None else "-", str(max(info.attempts - 1, 0)))
     elapsed = time.monotonic() - started
-    eta = f"{remaining_steps / rate / 60:.1f} min left at {rate:,.0f} steps/s" if rate > 0 else "time left: -"
-    table.caption = f"{elapsed / 60:.1f} min elapsed; {eta}"
+    left = time_left_summary(time_left(sweep.trials, costed), slots)
+    table.caption = f"{elapsed / 60:.1f} min elapsed; {left}"
     return table
 
 
@@ -120,12 +125,16 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
     # Ctrl-C and SIGTERM end the loop below even where the shell started the driver with SIGINT ignored.
     previous = {signum: signal.signal(signum, signal.default_int_handler) for signum in STOP_SIGNALS}
     limit = max_concurrent or len(todo) or 1
+    # Trials that run at once: the limit, or fewer where this machine's CPUs hold fewer (a cluster's
+    # size is not known here).
+    on_cluster = address or os.environ.get("RAY_ADDRESS")
+    slots = limit if on_cluster else min(limit, max(1, int((os.cpu_count() or 1) // cpus_per_trial)))
     waiting, running = list(todo), {}
     progress: dict[str, TrialProgress] = {}
     started = time.monotonic()
     try:
-        with Live(progress_table(sweep, result, progress, started), console=console, refresh_per_second=2,
-                  transient=False) as live:
+        with Live(progress_table(sweep, result, progress, started, slots), console=console,
+                  refresh_per_second=2, transient=False) as live:
             while waiting or running:
                 while waiting and len(running) < limit:
                     trial = waiting.pop(0)
@@ -143,7 +152,7 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
                         result.errors[trial.name] = str(error).strip().splitlines()[-1]
                 for trial in sweep.trials:
                     progress[trial.name] = read_progress(trial.run_dir, attempts_so_far(trial.run_dir))
-                live.update(progress_table(sweep, result, progress, started))
+                live.update(progress_table(sweep, result, progress, started, slots))
     except KeyboardInterrupt:
         # Trials stop at their next safe point with a checkpoint (SIGINT through ray.cancel) and
         # `sweep --resume` continues them.
