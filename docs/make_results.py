@@ -14,6 +14,7 @@ An experiment whose records are not there yet is reported and skipped.
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -66,6 +67,16 @@ def one_task_less(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns="task") if table["task"].nunique() == 1 else table
 
 
+def figure_dir(name: str, roots: list[Path]) -> Path:
+    """``figures/<name>/`` of the records' sweep, emptied: everything in it is this block's to draw, so a
+    figure the records no longer call for (an agent left without failures) does not linger."""
+    out = sweep_dir(roots) / "figures" / name
+    if out.is_dir():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    return out
+
+
 def figures(name: str, roots: list[Path], by_box_count: bool = False) -> list[Path]:
     """:func:`analysis.plots.plot_evaluations` of one experiment's records (the figures a report draws).
 
@@ -73,7 +84,7 @@ def figures(name: str, roots: list[Path], by_box_count: bool = False) -> list[Pa
     experiment whose tasks differ only in their number of boxes.
     """
     df = load_runs(roots)
-    out = sweep_dir(roots) / "figures" / name
+    out = figure_dir(name, roots)
     summary = final_summary(df[df["metric"] == "success"])
     drawn, _ = plots.plot_evaluations(df, summary=summary, curves=learning_curves(df))
     if by_box_count:
@@ -121,7 +132,7 @@ def curve_block(name: str, roots: list[Path], splits: tuple[str, ...] = ("train"
     column; with one agent and task, several seeds and one split, the IQM over seeds is added.
     """
     df = load_runs(roots)
-    plots.plot_learning_curves(df, path=sweep_dir(roots) / "figures" / name / "learning_curves")
+    plots.plot_learning_curves(df, path=figure_dir(name, roots) / "learning_curves")
     rows = df[df["split"].isin(splits) & (df["metric"] == "success")]
     rows = rows.assign(seed="seed " + rows["seed"].astype(str),
                        split=pd.Categorical(rows["split"], categories=list(splits)))  # train before test
@@ -159,14 +170,15 @@ def support_block(name: str, roots: list[Path], with_figures: bool = True) -> st
     out = sweep_dir(roots)
     table.to_csv(out / f"{name}.csv", index=False)
     if with_figures:
+        drawn = figure_dir(name, roots)
         test = load_episodes(roots).query("split == 'test'")
-        plots.plot_failure_causes(test, path=out / "figures" / name / "failure_causes")
-        plots.plot_first_off_support(test, path=out / "figures" / name / "first_off_support")
+        plots.plot_failure_causes(test, path=drawn / "failure_causes")
+        plots.plot_first_off_support(test, path=drawn / "first_off_support")
         per_run = test.groupby(["task", "algo", "seed"],
                                as_index=False)[["off_support_fraction", "success"]].mean()
-        plots.plot_off_support_vs_success(per_run, path=out / "figures" / name / "off_support_vs_success")
+        plots.plot_off_support_vs_success(per_run, path=drawn / "off_support_vs_success")
         for algo, examples in first_failures(load_examples(roots)).groupby("algo"):
-            plots.plot_example_episodes(examples, path=out / "figures" / name / f"example_failures_{algo}")
+            plots.plot_example_episodes(examples, path=drawn / f"example_failures_{algo}")
     shown = one_task_less(table).rename(columns={"algo": "agent"})
     identity = [column for column in ("task", "agent") if column in shown.columns]
     parts = [f"*{part}:*\n\n"
@@ -181,7 +193,7 @@ def length_block(name: str, roots: list[Path]) -> str:
     table = length_table(roots)
     out = sweep_dir(roots)
     table.to_csv(out / f"{name}.csv", index=False)
-    plots.plot_success_by_length(load_episodes(roots), path=out / "figures" / name / "success_by_length")
+    plots.plot_success_by_length(load_episodes(roots), path=figure_dir(name, roots) / "success_by_length")
     shown = table[["task", "algo", *LENGTH_COLUMNS]].rename(columns={"algo": "agent", **LENGTH_COLUMNS})
     return markdown_table(one_task_less(shown))
 

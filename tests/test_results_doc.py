@@ -55,3 +55,12 @@ def test_the_support_tables_parts_show_every_column_once(make_results):
 
     shown = [key for keys in make_results.SUPPORT_PARTS.values() for key in keys]
     assert sorted(shown) == sorted(SUPPORT_COLUMNS) and len(shown) == len(set(shown))
+
+
+def test_a_figure_the_records_no_longer_call_for_is_removed(make_results, monkeypatch):
+    folder = make_results.RESULTS / make_results.EXACT / "figures" / "exact_length"
+    stale = folder / "example_failures_gone.png"
+    stale.write_bytes(b"not a figure")
+    monkeypatch.setattr(make_results, "BLOCKS", {"exact_length": make_results.BLOCKS["exact_length"]})
+    assert make_results.main() == 0
+    assert not stale.exists() and (folder / "success_by_length.png").is_file()
