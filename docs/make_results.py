@@ -204,6 +204,7 @@ BLOCKS = {
                  lambda roots: experiment_block("mc_vs_td", roots)),
     "support": (lambda: records_of(f"*/{TASK_4X4}/default"),
                 lambda roots: support_block("support", roots, with_figures=False)),
+    "length": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: length_block("length", roots)),
     "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"),
                lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
     "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
