@@ -211,6 +211,8 @@ BLOCKS = {
                      lambda roots: experiment_block("mc_vs_td_5x5", roots)),
     "support_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
                     lambda roots: support_block("support_5x5", roots, with_figures=False)),
+    "length_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
+                   lambda roots: length_block("length_5x5", roots)),
     "energy_5x5": (lambda: records_of(f"crl/{TASK_5X5}/*", EXPERIMENTS_5X5),
                    lambda roots: experiment_block("energy_5x5", roots, {"crl": "crl (l2, tuned)"})),
     "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
