@@ -58,9 +58,12 @@ def test_the_support_tables_parts_show_every_column_once(make_results):
 
 
 def test_a_figure_the_records_no_longer_call_for_is_removed(make_results, monkeypatch):
-    folder = make_results.RESULTS / make_results.EXACT / "figures" / "exact_length"
-    stale = folder / "example_failures_gone.png"
+    figures = make_results.RESULTS / make_results.EXACT / "figures"
+    stale = figures / "exact_length" / "drawn_by_an_older_version.pdf"
     stale.write_bytes(b"not a figure")
     monkeypatch.setattr(make_results, "BLOCKS", {"exact_length": make_results.BLOCKS["exact_length"]})
     assert make_results.main() == 0
-    assert not stale.exists() and (folder / "success_by_length.png").is_file()
+    assert not stale.exists() and (figures / "exact_length" / "success_by_length.png").is_file()
+    # Only the block's own folder is emptied: the other blocks' figures of the sweep stay.
+    assert (figures / "exact_support" / "failure_causes.png").is_file()
+    assert (figures / "exact" / "learning_curves.png").is_file()

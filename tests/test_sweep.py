@@ -25,7 +25,7 @@ from sb3_stitch.common.checkpoints import latest_checkpoint
 from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, STATE_FILE, read_run_state, write_run_state
 from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.progress import TrialProgress, time_left
-from sb3_stitch.sweep.runner import SweepResult, progress_table
+from sb3_stitch.sweep.runner import SweepResult, concurrent_slots, progress_table
 from sb3_stitch.sweep.spec import SpecError, expand, load_spec
 from sb3_stitch.sweep.trial import trial_log_path
 
@@ -187,16 +187,28 @@ def test_time_left_falls_back_from_the_trials_rate_to_its_task_then_its_agent():
 
 def test_the_live_table_costs_running_trials_from_where_they_are(conf, tmp_path):
     sweep = load_spec(write_spec(tmp_path / "spec.yml", tiny_spec(conf)), out=tmp_path / "out")
-    done, running, pending, failed = sweep.trials
-    result = SweepResult(states={done.name: "complete", running.name: "running", failed.name: "failed"})
-    progress = {done.name: TrialProgress(state=COMPLETE, steps=800, total=800, steps_per_s=4.0, elapsed=200),
-                running.name: TrialProgress(state="running", steps=500, total=800, steps_per_s=0.05,
-                                            elapsed=150)}
-    # The running trial: 300 steps left (not 800: it goes on from step 500) at its own 0.05/s, 6000 s;
-    # the pending crl trial has no crl rate; the failed one is not retried.
-    table = progress_table(sweep, result, progress, time.monotonic(), slots=1)
-    assert table.caption.endswith("time left at the measured rates: 1.7 trial-hours, about 1.7 h with 1 "
-                                  "trial at a time, plus 1 trial of agents with no measured rate yet")
+    done, running, stale_failed, stale_stopped = sweep.trials
+    result = SweepResult(states={done.name: "complete", running.name: "running"})
+    progress = {
+        done.name: TrialProgress(state=COMPLETE, steps=800, total=800, steps_per_s=4.0, elapsed=200),
+        running.name: TrialProgress(state="running", steps=500, total=800, steps_per_s=0.05, elapsed=150),
+        # Not submitted yet; their run directories say what an earlier sweep left.
+        stale_failed.name: TrialProgress(state="failed", steps=300, total=800, steps_per_s=0.1, elapsed=300),
+        stale_stopped.name: TrialProgress(state=INTERRUPTED, steps=450, total=800),
+    }
+    # running: 300 steps left from where it is (not 800), at its 0.05/s: 6000 s. The earlier failure is
+    # resumed from its checkpoint at 200, at its 0.1/s: 6000 s; the stopped one from 400, at crl's
+    # median rate (0.1): 4000 s. 16000 s in all; with 2 slots at least the longest, 8000 s.
+    table = progress_table(sweep, result, progress, time.monotonic(), slots=2,
+                           resume_points={stale_failed.name: 200, stale_stopped.name: 400})
+    assert table.caption.endswith("time left at the measured rates: 4.4 trial-hours, about 2.2 h with 2 "
+                                  "trials at a time")
+
+
+@pytest.mark.parametrize("resources, limit, gpus, slots", [
+    ({"CPU": 16.0, "GPU": 2.0}, 80, 1, 2), ({"CPU": 2.0}, 80, 0, 2), ({"CPU": 16.0}, 3, 0, 3), ({}, 5, 0, 1)])
+def test_the_slots_are_what_the_cluster_holds(resources, limit, gpus, slots):
+    assert concurrent_slots(resources, limit, cpus_per_trial=1, gpus_per_trial=gpus) == slots
 
 
 def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):

@@ -77,10 +77,23 @@ def init_ray(address: str | None) -> None:
     ray.init(address=address, **kwargs)
 
 
+def concurrent_slots(resources: dict[str, float], limit: int, cpus_per_trial: float,
+                     gpus_per_trial: float) -> int:
+    """Trials that run at once: ``limit``, or fewer where the cluster's CPUs (and GPUs, for trials that
+    reserve some) hold fewer; at least 1."""
+    fits = [limit, int(resources.get("CPU", 0) // cpus_per_trial)]
+    if gpus_per_trial > 0:
+        fits.append(int(resources.get("GPU", 0) // gpus_per_trial))
+    return max(1, min(fits))
+
+
 def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialProgress],
-                   started: float, slots: int = 1) -> Table:
+                   started: float, slots: int = 1, resume_points: dict[str, int] | None = None) -> Table:
     """The live table: one row per trial, and in the caption the time left, as the dry run computes it
-    (:func:`~sb3_stitch.sweep.progress.time_left`) with ``slots`` trials at a time."""
+    (:func:`~sb3_stitch.sweep.progress.time_left`) with ``slots`` trials at a time.
+
+    ``resume_points`` holds where each trial not yet submitted will resume (its checkpoint when the
+    sweep started; read once, since it cannot move before the trial runs)."""
     table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials", expand=False)
     for column in ("trial", "state", "env steps", "steps/s", "train", "test", "retries"):
         table.add_column(column, justify="left" if column in ("trial", "state") else "right")
@@ -89,12 +102,15 @@ def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialP
         info = progress.get(trial.name) or TrialProgress()
         state = result.states.get(trial.name, info.state or "pending")
         # A running trial goes on from where it is; one this sweep is done with (complete, skipped or
-        # failed: failures are reported, not retried) costs nothing more.
-        if state == "running":
+        # failed: failures are reported, not retried) costs nothing more; one not submitted yet starts
+        # from its resume point, whatever its run directory says of an earlier sweep.
+        done = result.states.get(trial.name)
+        if done == "running":
             costed.append(replace(info, resume_from=info.steps))
+        elif done in ("complete", "skipped", "failed"):
+            costed.append(replace(info, state=COMPLETE))
         else:
-            finished = state in ("complete", "skipped", "failed")
-            costed.append(replace(info, state=COMPLETE) if finished else info)
+            costed.append(replace(info, state=None, resume_from=(resume_points or {}).get(trial.name, 0)))
         table.add_row(trial.name, state, f"{info.steps:,} / {info.total:,}" if info.total else "-",
                       f"{info.steps_per_s:,.0f}" if info.steps_per_s else "-",
                       f"{info.train:.3f}" if info.train is not None else "-",
@@ -120,21 +136,20 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
         else:
             todo.append(trial)
     init_ray(address)
+    resume_points = {trial.name: read_progress(trial.run_dir, resume_point=True).resume_from
+                     for trial in todo}
     task = ray.remote(_ray_trial).options(num_cpus=cpus_per_trial, num_gpus=gpus_per_trial,
                                           max_retries=retries, retry_exceptions=False)
     # Ctrl-C and SIGTERM end the loop below even where the shell started the driver with SIGINT ignored.
     previous = {signum: signal.signal(signum, signal.default_int_handler) for signum in STOP_SIGNALS}
     limit = max_concurrent or len(todo) or 1
-    # Trials that run at once: the limit, or fewer where this machine's CPUs hold fewer (a cluster's
-    # size is not known here).
-    on_cluster = address or os.environ.get("RAY_ADDRESS")
-    slots = limit if on_cluster else min(limit, max(1, int((os.cpu_count() or 1) // cpus_per_trial)))
+    slots = concurrent_slots(ray.cluster_resources(), limit, cpus_per_trial, gpus_per_trial)
     waiting, running = list(todo), {}
     progress: dict[str, TrialProgress] = {}
     started = time.monotonic()
     try:
-        with Live(progress_table(sweep, result, progress, started, slots), console=console,
-                  refresh_per_second=2, transient=False) as live:
+        with Live(progress_table(sweep, result, progress, started, slots, resume_points),
+                  console=console, refresh_per_second=2, transient=False) as live:
             while waiting or running:
                 while waiting and len(running) < limit:
                     trial = waiting.pop(0)
@@ -152,7 +167,7 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
                         result.errors[trial.name] = str(error).strip().splitlines()[-1]
                 for trial in sweep.trials:
                     progress[trial.name] = read_progress(trial.run_dir, attempts_so_far(trial.run_dir))
-                live.update(progress_table(sweep, result, progress, started, slots))
+                live.update(progress_table(sweep, result, progress, started, slots, resume_points))
     except KeyboardInterrupt:
         # Trials stop at their next safe point with a checkpoint (SIGINT through ray.cancel) and
         # `sweep --resume` continues them.
