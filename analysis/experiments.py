@@ -288,14 +288,14 @@ LENGTH_COLUMNS = {
 MIN_CELL_EPISODES = 10  # pooled episodes a length needs on each split to count as shared
 
 
-def _standardized(rates: pd.DataFrame, weights: pd.Series) -> float:
-    """Train minus test success, each averaged over lengths with ``weights``; lengths where a split has
+def _standardized(rates: pd.DataFrame, weights: pd.Series) -> tuple[float, float]:
+    """Train and test success, each averaged over lengths with ``weights``; lengths where a split has
     no episode (one seed's thinner cells) are left out and the weights renormalised."""
     both = rates.reindex(weights.index).dropna()
     if both.empty:
-        return float("nan")
+        return float("nan"), float("nan")
     w = weights.reindex(both.index)
-    return float(np.average(both["train"], weights=w) - np.average(both["test"], weights=w))
+    return float(np.average(both["train"], weights=w)), float(np.average(both["test"], weights=w))
 
 
 def length_matched(episodes: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
@@ -337,23 +337,22 @@ def length_matched(episodes: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int =
         shared = counts.index[(counts >= MIN_CELL_EPISODES).all(axis=1)]
         rates = cells["mean"].reindex(index=shared, columns=["train", "test"])
         matched = {mix: _standardized(rates, counts.loc[shared, mix]) for mix in ("train", "test")}
-        per_seed = [_standardized(part.groupby(["optimal_length", "split"])["success"].mean()
-                                  .unstack("split").reindex(columns=["train", "test"]),
-                                  counts.loc[shared, "train"])
-                    for _, part in group.groupby("seed")]
+        seed_rates = (part.groupby(["optimal_length", "split"])["success"].mean().unstack("split")
+                      .reindex(columns=["train", "test"]) for _, part in group.groupby("seed"))
+        per_seed = [float(np.subtract(*_standardized(r, counts.loc[shared, "train"]))) for r in seed_rates]
         per_seed = [value for value in per_seed if not np.isnan(value)]
         interval = (dict(zip(("iqm", "ci_low", "ci_high"), iqm_ci(per_seed, reps, seed))) if per_seed
                     else {"iqm": float("nan")})
         train, test = (group.loc[group["split"] == split, "success"] for split in ("train", "test"))
         lengths = {split: group.loc[group["split"] == split, "optimal_length"] for split in ("train", "test")}
-        matched_train = (float(np.average(rates["train"], weights=counts.loc[shared, "train"]))
-                         if len(shared) else float("nan"))
+        (matched_train, matched_test), test_mix = matched["train"], matched["test"]
         rows.append({"task": task, "algo": algo, "train": train.mean(), "test": test.mean(),
                      "gap": train.mean() - test.mean(), "train_length": float(lengths["train"].median()),
                      "test_length": float(lengths["test"].median()),
                      "shared": float(lengths["test"].isin(shared).mean()),
-                     "matched_train": matched_train, "matched_test": matched_train - matched["train"],
-                     "matched_gap": matched["train"], "matched_gap_test_mix": matched["test"],
+                     "matched_train": matched_train, "matched_test": matched_test,
+                     "matched_gap": matched_train - matched_test,
+                     "matched_gap_test_mix": float(np.subtract(*test_mix)),
                      "matched_gap_seeds": format_interval(pd.Series(interval)), "n_seeds": len(per_seed)})
     return pd.DataFrame(rows)
 

@@ -29,6 +29,7 @@ from matplotlib.ticker import EngFormatter
 from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves
 from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES, with_targets
+from envs.generators import QuartersGenerator
 from envs.render import grid_to_rgb
 from envs.tasks import task_from_id
 
@@ -495,13 +496,14 @@ def example_steps(length: int, first_off_step: int, first_success_step: int) -> 
 
 
 def quarter_corners(task_id: str) -> list[tuple[int, int, int]]:
-    """``(row, column, size)`` of each quarter of a Quarters task (none for other regimes), for outlines."""
-    task = task_from_id(task_id)
-    if task.regime != "quarters":
+    """``(row, column, size)`` of each quarter of a Quarters task (none for other regimes), for outlines.
+
+    The quarter size is the task's generator's (which resolves its default), not worked out again here.
+    """
+    level = task_from_id(task_id).config("test").level
+    if not isinstance(level, QuartersGenerator):
         return []
-    params = dict(task.params)
-    n = params["grid_size"]
-    q = params["quarter_size"] or n // 2
+    n, q = level.grid_size, level.quarter_size
     return [(row, col, q) for row in (0, n - q) for col in (0, n - q)]
 
 
@@ -525,9 +527,10 @@ def plot_example_episodes(examples: pd.DataFrame, path: str | Path | None = None
     cell = 16  # pixels
     for ax_row, (row, steps) in zip(axes, rows):
         size = int(round(np.sqrt(row.states.shape[-1])))
+        corners, boxes = quarter_corners(row.task), n_boxes(row.task)
         for ax, (step, what) in zip(ax_row, steps.items()):
             ax.imshow(grid_to_rgb(with_targets(row.states[step], row.targets).reshape(size, size), cell))
-            for top, left, q in quarter_corners(row.task):
+            for top, left, q in corners:
                 ax.add_patch(Rectangle((left * cell - 0.5, top * cell - 0.5), q * cell, q * cell, fill=False,
                                        edgecolor="#505050", linewidth=1.5))
             off = not row.on_support[step]
@@ -540,7 +543,7 @@ def plot_example_episodes(examples: pd.DataFrame, path: str | Path | None = None
                 spine.set(color=off_color if off else "#a0a0a0", linewidth=3 if off else 1)
         for ax in ax_row[len(steps):]:
             ax.set_axis_off()
-        ax_row[0].set_ylabel(f"{row.algo}, {n_boxes(row.task)} box{'es' if n_boxes(row.task) > 1 else ''}\n"
+        ax_row[0].set_ylabel(f"{row.algo}, {boxes} box{'es' if boxes > 1 else ''}\n"
                              f"seed {row.seed}, episode {row.episode}\n{EXAMPLE_TITLES[row.kind]}",
                              fontsize="small")
     fig.tight_layout()
