@@ -21,6 +21,7 @@ import pandas as pd
 import scipy.stats
 import seaborn as sns
 from matplotlib import MatplotlibDeprecationWarning
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
@@ -94,6 +95,21 @@ def _panels(n: int, sharey: bool = True) -> tuple[Figure, np.ndarray]:
     return fig, axes[0]
 
 
+def _legend_of_all_panels(axes: Sequence[Axes], beside: bool = True) -> None:
+    """One legend on the last panel (``beside`` it, or inside) with every series of every panel.
+
+    Panels can hold different series (the tasks of an unfinished sweep, a critic size run on one task
+    only), so the last panel's own legend would leave out the methods it lacks.
+    """
+    entries = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    placement = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0} if beside else {}
+    labels = sorted(entries)
+    axes[-1].legend([entries[label] for label in labels], labels, fontsize="small", **placement)
+
+
 def with_method(df: pd.DataFrame) -> pd.DataFrame:
     """Add a ``method`` column: the algo, with the critic size appended once several sizes appear.
 
@@ -147,8 +163,7 @@ def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.D
                             linewidth=0)
         ax.set(title=task, xlabel="environment steps", ylabel=f"{metric} (IQM)")
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 400k, 1.2M: long step counts overlap
-    # Beside the last panel: with ten curves a legend inside hides some of them.
-    axes[-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    _legend_of_all_panels(axes)  # beside: with ten curves a legend inside hides some of them
     fig.tight_layout()
     return _finish(fig, path)
 
@@ -225,7 +240,7 @@ def plot_generalization_gap(df: pd.DataFrame, summary: pd.DataFrame | None = Non
         ax.axhline(0, color="black", linewidth=0.8)
         ax.set_xticks(range(len(algos)), algos, rotation=30, ha="right")
         ax.set(title=task, xlabel="algorithm", ylabel="gap: train - test success (IQM)")
-    axes[-1].legend(fontsize="small", loc="best")
+    _legend_of_all_panels(axes, beside=False)
     fig.tight_layout()
     return _finish(fig, path)
 
@@ -328,7 +343,7 @@ def plot_success_by_length(episodes: pd.DataFrame, path: str | Path | None = Non
                     color=palette[algo], label=f"{algo} {split}")
         ax.set(title=task, xlabel="optimal solution length (steps)", ylabel="success rate",
                ylim=(-0.05, 1.05))
-    axes[-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    _legend_of_all_panels(axes)
     fig.tight_layout()
     return _finish(fig, path)
 

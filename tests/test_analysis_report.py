@@ -199,6 +199,17 @@ def test_several_critic_sizes_get_their_own_curves_and_markers(runs):
     assert {"small", "big"} <= set(ax.get_legend_handles_labels()[1])
 
 
+def test_the_legend_names_the_methods_of_every_panel_not_only_the_last(runs):
+    # An unfinished sweep: the last task has run one agent so far, the legend must still name both.
+    for seed in SEEDS:
+        write_run(runs, "gcdqn_td", seed, task="quarters-g6-b1")
+    fig = plots.plot_learning_curves(load_runs(runs), reps=50)
+    assert [ax.get_title() for ax in fig.axes] == [TASK, "quarters-g6-b1"]
+    assert "crl train" not in data_lines(fig.axes[1])
+    labels = [text.get_text() for text in fig.axes[1].get_legend().get_texts()]
+    assert labels == ["crl test", "crl train", "gcdqn_td test", "gcdqn_td train"]
+
+
 def test_train_vs_test_scatter_has_one_point_per_algo_and_the_identity_line(runs):
     df = load_runs(runs)
     summary = final_summary(df, reps=int(REPS))
