@@ -24,9 +24,11 @@ from analysis import plots
 from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings,
                                   experiment_table, first_failures, length_table, replace_block,
                                   support_table, tuning_table)
+from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
+from sb3_stitch.runs import DEFAULT_VARIANT
 
 DOCS = Path(__file__).resolve().parent
 RESULTS = DOCS / "results"
@@ -43,6 +45,7 @@ EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13'
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
 QUARTERS_6X6 = "quarters-g6-b*"
+EPISODE_LENGTHS = "episode_lengths.csv"  # python -m analysis.horizon (docs/results.md gives the command)
 
 
 def records_of(pattern: str, sweep: str = EXPERIMENTS) -> list[Path]:
@@ -198,6 +201,19 @@ def length_block(name: str, roots: list[Path]) -> str:
     return markdown_table(one_task_less(shown))
 
 
+def horizon_block(name: str, roots: list[Path]) -> str:
+    """Train and test success at longer episodes (IQM [95% CI] over seeds), from the per-run rows of
+    ``python -m analysis.horizon`` (``roots``: that CSV); the table also goes to ``<name>.csv``."""
+    (rows,) = roots
+    table = episode_length_table(pd.read_csv(rows))
+    if (table["variant"] == DEFAULT_VARIANT).all():
+        table = table.drop(columns="variant")
+    table.to_csv(rows.parent / f"{name}.csv", index=False)
+    return markdown_table(table.rename(columns={
+        "algo": "agent", "episode_length": "steps per episode", "train": "train success",
+        "test": "test success", "gap": "gap (train - test)"}))
+
+
 BLOCKS = {
     "tuning": (lambda: [RESULTS / TUNING], tuning_block),
     "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
@@ -229,13 +245,15 @@ BLOCKS = {
                       lambda roots: support_block("exact_support", roots)),
     "exact_length": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
                      lambda roots: length_block("exact_length", roots)),
+    "exact_horizon": (lambda: [RESULTS / EXACT / EPISODE_LENGTHS],
+                      lambda roots: horizon_block("exact_horizon", roots)),
 }
 
 
 def main() -> int:
     text = DOCUMENT.read_text()
     for block, (find, build) in BLOCKS.items():
-        roots = [root for root in find() if root.is_dir()]
+        roots = [root for root in find() if root.exists()]
         if not roots:
             print(f"skipped {block}: no records yet", file=sys.stderr)
             continue

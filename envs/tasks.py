@@ -48,6 +48,10 @@ class Task:
             parts.append(f"T{p['episode_length']}")
         return "-".join(parts)
 
+    def with_episode_length(self, episode_length: int) -> Task:
+        """This task with another time limit and the same start states (the policy sees no clock)."""
+        return make_task(self.regime, **{**dict(self.params), "episode_length": episode_length})
+
     def config(self, split: str) -> EnvConfig:
         if split not in SPLITS:
             raise ValueError(f"split must be one of {SPLITS}, got {split!r}")

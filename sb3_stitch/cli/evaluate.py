@@ -34,6 +34,9 @@ def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes (test split: seed + 1)")
     parser.add_argument("--deterministic", action="store_true",
                         help="greedy actions instead of sampling the Boltzmann policy (the paper samples)")
+    parser.add_argument("--episode-length", type=positive_int, default=None,
+                        help="steps per episode instead of the run's task's (the same start states): does "
+                             "more time turn test failures into successes?")
     parser.add_argument("--device", default="auto", help="torch device")
     return parser
 
@@ -67,10 +70,13 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
     except (FileNotFoundError, ValueError) as error:
         return report_error("eval", error)
     announce_source(model, console)
+    if args.episode_length is not None:
+        task = task.with_episode_length(args.episode_length)
     results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic, progress_bar=True,
                                  splits=SPLITS if args.split == BOTH else [args.split])
+    horizon = "" if args.episode_length is None else f", {task.train.episode_length} steps per episode"
     print_results(results, f"{config['algo']} on {config['task_id']} (seed {config['seed']}): "
-                           f"{args.episodes} episodes per split", console)
+                           f"{args.episodes} episodes per split{horizon}", console)
     return 0
 
 

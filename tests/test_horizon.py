@@ -1,0 +1,108 @@
+"""analysis.horizon: success of trained runs at other episode lengths, and its table over seeds."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from algo_fixtures import TINY_CONFIG
+from analysis import horizon
+from analysis.planner import optimal_lengths, optimal_plans_from
+from analysis.runs import load_model
+from analysis.stats import iqm_ci
+from envs import SPLITS
+from envs.codes import Action
+from envs.tasks import task_from_id
+from sb3_stitch.cli import main as cli_main
+from sb3_stitch.common.evaluation import split_seed
+from sb3_stitch.common.rollouts import rollout
+from sb3_stitch.common.run_state import INTERRUPTED, write_run_state
+
+TASK = "few_to_many-g3-b2-m1"
+EPISODES = 8
+
+
+@pytest.fixture(scope="module")
+def runs_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("horizon")
+    conf = root / "tiny.yml"
+    conf.write_text(yaml.safe_dump({"default": TINY_CONFIG}))
+    assert cli_main(["train", "--conf", str(conf), "--task", "few_to_many", "--grid-size", "3",
+                     "--n-boxes", "2", "--run-dir", str(root / "runs"), "--eval-freq", "200",
+                     "--eval-episodes", "4", "--no-progress-bar"]) == 0
+    return root / "runs"
+
+
+def optimal_policy(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """The planner's first action, replanned every step; once solved, a harmless move up."""
+    plans = optimal_plans_from(obs["observation"], obs["desired_goal"])
+    first = plans.actions[:, 0] if plans.actions.shape[1] else np.full(len(plans.lengths), -1)
+    return np.where(plans.lengths > 0, first, Action.UP).astype(np.int64)
+
+
+def test_rows_at_the_tasks_own_length_repeat_the_records_episodes(runs_root, tmp_path, capsys):
+    (run_dir,) = list(runs_root.glob("*/*/seed_0"))
+    stopped = tmp_path / "runs" / "crl" / TASK / "seed_0"  # an interrupted run is left out, and said so
+    shutil.copytree(run_dir, stopped)
+    write_run_state(stopped, INTERRUPTED, 200, 400)
+    df = horizon.success_by_episode_length([runs_root, tmp_path / "runs"], lengths=(2, 100),
+                                           n_episodes=EPISODES)
+    assert f"left out: {stopped} is interrupted" in capsys.readouterr().err
+    assert list(df.columns) == list(horizon.COLUMNS) and len(df) == 2 * len(SPLITS)
+    assert set(df["algo"]) == {"gcdqn_td"} and set(df["task"]) == {TASK} and set(df["variant"]) == {"default"}
+    model, task = load_model(run_dir), task_from_id(TASK)
+    for split in SPLITS:
+        own = df.query("episode_length == 100 and split == @split")["success"].item()
+        episodes = rollout(model, task.config(split), EPISODES, split_seed(horizon.DEFAULT_SEED, split))
+        assert own == pytest.approx(episodes.success.mean())
+
+
+def test_an_optimal_policy_succeeds_exactly_where_the_time_limit_allows_its_plan(runs_root, monkeypatch):
+    monkeypatch.setattr(horizon, "load_model", lambda run_dir: optimal_policy)
+    lengths = (2, 4, 8, 12, 100)
+    df = horizon.success_by_episode_length(runs_root, lengths=lengths, n_episodes=64)
+    task = task_from_id(TASK)
+    for split in SPLITS:
+        starts = rollout(optimal_policy, task.config(split), 64, split_seed(horizon.DEFAULT_SEED, split))
+        needed = optimal_lengths(starts.init_grids)
+        assert starts.success.all()  # at the task's own 100 steps every plan fits
+        for length in lengths:
+            success = df.query("episode_length == @length and split == @split")["success"].item()
+            assert success == pytest.approx((needed <= length).mean())
+    # The limits cut through the tasks: each split has a length where some but not all plans fit.
+    assert df[(df["success"] > 0) & (df["success"] < 1)]["split"].nunique() == len(SPLITS)
+
+
+def test_the_table_gives_iqm_and_ci_over_seeds_with_the_gap_taken_per_seed():
+    train, test = np.array([0.9, 0.8, 0.85, 0.7, 0.95]), np.array([0.3, 0.5, 0.2, 0.6, 0.4])
+    rows = [{"task": "quarters-g6-b4", "algo": "gcdqn_td", "variant": "default", "episode_length": length,
+             "seed": seed, "split": split, "success": values[seed] + (length == 200) * 0.05}
+            for length in (100, 200) for seed in range(5)
+            for split, values in (("train", train), ("test", test))]
+    table = horizon.episode_length_table(pd.DataFrame(rows), reps=500)
+    assert list(table["episode_length"]) == [100, 200] and list(table["seeds"]) == [5, 5]
+    first = table.iloc[0]
+    for column, values in (("train", train), ("test", test), ("gap", train - test)):
+        point, low, high = (float(part) for part in first[column].replace("[", "").replace(",", "")
+                            .rstrip("]").split())
+        assert point == pytest.approx(iqm_ci(values, reps=500)[0], abs=5e-4)
+        assert low <= point <= high and low < high
+    assert table.iloc[1]["train"].startswith(f"{iqm_ci(train + 0.05, reps=500)[0]:.3f} [")
+    with pytest.raises(ValueError, match="'seed'"):
+        horizon.episode_length_table(pd.DataFrame(rows).drop(columns="seed"))
+
+
+def test_bad_lengths_and_paths_get_clear_errors(runs_root, tmp_path, capsys):
+    with pytest.raises(ValueError, match="lengths must be a positive integer, got 0"):
+        horizon.success_by_episode_length(runs_root, lengths=(100, 0))
+    with pytest.raises(ValueError, match="at least one episode length"):
+        horizon.success_by_episode_length(runs_root, lengths=())
+    assert horizon.main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "out.csv")]) == 2
+    assert "nowhere" in capsys.readouterr().err
+    out = tmp_path / "lengths" / "out.csv"
+    assert horizon.main([str(runs_root), "--out", str(out), "--lengths", "100", "--episodes", "4"]) == 0
+    assert len(pd.read_csv(out)) == len(SPLITS) and f"{len(SPLITS)} row(s) written" in capsys.readouterr().out
