@@ -28,7 +28,7 @@ from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import EngFormatter
 
 from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
-from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves
+from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves, summarize
 from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES, with_targets
 from envs.generators import QuartersGenerator
 from envs.render import grid_to_rgb
@@ -343,6 +343,33 @@ def plot_success_by_length(episodes: pd.DataFrame, path: str | Path | None = Non
                     color=palette[algo], label=f"{algo} {split}")
         ax.set(title=task, xlabel="optimal solution length (steps)", ylabel="success rate",
                ylim=(-0.05, 1.05))
+    _legend_of_all_panels(axes)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_success_by_episode_length(rows: pd.DataFrame, path: str | Path | None = None,
+                                   reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> Figure:
+    """Train (solid) and test (dashed) success against steps per episode, one panel per task.
+
+    Lines are the IQM over seeds, bands its 95% CI. Where the dashed line climbs to the solid one, the
+    gap at the task's own time limit was a lack of time, not of stitching. ``rows`` are
+    :func:`analysis.horizon.success_by_episode_length`'s.
+    """
+    _require(rows, ("task", "algo", "seed", "episode_length", "split", "success"), "rows")
+    curves = summarize(rows.rename(columns={"success": "value"}),
+                       by=["task", "algo", "episode_length", "split"], reps=reps, seed=seed)
+    palette = _palette(curves["algo"])
+    tasks = sorted(curves["task"].unique())
+    fig, axes = _panels(len(tasks))
+    for ax, task in zip(axes, tasks):
+        for (algo, split), curve in curves[curves["task"] == task].groupby(["algo", "split"]):
+            ax.plot(curve["episode_length"], curve["iqm"], SPLIT_STYLES[split], marker="o", markersize=3,
+                    color=palette[algo], label=f"{algo} {split}")
+            ax.fill_between(curve["episode_length"], curve["ci_low"], curve["ci_high"], color=palette[algo],
+                            alpha=0.2, linewidth=0)
+        ax.set(title=task, xlabel="steps per episode", ylabel="success (IQM)", ylim=(-0.05, 1.05))
+        ax.set_xticks(sorted(curves["episode_length"].unique()))
     _legend_of_all_panels(axes)
     fig.tight_layout()
     return _finish(fig, path)

@@ -203,9 +203,12 @@ def length_block(name: str, roots: list[Path]) -> str:
 
 def horizon_block(name: str, roots: list[Path]) -> str:
     """Train and test success at longer episodes (IQM [95% CI] over seeds), from the per-run rows of
-    ``python -m analysis.horizon`` (``roots``: that CSV); the table also goes to ``<name>.csv``."""
+    ``python -m analysis.horizon`` (``roots``: that CSV); the table also goes to ``<name>.csv``, the
+    figure ``success_by_episode_length`` to ``figures/<name>/``."""
     (rows,) = roots
-    table = episode_length_table(pd.read_csv(rows))
+    per_run = pd.read_csv(rows)
+    plots.plot_success_by_episode_length(per_run, path=figure_dir(name, roots) / "success_by_episode_length")
+    table = episode_length_table(per_run)
     if (table["variant"] == DEFAULT_VARIANT).all():
         table = table.drop(columns="variant")
     table.to_csv(rows.parent / f"{name}.csv", index=False)

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis import horizon
+from analysis import horizon, plots
 from analysis.planner import optimal_lengths, optimal_plans_from
 from analysis.runs import load_model
 from analysis.stats import iqm_ci
@@ -106,3 +106,20 @@ def test_bad_lengths_and_paths_get_clear_errors(runs_root, tmp_path, capsys):
     out = tmp_path / "lengths" / "out.csv"
     assert horizon.main([str(runs_root), "--out", str(out), "--lengths", "100", "--episodes", "4"]) == 0
     assert len(pd.read_csv(out)) == len(SPLITS) and f"{len(SPLITS)} row(s) written" in capsys.readouterr().out
+
+
+def test_the_figure_draws_each_agents_train_and_test_iqm_against_steps_per_episode():
+    share = {"train": 0.9, "test": 0.6}  # success = share * length / 400 for every seed
+    rows = pd.DataFrame([{"task": "quarters-g6-b4", "algo": algo, "variant": "default",
+                          "episode_length": length, "seed": seed, "split": split,
+                          "success": share[split] * length / 400}
+                         for algo in ("crl", "gcdqn_td") for length in (100, 200, 400) for seed in range(3)
+                         for split in SPLITS])
+    ax = plots.plot_success_by_episode_length(rows, reps=100).axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert set(lines) == {f"{algo} {split}" for algo in ("crl", "gcdqn_td") for split in SPLITS}
+    np.testing.assert_array_equal(lines["crl test"].get_xdata(), [100, 200, 400])
+    np.testing.assert_allclose(lines["crl test"].get_ydata(), [0.15, 0.3, 0.6])
+    assert lines["crl train"].get_linestyle() == "-" and lines["crl test"].get_linestyle() == "--"
+    with pytest.raises(ValueError, match="episode_length"):
+        plots.plot_success_by_episode_length(rows.drop(columns="episode_length"))
