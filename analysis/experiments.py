@@ -28,7 +28,8 @@ import pandas as pd
 
 from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, find_run_dirs, load_runs
-from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, format_interval, iqm, iqm_ci, summarize
+from analysis.stats import (DEFAULT_REPS, DEFAULT_SEED, format_interval, interval_cells, iqm, iqm_ci,
+                            summarize)
 from sb3_stitch.cli.train import add_train_arguments, resolve_section
 from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.sweep.spec import load_spec
@@ -118,8 +119,7 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
         raise ValueError(f"the table has one row per (task, agent), but {algo} on {task} has records of "
                          f"{critics.max()} critic sizes: pass the records of one critic size at a time")
     summary = summarize(final_values(df[df["metric"] == "success"]), reps=reps, seed=seed)
-    cells = summary.assign(cell=summary.apply(format_interval, axis=1))
-    wide = cells.pivot(index=keys, columns="split", values="cell")[["train", "test", "gap"]]
+    wide = interval_cells(summary, keys)[["train", "test", "gap"]]
     table = wide.join(summary.groupby(keys)["n_seeds"].min())
     greedy = load_records(records).rename(columns={"greedy_success": "value"})
     greedy_iqm = summarize(greedy.assign(critic="-", metric="-"), by=[*keys, "split"], reps=reps, seed=seed)

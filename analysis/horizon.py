@@ -1,9 +1,10 @@
-"""Success with more time per episode: is a generalization gap the time limit's?
+"""Success with more time per episode: how much of a generalization gap goes with the time limit?
 
 Quarters' test tasks take longer than its training tasks (half as long again with 3-4 boxes) while every
 episode ends at the same step, so a test split can fail for lack of time alone. The policy sees no
-clock, so the same model can be run on the same start states (the record's) with a longer time limit:
-a gap that closes with time is the horizon's, one that stays is a failure to stitch.
+clock, so the same model can be run on the same start states (the record's) with a longer time limit.
+A gap that closes with time was the time limit's; one that stays is a failure to solve the test tasks
+that time does not mend (to stitch, or to train enough).
 
 Run: ``python -m analysis.horizon RUN_DIR_OR_ROOT... --out CSV [--lengths 100 200 400]``.
 """
@@ -19,17 +20,17 @@ import pandas as pd
 from tqdm import tqdm
 
 from analysis.records import DEFAULT_EPISODES, DEFAULT_SEED
-from analysis.runs import find_run_dirs, incomplete_runs, load_model, read_config
-from analysis.stats import DEFAULT_REPS, format_interval, summarize
+from analysis.runs import algo_label, complete_run_dirs, load_model, read_config
+from analysis.stats import DEFAULT_REPS, interval_cells, summarize
 from envs import SPLITS
 from envs.tasks import task_from_id
 from envs.validation import check_positive_int
-from sb3_stitch.common.evaluation import split_seed
+from sb3_stitch.common.evaluation import check_splits, split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.runs import DEFAULT_VARIANT
 
 DEFAULT_LENGTHS = (100, 200, 400)
-KEYS = ("task", "algo", "variant", "episode_length")
+KEYS = ("algo", "task", "variant", "episode_length")
 COLUMNS = (*KEYS, "seed", "split", "success")
 
 
@@ -38,9 +39,10 @@ def success_by_episode_length(paths: str | Path | Iterable[str | Path],
                               seed: int = DEFAULT_SEED) -> pd.DataFrame:
     """Sampled-policy success of every complete run under ``paths`` at each episode length.
 
-    The episodes are the record's (:func:`analysis.records.measure_run`: as many, with the same split
-    seeds), so the rows at the task's own length repeat the record's success. Incomplete runs are
-    listed on stderr and left out.
+    Each split plays ``n_episodes`` episodes seeded by its :func:`split_seed` of ``seed``: with the
+    defaults these are the record's episodes (:func:`analysis.records.measure_run`), so the rows at the
+    task's own length repeat the record's success. Only the splits the run evaluated during training
+    are played (a tuning run never sees the test split); incomplete runs are listed on stderr.
 
     Returns
     -------
@@ -51,20 +53,16 @@ def success_by_episode_length(paths: str | Path | Iterable[str | Path],
     if not lengths:
         raise ValueError("lengths must name at least one episode length")
     for length in lengths:
-        check_positive_int(lengths=length)
-    run_dirs = find_run_dirs(paths)
-    left_out = dict(incomplete_runs(run_dirs))
-    for run_dir, status in left_out.items():
-        print(f"left out: {run_dir} is {status}", file=sys.stderr)
+        check_positive_int(episode_length=length)
     rows = []
-    for run_dir in tqdm([d for d in run_dirs if d not in left_out], desc="episode lengths", unit="run"):
+    for run_dir in tqdm(complete_run_dirs(paths, "left out"), desc="episode lengths", unit="run"):
         config = read_config(run_dir)
         task, model = task_from_id(config["task_id"]), load_model(run_dir)
-        run = {"task": config["task_id"], "algo": config["algo"],
+        run = {"algo": algo_label(config), "task": config["task_id"],
                "variant": config.get("variant") or DEFAULT_VARIANT, "seed": config["seed"]}
         for length in lengths:
             longer = task.with_episode_length(length)
-            for split in SPLITS:
+            for split in check_splits(config.get("eval", {}).get("splits", SPLITS)):
                 episodes = rollout(model, longer.config(split), n_episodes, split_seed(seed, split))
                 rows.append({**run, "episode_length": length, "split": split,
                              "success": float(episodes.success.mean())})
@@ -72,20 +70,30 @@ def success_by_episode_length(paths: str | Path | Iterable[str | Path],
 
 
 def episode_length_table(df: pd.DataFrame, reps: int = DEFAULT_REPS) -> pd.DataFrame:
-    """IQM [95% CI] over seeds of train success, test success and the gap, per task, agent, variant and
-    episode length (the rows of :func:`success_by_episode_length`)."""
+    """IQM [95% CI] over seeds of train success, test success and the gap, per agent, task, variant and
+    episode length (the rows of :func:`success_by_episode_length`).
+
+    The gap is taken per seed, so every run needs both splits; two rows of one run and split (two
+    critic sizes, a probe passed with its sweep) would be averaged into one seed, and are refused.
+    """
     missing = [column for column in COLUMNS if column not in df.columns]
     if missing:
         raise ValueError(f"df lacks the columns {missing}; build it with success_by_episode_length()")
-    per_seed = df.pivot_table(index=[*KEYS, "seed"], columns="split", values="success").reset_index()
-    per_seed["gap"] = per_seed["train"] - per_seed["test"]
-    tidy = per_seed.melt(id_vars=[*KEYS, "seed"], value_vars=["train", "test", "gap"], var_name="split")
+    run = [*KEYS, "seed"]
+    twice = df[df.duplicated([*run, "split"], keep=False)]
+    if not twice.empty:
+        raise ValueError(f"df has several rows of one run and split, e.g. {twice.iloc[0][run].to_dict()}: "
+                         "pass one critic size and one copy of each run")
+    per_seed = df.pivot(index=run, columns="split", values="success")
+    lacking = [split for split in SPLITS if split not in per_seed.columns or per_seed[split].isna().any()]
+    if lacking:
+        raise ValueError(f"every run needs both splits for its gap; some lack {lacking} (a tuning run?)")
+    per_seed = per_seed.assign(gap=per_seed["train"] - per_seed["test"]).reset_index()
+    tidy = per_seed.melt(id_vars=run, value_vars=["train", "test", "gap"], var_name="split")
     summary = summarize(tidy, by=[*KEYS, "split"], reps=reps)
-    summary["cell"] = summary.apply(format_interval, axis=1)
-    table = summary.pivot(index=list(KEYS), columns="split", values="cell").reset_index()
-    seeds = summary[summary["split"] == "gap"].set_index(list(KEYS))["n_seeds"]
-    table["seeds"] = seeds.reindex(pd.MultiIndex.from_frame(table[list(KEYS)])).to_numpy()
-    return table[[*KEYS, "train", "test", "gap", "seeds"]].sort_values(list(KEYS), ignore_index=True)
+    table = interval_cells(summary, KEYS)[["train", "test", "gap"]]
+    table["seeds"] = summary[summary["split"] == "gap"].set_index(list(KEYS))["n_seeds"]
+    return table.reset_index()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -94,10 +102,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("paths", type=Path, nargs="+", help="run directories or roots holding runs")
     parser.add_argument("--out", type=Path, required=True, help="CSV of the per-run rows")
     parser.add_argument("--lengths", type=int, nargs="+", default=list(DEFAULT_LENGTHS),
-                        help="episode lengths (steps) to evaluate")
-    parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES, help="episodes per split")
+                        help="episode lengths (steps) to play")
+    parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
+                        help="episodes per split (the records')")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of the episodes (the records')")
     args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be a positive integer, got {args.episodes}")
+    if min(args.lengths) < 1:
+        parser.error(f"--lengths must be positive integers, got {args.lengths}")
     try:
         df = success_by_episode_length(args.paths, args.lengths, args.episodes, args.seed)
     except (FileNotFoundError, ValueError) as error:

@@ -96,7 +96,8 @@ def _panels(n: int, sharey: bool = True) -> tuple[Figure, np.ndarray]:
 
 
 def _legend_of_all_panels(axes: Sequence[Axes], beside: bool = True) -> None:
-    """One legend on the last panel (``beside`` it, or inside) with every series of every panel.
+    """One legend on the last panel (``beside`` it, or inside) with every series of every panel, in the
+    order they were first drawn.
 
     Panels can hold different series (the tasks of an unfinished sweep, a critic size run on one task
     only), so the last panel's own legend would leave out the methods it lacks.
@@ -106,8 +107,7 @@ def _legend_of_all_panels(axes: Sequence[Axes], beside: bool = True) -> None:
         for handle, label in zip(*ax.get_legend_handles_labels()):
             entries.setdefault(label, handle)
     placement = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0} if beside else {}
-    labels = sorted(entries)
-    axes[-1].legend([entries[label] for label in labels], labels, fontsize="small", **placement)
+    axes[-1].legend(list(entries.values()), list(entries), fontsize="small", **placement)
 
 
 def with_method(df: pd.DataFrame) -> pd.DataFrame:

@@ -36,7 +36,8 @@ from tqdm import tqdm
 from analysis.measures import (EXAMPLE_FIELDS, OffSupport, closed_vs_open, coverage, episode_table,
                                example_episodes, failures_looping, left_while_solving, off_support)
 from analysis.planner import optimal_lengths
-from analysis.runs import algo_label, find_run_dirs, incomplete_runs, load_model, read_config
+from analysis.runs import (algo_label, complete_run_dirs, find_run_dirs, incomplete_runs, load_model,
+                           read_config)
 from envs import SPLITS
 from envs.config import EnvConfig
 from envs.tasks import task_from_id
@@ -151,12 +152,8 @@ def export_records(root: str | Path, out: str | Path, n_episodes: int = DEFAULT_
     (a sweep's records can be exported as its runs finish).
     """
     root, out = Path(root), Path(out)
-    run_dirs = find_run_dirs(root)
-    left_out = dict(incomplete_runs(run_dirs))
-    for run_dir, status in left_out.items():
-        print(f"not recorded: {run_dir} is {status}", file=sys.stderr)
     written = []
-    for run_dir in tqdm([d for d in run_dirs if d not in left_out], desc="records", unit="run"):
+    for run_dir in tqdm(complete_run_dirs(root, "not recorded"), desc="records", unit="run"):
         target = out / run_dir.relative_to(root)
         if skip_existing and (target / RECORD_FILE).is_file():
             continue

@@ -8,6 +8,7 @@ rather than a walk over folders. The folder layout is the contract of ``docs/run
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -124,6 +125,16 @@ def load_run(run_dir: str | Path) -> pd.DataFrame:
 def incomplete_runs(run_dirs: Iterable[str | Path]) -> list[tuple[Path, str]]:
     """The runs among ``run_dirs`` that are not complete, with what they are (:func:`run_status`)."""
     return [(Path(d), status) for d in run_dirs if (status := run_status(d)) is not None]
+
+
+def complete_run_dirs(paths: str | Path | Iterable[str | Path], note: str) -> list[Path]:
+    """The complete runs among :func:`find_run_dirs` of ``paths``; each other one is listed on stderr as
+    ``<note>: <run> is <status>``, so that a number never stands on fewer runs without a word."""
+    run_dirs = find_run_dirs(paths)
+    left_out = dict(incomplete_runs(run_dirs))
+    for run_dir, status in left_out.items():
+        print(f"{note}: {run_dir} is {status}", file=sys.stderr)
+    return [run_dir for run_dir in run_dirs if run_dir not in left_out]
 
 
 def check_poolable(run_dirs: Sequence[str | Path]) -> None:

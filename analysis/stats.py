@@ -234,6 +234,14 @@ def format_interval(row: pd.Series, digits: int = 3) -> str:
     return f"{row['iqm']:.{digits}f} [{row['ci_low']:.{digits}f}, {row['ci_high']:.{digits}f}]"
 
 
+def interval_cells(summary: pd.DataFrame, index: Sequence[str], columns: str = "split") -> pd.DataFrame:
+    """A :func:`summarize` table made wide for reading: one ``"IQM [low, high]"`` cell per ``index`` row
+    and value of ``columns``."""
+    _check_summary(summary)
+    cells = summary.assign(cell=summary.apply(format_interval, axis=1))
+    return cells.pivot(index=list(index), columns=columns, values="cell")
+
+
 def format_summary(table: pd.DataFrame, digits: int = 3) -> pd.DataFrame:
     """A summary table with IQM and CI merged into one readable string column per row."""
     _check_summary(table)

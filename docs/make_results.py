@@ -205,13 +205,14 @@ def horizon_block(name: str, roots: list[Path]) -> str:
     """Train and test success at longer episodes (IQM [95% CI] over seeds), from the per-run rows of
     ``python -m analysis.horizon`` (``roots``: that CSV); the table also goes to ``<name>.csv``, the
     figure ``success_by_episode_length`` to ``figures/<name>/``."""
-    (rows,) = roots
-    per_run = pd.read_csv(rows)
+    (csv,) = roots
+    per_run = pd.read_csv(csv)
     plots.plot_success_by_episode_length(per_run, path=figure_dir(name, roots) / "success_by_episode_length")
     table = episode_length_table(per_run)
+    table = table[["task", *table.columns.drop("task")]]  # as every other table: task, then agent
     if (table["variant"] == DEFAULT_VARIANT).all():
         table = table.drop(columns="variant")
-    table.to_csv(rows.parent / f"{name}.csv", index=False)
+    table.to_csv(csv.parent / f"{name}.csv", index=False)
     return markdown_table(table.rename(columns={
         "algo": "agent", "episode_length": "steps per episode", "train": "train success",
         "test": "test success", "gap": "gap (train - test)"}))
@@ -248,7 +249,7 @@ BLOCKS = {
                       lambda roots: support_block("exact_support", roots)),
     "exact_length": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
                      lambda roots: length_block("exact_length", roots)),
-    "exact_horizon": (lambda: [RESULTS / EXACT / EPISODE_LENGTHS],
+    "exact_horizon": (lambda: [path for path in [RESULTS / EXACT / EPISODE_LENGTHS] if path.is_file()],
                       lambda roots: horizon_block("exact_horizon", roots)),
 }
 
@@ -256,12 +257,12 @@ BLOCKS = {
 def main() -> int:
     text = DOCUMENT.read_text()
     for block, (find, build) in BLOCKS.items():
-        roots = [root for root in find() if root.exists()]
+        roots = [root for root in find() if root.is_dir() or root.suffix == ".csv"]
         if not roots:
             print(f"skipped {block}: no records yet", file=sys.stderr)
             continue
         text = replace_block(text, block, build(roots))
-        print(f"rebuilt {block} from {len(roots)} record folder(s)")
+        print(f"rebuilt {block} from {len(roots)} record folder(s) or table(s)")
     DOCUMENT.write_text(text)
     return 0
 

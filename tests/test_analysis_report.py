@@ -207,7 +207,7 @@ def test_the_legend_names_the_methods_of_every_panel_not_only_the_last(runs):
     assert [ax.get_title() for ax in fig.axes] == [TASK, "quarters-g6-b1"]
     assert "crl train" not in data_lines(fig.axes[1])
     labels = [text.get_text() for text in fig.axes[1].get_legend().get_texts()]
-    assert labels == ["crl test", "crl train", "gcdqn_td test", "gcdqn_td train"]
+    assert sorted(labels) == ["crl test", "crl train", "gcdqn_td test", "gcdqn_td train"]
 
 
 def test_train_vs_test_scatter_has_one_point_per_algo_and_the_identity_line(runs):

@@ -118,15 +118,7 @@ def test_eval_and_record_read_the_run_directory(trained, tmp_path, capsys):
         assert image.format == "GIF" and image.n_frames > 1
 
 
-def test_eval_with_a_longer_or_shorter_episode_length_keeps_the_task_and_its_start_states(trained, capsys):
-    task = make_task("quarters", 4, 1)
-    longer = task.with_episode_length(300)
-    assert longer.task_id == "quarters-g4-b1-T300"
-    assert (longer.train.episode_length, longer.test.episode_length) == (300, 300)
-    for split in SPLITS:
-        starts = [candidate.make_vec_env(split, 8, seed=3).reset() for candidate in (task, longer)]
-        for key in starts[0]:
-            np.testing.assert_array_equal(starts[0][key], starts[1][key])
+def test_eval_plays_another_episode_length_on_request(trained, capsys):
     run_dir, _ = trained
     assert main(["eval", str(run_dir), "--episodes", "3", "--episode-length", "2"]) == 0
     assert "3 episodes per split, 2 steps per episode" in capsys.readouterr().out

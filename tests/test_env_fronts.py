@@ -6,6 +6,7 @@ seeds and actions: any difference is a bug in a front's bookkeeping (auto-reset,
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -86,6 +87,21 @@ PRESET_IDS = [envs.env_id(task, split) for task in PAPER_TASKS.values() for spli
 def test_every_paper_task_split_is_registered() -> None:
     assert len(PRESET_IDS) == 2 * len(PAPER_TASKS)
     assert all(name in gym.registry for name in ["BoxMoving-v0", *PRESET_IDS])
+
+
+@pytest.mark.parametrize("task_id", ["quarters-g4-b1", "few_to_many-g4-b3-m1"])
+def test_a_task_with_another_episode_length_keeps_its_splits_and_start_states(task_id: str) -> None:
+    task = task_from_id(task_id)
+    longer = task.with_episode_length(300)
+    assert longer.task_id == f"{task_id}-T300" and task_from_id(longer.task_id) == longer
+    assert longer.params == tuple({**dict(task.params), "episode_length": 300}.items())
+    for split in SPLITS:
+        assert longer.config(split) == dataclasses.replace(task.config(split), episode_length=300)
+        starts = [candidate.make_vec_env(split, 8, seed=3).reset() for candidate in (task, longer)]
+        for key in starts[0]:
+            np.testing.assert_array_equal(starts[0][key], starts[1][key])
+    with pytest.raises(ValueError, match="episode_length must be a positive integer"):
+        task.with_episode_length(0)
 
 
 @pytest.mark.parametrize("name", PRESET_IDS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -10,9 +11,8 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis import horizon, plots
+from analysis import horizon, plots, records
 from analysis.planner import optimal_lengths, optimal_plans_from
-from analysis.runs import load_model
 from analysis.stats import iqm_ci
 from envs import SPLITS
 from envs.codes import Action
@@ -23,7 +23,6 @@ from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.run_state import INTERRUPTED, write_run_state
 
 TASK = "few_to_many-g3-b2-m1"
-EPISODES = 8
 
 
 @pytest.fixture(scope="module")
@@ -44,21 +43,28 @@ def optimal_policy(obs: dict[str, np.ndarray]) -> np.ndarray:
     return np.where(plans.lengths > 0, first, Action.UP).astype(np.int64)
 
 
-def test_rows_at_the_tasks_own_length_repeat_the_records_episodes(runs_root, tmp_path, capsys):
+def half_optimal_policy(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """Optimal on the episodes whose goal has an even code sum, idle on the others: some succeed."""
+    even = obs["desired_goal"].astype(np.int64).sum(axis=1) % 2 == 0
+    return np.where(even, optimal_policy(obs), Action.UP)
+
+
+def test_rows_at_the_tasks_own_length_repeat_the_records_success(runs_root, tmp_path, monkeypatch, capsys):
     (run_dir,) = list(runs_root.glob("*/*/seed_0"))
     stopped = tmp_path / "runs" / "crl" / TASK / "seed_0"  # an interrupted run is left out, and said so
     shutil.copytree(run_dir, stopped)
     write_run_state(stopped, INTERRUPTED, 200, 400)
-    df = horizon.success_by_episode_length([runs_root, tmp_path / "runs"], lengths=(2, 100),
-                                           n_episodes=EPISODES)
+    for module in (horizon, records):
+        monkeypatch.setattr(module, "load_model", lambda run_dir: half_optimal_policy)
+    df = horizon.success_by_episode_length([runs_root, tmp_path / "runs"], lengths=(2, 100))
     assert f"left out: {stopped} is interrupted" in capsys.readouterr().err
     assert list(df.columns) == list(horizon.COLUMNS) and len(df) == 2 * len(SPLITS)
     assert set(df["algo"]) == {"gcdqn_td"} and set(df["task"]) == {TASK} and set(df["variant"]) == {"default"}
-    model, task = load_model(run_dir), task_from_id(TASK)
+    record_dir = records.export_record(run_dir, tmp_path / "record")
+    record = json.loads((record_dir / records.RECORD_FILE).read_text())
     for split in SPLITS:
         own = df.query("episode_length == 100 and split == @split")["success"].item()
-        episodes = rollout(model, task.config(split), EPISODES, split_seed(horizon.DEFAULT_SEED, split))
-        assert own == pytest.approx(episodes.success.mean())
+        assert 0 < own < 1 and own == record["splits"][split]["success"]
 
 
 def test_an_optimal_policy_succeeds_exactly_where_the_time_limit_allows_its_plan(runs_root, monkeypatch):
@@ -94,11 +100,18 @@ def test_the_table_gives_iqm_and_ci_over_seeds_with_the_gap_taken_per_seed():
     assert table.iloc[1]["train"].startswith(f"{iqm_ci(train + 0.05, reps=500)[0]:.3f} [")
     with pytest.raises(ValueError, match="'seed'"):
         horizon.episode_length_table(pd.DataFrame(rows).drop(columns="seed"))
+    with pytest.raises(ValueError, match="several rows of one run and split"):  # e.g. two critic sizes
+        horizon.episode_length_table(pd.concat([pd.DataFrame(rows), pd.DataFrame(rows[:1])]))
+    with pytest.raises(ValueError, match=r"both splits for its gap; some lack \['test'\]"):
+        horizon.episode_length_table(pd.DataFrame(rows[:-1]))
 
 
 def test_bad_lengths_and_paths_get_clear_errors(runs_root, tmp_path, capsys):
-    with pytest.raises(ValueError, match="lengths must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="episode_length must be a positive integer, got 0"):
         horizon.success_by_episode_length(runs_root, lengths=(100, 0))
+    with pytest.raises(SystemExit):
+        horizon.main([str(runs_root), "--out", str(tmp_path / "out.csv"), "--lengths", "100", "0"])
+    assert "--lengths must be positive integers, got [100, 0]" in capsys.readouterr().err
     with pytest.raises(ValueError, match="at least one episode length"):
         horizon.success_by_episode_length(runs_root, lengths=())
     assert horizon.main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "out.csv")]) == 2

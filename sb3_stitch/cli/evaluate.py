@@ -35,8 +35,8 @@ def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     parser.add_argument("--deterministic", action="store_true",
                         help="greedy actions instead of sampling the Boltzmann policy (the paper samples)")
     parser.add_argument("--episode-length", type=positive_int, default=None,
-                        help="steps per episode instead of the run's task's (the same start states): does "
-                             "more time turn test failures into successes?")
+                        help="steps per episode instead of the run's task's, on the same start states: "
+                             "whether more time turns test failures into successes")
     parser.add_argument("--device", default="auto", help="torch device")
     return parser
 
