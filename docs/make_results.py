@@ -249,7 +249,7 @@ BLOCKS = {
                       lambda roots: support_block("exact_support", roots)),
     "exact_length": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
                      lambda roots: length_block("exact_length", roots)),
-    "exact_horizon": (lambda: [path for path in [RESULTS / EXACT / EPISODE_LENGTHS] if path.is_file()],
+    "exact_horizon": (lambda: [RESULTS / EXACT / EPISODE_LENGTHS],
                       lambda roots: horizon_block("exact_horizon", roots)),
 }
 
@@ -257,7 +257,7 @@ BLOCKS = {
 def main() -> int:
     text = DOCUMENT.read_text()
     for block, (find, build) in BLOCKS.items():
-        roots = [root for root in find() if root.is_dir() or root.suffix == ".csv"]
+        roots = [root for root in find() if root.exists()]  # record folders, or a table (exact_horizon)
         if not roots:
             print(f"skipped {block}: no records yet", file=sys.stderr)
             continue
