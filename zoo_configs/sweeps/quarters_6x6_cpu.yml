@@ -7,7 +7,10 @@
 # 1.6M; 3 and 4 boxes are still rising at 2M (0.81 and 0.61 train), so their rows are a CPU-budget
 # snapshot, answered at full scale by sweeps/quarters_6x6.yml.
 # Order: box count by box count (so a session that stops part-way leaves whole box counts done), DQN-TD
-# first within each; C-learning TD, which the issue asks for only if the budget allows, last.
+# first within each; C-learning TD, which the issue asks for only if the budget allows, last, and with
+# 1 box only: it learned nothing there in 2M steps (at most 0.02 train success at any evaluation), and
+# C-learning MC, which did learn 1 box, learned nothing with 2-4, so its 2-4 box runs would cost about
+# 4.5 CPU-hours to show zeros. The full-scale spec (quarters_6x6.yml) runs it on every box count.
 # Cost (one thread per trial, two at a time), measured on the 1- and 2-box trials: per seed and box
 # count DQN-TD 9-13 min, C-learning MC 11-20, CRL 21-39; --dry-run gives the time left at these rates.
 # About 20 CPU-hours without C-learning TD: run it over sessions with --resume, committing records
@@ -31,4 +34,4 @@ groups:
   - {task: [quarters-g6-b2], algo: [gcdqn_td, clearning_mc, crl]}
   - {task: [quarters-g6-b3], algo: [gcdqn_td, clearning_mc, crl]}
   - {task: [quarters-g6-b4], algo: [gcdqn_td, clearning_mc, crl]}
-  - {algo: [clearning_td]}
+  - {task: [quarters-g6-b1], algo: [clearning_td]}
