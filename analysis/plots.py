@@ -395,7 +395,8 @@ def plot_success_by_box_count(summary: pd.DataFrame, metric: str = "success",
     """Final train and test IQM (95% CI error bars) per box count, one panel per algorithm.
 
     The paper's exact-stitching figure: the gap between a box count's two bars is the generalization
-    gap, and how both fall with more boxes is how far stitching scales.
+    gap, and how both fall with more boxes is how far stitching scales. A box count an algorithm has
+    no runs of is marked "not run", so that an empty slot never reads as zero success.
 
     Parameters
     ----------
@@ -420,7 +421,13 @@ def plot_success_by_box_count(summary: pd.DataFrame, metric: str = "success",
             x = np.arange(len(counts)) - width / 2 + i * width
             errors = np.stack([bars["iqm"] - bars["ci_low"], bars["ci_high"] - bars["iqm"]])
             ax.bar(x, bars["iqm"], width=width, yerr=errors, capsize=3, color=palette[split], label=split)
+        ran = set(rows.loc[rows["algo"] == algo, "n_boxes"])
+        for position, count in enumerate(counts):
+            if count not in ran:
+                ax.text(position, 0.02, "not run", ha="center", va="bottom", rotation=90, color="grey",
+                        bbox={"facecolor": "white", "edgecolor": "none"})
         ax.set_xticks(range(len(counts)), [str(count) for count in counts])
+        ax.set_xlim(-0.6, len(counts) - 0.4)
         ax.set(title=algo, xlabel="boxes", ylabel=f"{metric} (IQM)", ylim=(0, 1.05))
     axes[-1].legend(fontsize="small", loc="upper right")
     fig.tight_layout()

@@ -295,6 +295,17 @@ def test_box_count_bars_give_train_and_test_per_box_count_and_algorithm():
         plots.plot_success_by_box_count(two_critics)
 
 
+def test_box_count_bars_mark_the_box_counts_an_algorithm_did_not_run():
+    summary = box_count_summary()
+    summary = summary[(summary["algo"] == "gcdqn_td") | (summary["task"] == "quarters-g6-b1")]
+    summary.loc[summary["algo"] == "crl", ["iqm", "ci_low", "ci_high"]] = 0.0  # ran, solved nothing
+    crl, dqn = plots.plot_success_by_box_count(summary).axes
+    marks = {(round(text.get_position()[0]), text.get_text()) for text in crl.texts}
+    assert marks == {(1, "not run"), (2, "not run")}  # box counts 2 and 4; the zero bars are not marked
+    assert not dqn.texts
+    assert crl.get_xlim() == dqn.get_xlim() == (-0.6, 2.6)
+
+
 def test_failure_causes_stack_the_four_outcomes_of_each_box_count():
     # One box: 2 successes on support while solving (one of them left afterwards), 1 success and 1
     # failure that left while solving. Three boxes: 2 failures on support, 2 that left. The bars follow
