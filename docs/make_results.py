@@ -42,6 +42,7 @@ TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarter
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
                                        # (docs/results.md gives the commands)
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
+EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_long_cpu.yml: DQN-TD, 6M steps
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
 QUARTERS_6X6 = "quarters-g6-b*"
@@ -251,6 +252,8 @@ BLOCKS = {
                      lambda roots: length_block("exact_length", roots)),
     "exact_horizon": (lambda: [RESULTS / EXACT / EPISODE_LENGTHS],
                       lambda roots: horizon_block("exact_horizon", roots)),
+    "exact_long": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT_LONG),
+                   lambda roots: curve_block("exact_long", roots, splits=("train", "test"))),
 }
 
 
