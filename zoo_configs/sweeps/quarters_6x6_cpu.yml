@@ -8,9 +8,10 @@
 # snapshot, answered at full scale by sweeps/quarters_6x6.yml.
 # Order: box count by box count (so a session that stops part-way leaves whole box counts done), DQN-TD
 # first within each; C-learning TD, which the issue asks for only if the budget allows, last, and with
-# 1 box only: it learned nothing there in 2M steps (at most 0.02 train success at any evaluation), and
-# C-learning MC, which did learn 1 box, learned nothing with 2-4, so its 2-4 box runs would cost about
-# 4.5 CPU-hours to show zeros. The full-scale spec (quarters_6x6.yml) runs it on every box count.
+# 1 box only: there 4 of its 5 seeds learned nothing in 2M steps (at most 0.02 train success at any
+# evaluation) and the fifth took off only after 1.4M, while C-learning MC, which learned 1 box in every
+# seed, learned nothing with 2-4 boxes; its 2-4 box runs would cost about 4.5 CPU-hours to show zeros
+# at this budget. The full-scale spec (quarters_6x6.yml) runs it on every box count.
 # Cost (one thread per trial, two at a time), measured on the 1- and 2-box trials: per seed and box
 # count DQN-TD 9-13 min, C-learning MC 11-20, CRL 21-39; --dry-run gives the time left at these rates.
 # About 20 CPU-hours without C-learning TD: run it over sessions with --resume, committing records
