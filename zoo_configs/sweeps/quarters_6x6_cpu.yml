@@ -12,10 +12,10 @@
 # evaluation) and the fifth took off only after 1.4M, while C-learning MC, which learned 1 box in every
 # seed, learned nothing with 2-4 boxes; its 2-4 box runs would cost about 4.5 CPU-hours to show zeros
 # at this budget. The full-scale spec (quarters_6x6.yml) runs it on every box count.
-# Cost (one thread per trial, two at a time), measured on the 1- and 2-box trials: per seed and box
-# count DQN-TD 9-13 min, C-learning MC 11-20, CRL 21-39; --dry-run gives the time left at these rates.
-# About 20 CPU-hours without C-learning TD: run it over sessions with --resume, committing records
-# as they come.
+# Cost (one thread per trial, two at a time), from the runs' progress logs: per seed and box count
+# DQN-TD 9-15 min, C-learning MC 11-20, CRL 21-40 with 1-2 boxes and 23-30 with 3-4, C-learning TD
+# 16-21; about 20 CPU-hours in all (--dry-run gives the time left at these rates). Run it over
+# sessions with --resume, committing records as they come.
 #   sb3-stitch sweep zoo_configs/sweeps/quarters_6x6_cpu.yml --out runs/quarters_6x6_cpu [--resume]
 #   python -m analysis.records runs/quarters_6x6_cpu --out docs/results/quarters_6x6_cpu --skip-existing
 # On a fresh machine, first copy the committed records into the out folder
