@@ -254,6 +254,8 @@ BLOCKS = {
                       lambda roots: horizon_block("exact_horizon", roots)),
     "exact_long": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT_LONG),
                    lambda roots: curve_block("exact_long", roots, splits=("train", "test"))),
+    "exact_long_horizon": (lambda: [RESULTS / EXACT_LONG / EPISODE_LENGTHS],
+                           lambda roots: horizon_block("exact_long_horizon", roots)),
 }
 
 
