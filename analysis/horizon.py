@@ -25,6 +25,7 @@ from analysis.stats import DEFAULT_REPS, interval_cells, summarize
 from envs import SPLITS
 from envs.tasks import task_from_id
 from envs.validation import check_positive_int
+from sb3_stitch.cli.options import positive_int
 from sb3_stitch.common.evaluation import check_splits, split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.runs import DEFAULT_VARIANT
@@ -101,16 +102,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("paths", type=Path, nargs="+", help="run directories or roots holding runs")
     parser.add_argument("--out", type=Path, required=True, help="CSV of the per-run rows")
-    parser.add_argument("--lengths", type=int, nargs="+", default=list(DEFAULT_LENGTHS),
+    parser.add_argument("--lengths", type=positive_int, nargs="+", default=list(DEFAULT_LENGTHS),
                         help="episode lengths (steps) to play")
-    parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
+    parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES,
                         help="episodes per split (the records')")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of the episodes (the records')")
     args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes must be a positive integer, got {args.episodes}")
-    if min(args.lengths) < 1:
-        parser.error(f"--lengths must be positive integers, got {args.lengths}")
     try:
         df = success_by_episode_length(args.paths, args.lengths, args.episodes, args.seed)
     except (FileNotFoundError, ValueError) as error:

@@ -111,7 +111,7 @@ def test_bad_lengths_and_paths_get_clear_errors(runs_root, tmp_path, capsys):
         horizon.success_by_episode_length(runs_root, lengths=(100, 0))
     with pytest.raises(SystemExit):
         horizon.main([str(runs_root), "--out", str(tmp_path / "out.csv"), "--lengths", "100", "0"])
-    assert "--lengths must be positive integers, got [100, 0]" in capsys.readouterr().err
+    assert "argument --lengths: must be a positive integer, got 0" in capsys.readouterr().err
     with pytest.raises(ValueError, match="at least one episode length"):
         horizon.success_by_episode_length(runs_root, lengths=())
     assert horizon.main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "out.csv")]) == 2
