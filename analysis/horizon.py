@@ -61,9 +61,10 @@ def success_by_episode_length(paths: str | Path | Iterable[str | Path],
         task, model = task_from_id(config["task_id"]), load_model(run_dir)
         run = {"algo": algo_label(config), "task": config["task_id"],
                "variant": config.get("variant") or DEFAULT_VARIANT, "seed": config["seed"]}
+        splits = check_splits(config.get("eval", {}).get("splits", SPLITS))
         for length in lengths:
             longer = task.with_episode_length(length)
-            for split in check_splits(config.get("eval", {}).get("splits", SPLITS)):
+            for split in splits:
                 episodes = rollout(model, longer.config(split), n_episodes, split_seed(seed, split))
                 rows.append({**run, "episode_length": length, "split": split,
                              "success": float(episodes.success.mean())})
