@@ -81,12 +81,19 @@ def test_encoding_rejects_bad_input():
     with pytest.raises(ValueError, match="encoding must be one of.*'onehot'"):
         GridEncoding("one_hot")
     module = GridEncoding("onehot")
-    with pytest.raises(ValueError, match="0..11"):
-        module(torch.tensor([[0, 12]]))
-    with pytest.raises(ValueError, match="0..11"):
-        module(torch.tensor([[0, -1]]))
     with pytest.raises(TypeError, match="integer"):
         module(torch.zeros(1, 4))
+    with pytest.raises(TypeError, match="integer"):
+        module.categorical([torch.zeros(1, 4)])
+    with pytest.raises(ValueError, match="'raw' is not categorical"):
+        GridEncoding("raw").categorical([torch.zeros(1, 4, dtype=torch.uint8)])
+
+
+@pytest.mark.parametrize("codes", [[0, 12], [0, -1], [0.0, 1.0]])
+def test_cell_codes_are_checked_where_observations_enter(codes):
+    """Forwards do not range-check (a device sync per call); predict and the buffer's add do."""
+    with pytest.raises(ValueError, match=r"observation\['observation'\] must hold integer cell codes in 0..11"):
+        check_cell_codes("observation['observation']", np.array(codes))
 
 
 # ------------------------------------------------------------------------------ EnsembleLinear

@@ -40,7 +40,7 @@ from stable_baselines3.common.type_aliases import TensorDict
 from stable_baselines3.common.vec_env import VecNormalize
 
 from envs.validation import check_positive_int
-from sb3_stitch.common.spaces import check_goal_spaces
+from sb3_stitch.common.spaces import check_cell_codes, check_goal_spaces
 
 # Canonical order of the relabeling sources: ``GoalReplaySamples.goal_sources`` indexes into it.
 GOAL_SOURCES = ("future", "random", "next", "env")
@@ -312,6 +312,10 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
         # A running column continues only if ``obs`` is the state it stored last; otherwise the env was
         # reset behind the buffer's back (e.g. a new ``learn`` call) and the old episode is cut there.
         rows = self._layout.pack(obs, self.n_envs)
+        next_rows = self._layout.pack(next_obs, self.n_envs)
+        # Checked once here, where collected states enter training, instead of in every critic forward.
+        check_cell_codes("obs", rows)
+        check_cell_codes("next_obs", next_rows)
         head_slots = self._column_start + self._head % n_slots
         continuing = self._running.copy()
         continuing[np.flatnonzero(self._rows[head_slots] != rows) // self._layout.width] = False
@@ -321,7 +325,7 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
         next_slots = self._column_start + (start + 1) % n_slots
         # Continuing columns rewrite their last state with identical bytes: cheaper than masking.
         self._rows[slots] = rows
-        self._rows[next_slots] = self._layout.pack(next_obs, self.n_envs)
+        self._rows[next_slots] = next_rows
         self._step[slots] = start
         self._step[next_slots] = start + 1
         self._episode[slots] = self._n_episodes

@@ -25,7 +25,7 @@ import functools
 import math
 import platform
 from types import MappingProxyType
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -35,6 +35,8 @@ from envs.codes import FACTORS_OF, N_CODES
 from envs.validation import check_positive_int
 
 ENCODINGS = ("raw", "scaled", "onehot", "factored")
+# Encodings whose features are a lookup table of the code: a first layer can gather their weight rows.
+CATEGORICAL_ENCODINGS = ("onehot", "factored")
 PRECISIONS = ("fp32", "bf16")
 
 # Read-only so that a caller tweaking "its" defaults cannot silently change every later network.
@@ -119,6 +121,118 @@ def shared_weight_casts(precision: str, device_type: str) -> contextlib.Abstract
     return torch.autocast(device_type, enabled=False)
 
 
+def _check_integer(cells: torch.Tensor) -> None:
+    if cells.is_floating_point() or cells.is_complex() or cells.dtype == torch.bool:
+        raise TypeError(f"cells must be an integer tensor of cell codes, got dtype {cells.dtype}")
+
+
+class CategoricalInput(NamedTuple):
+    """A first-layer input made of one-hot blocks, given by the hot index of every block.
+
+    One-hot (and factored) cell features make a dense first layer multiply mostly zeros: with ``C``
+    cells of 12 codes, ``W @ onehot(x) = sum_c W[:, 12 c + x_c]``. A layer given this input gathers and
+    sums weight rows instead (:class:`EnsembleLinear`): the same values as the dense product at a
+    fraction of its cost, with a scatter-add of the output gradient into those rows as weight gradient.
+
+    On the CPU, where most cells of a grid are empty (code 0), the sum is taken relative to code 0,
+    ``sum_c W[12 c] + sum_{c: x_c != 0} (W[12 c + x_c] - W[12 c])``: the first term is the same for every
+    batch row, so only the occupied cells (and extra blocks, such as an action) are gathered, each with
+    its cell's code-0 row subtracted. Elsewhere every cell is gathered, keeping shapes static.
+
+    Attributes
+    ----------
+    rows : Tensor
+        ``(n,)`` int64, batch row by batch row: the expanded-weight rows to sum. Grid cell ``c`` with
+        code ``x`` is row ``12 c + x``; extra one-hot blocks follow the cells (an action ``a`` is row
+        ``12 n_cells + a``).
+    bags : Tensor
+        ``(n,)`` int64: the batch row each entry of ``rows`` belongs to (non-decreasing).
+    offsets : Tensor
+        ``(B,)`` int64: where each batch row's entries start in ``rows`` (``embedding_bag``'s offsets).
+    signs : Tensor or None
+        ``(n,)`` float32 +1 / -1 weights of the rows (the subtracted code-0 rows) or None (all +1).
+    constant_rows : Tensor or None
+        Rows added to every batch row (the code-0 row of each cell some batch row leaves empty), or
+        None.
+    n_cells : int
+        Number of grid cells per batch row.
+    table : Tensor or None
+        ``(12, k)`` features of each code (the factored encoding); None for one-hot, whose expanded
+        weight is the layer's weight itself.
+    """
+
+    rows: torch.Tensor
+    bags: torch.Tensor
+    offsets: torch.Tensor
+    signs: torch.Tensor | None
+    constant_rows: torch.Tensor | None
+    n_cells: int
+    table: torch.Tensor | None
+
+    @property
+    def device(self) -> torch.device:
+        return self.rows.device
+
+    @property
+    def n_features(self) -> int:
+        """Width of the dense features the grid cells stand for (``n_cells * k``)."""
+        return self.n_cells * (N_CODES if self.table is None else self.table.shape[1])
+
+    def expanded_weight(self, weight: torch.Tensor) -> torch.Tensor:
+        """The weight ``(E, in, out)`` as one row per (cell, code) and per extra one-hot feature.
+
+        For one-hot that is the weight itself; for a table it is ``table @ W_cell`` per cell, a small
+        differentiable product (12 x k x out per cell), after which the extra features' rows follow.
+        """
+        if self.table is None:
+            return weight
+        k = self.table.shape[1]
+        cells = weight[:, :self.n_cells * k].unflatten(1, (self.n_cells, k))
+        per_code = torch.einsum("qk,enko->enqo", self.table, cells).flatten(1, 2)
+        return torch.cat([per_code, weight[:, self.n_cells * k:]], dim=1)
+
+
+class _GatherSum(torch.autograd.Function):
+    """``out[e, b] = sum_{i: bags[i] = b} signs[i] weight[e, rows[i]] + sum_r weight[e, constant_rows[r]]``.
+
+    Both directions are sparse kernels. Forward: one ``embedding_bag`` (sum mode) over the members'
+    weights stacked into one table, each member's rows offset into its own part. Backward: the
+    sparse-dense product ``S^T @ grad`` with the signed matrix ``S`` of the gathered (row, bag) pairs,
+    which on the CPU runs as one row-add per pair with the members' gradients side by side in one row
+    (autograd's own embedding_bag backward is several times slower), plus the summed gradient on the
+    constant rows.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, x: CategoricalInput, weight: torch.Tensor) -> torch.Tensor:
+        n_members, n_rows, out_dim = weight.shape
+        member = torch.arange(n_members, device=x.rows.device).view(-1, 1)
+        out = F.embedding_bag((x.rows + n_rows * member).flatten(), weight.reshape(-1, out_dim),
+                              (x.offsets + len(x.rows) * member).flatten(), mode="sum",
+                              per_sample_weights=None if x.signs is None else x.signs.repeat(n_members))
+        out = out.view(n_members, x.offsets.shape[0], out_dim)
+        if x.constant_rows is not None:
+            out += weight[:, x.constant_rows].sum(dim=1, keepdim=True)
+        ctx.input = x
+        ctx.weight_shape = weight.shape
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[None, torch.Tensor]:
+        x = ctx.input
+        n_members, n_rows, out_dim = ctx.weight_shape
+        batch_size = x.offsets.shape[0]
+        values = torch.ones(len(x.rows), dtype=grad.dtype, device=grad.device) if x.signs is None else x.signs
+        # Uncoalesced on purpose: coalescing sorts the pairs, which costs more than the product saves.
+        gathered = torch.sparse_coo_tensor(torch.stack([x.rows, x.bags]), values, (n_rows, batch_size),
+                                           check_invariants=False)
+        side_by_side = grad.transpose(0, 1).reshape(batch_size, -1)  # (B, E * out)
+        grad_weight = torch.sparse.mm(gathered, side_by_side)
+        if x.constant_rows is not None:
+            grad_weight[x.constant_rows] += side_by_side.sum(dim=0)
+        return None, grad_weight.view(n_rows, n_members, out_dim).transpose(0, 1)
+
+
 class GridEncoding(nn.Module):
     """Map flattened grids of cell codes ``(..., C)`` to float features ``(..., C * k)``.
 
@@ -159,24 +273,86 @@ class GridEncoding(nn.Module):
     def forward(self, cells: torch.Tensor) -> torch.Tensor:
         """Encode integer cell codes ``(..., C)`` into float32 features ``(..., C * k)``.
 
+        Codes are not range-checked here: that would read a value back from the device at every
+        forward. They are checked once where observations enter a model (``predict``, the replay
+        buffer's ``add``; see :func:`check_cell_codes`).
+
         Raises
         ------
         TypeError
             If ``cells`` is not an integer tensor (floats would hide a wrong preprocessing step).
-        ValueError
-            If a code lies outside ``0..11``.
         """
-        if cells.is_floating_point() or cells.is_complex() or cells.dtype == torch.bool:
-            raise TypeError(f"cells must be an integer tensor of cell codes, got dtype {cells.dtype}")
-        if cells.numel():
-            low, high = torch.aminmax(cells)
-            if low < 0 or high >= N_CODES:
-                raise ValueError(f"cells must hold codes in 0..{N_CODES - 1}, got {int(low)}..{int(high)}")
+        _check_integer(cells)
         if self.features_per_cell == 1:
             # "raw" and "scaled": one feature per cell, a scaled cast is cheaper than a gather.
             return (cells.to(torch.float32).mul_(self.table[1, 0]) if self.encoding == "scaled"
                     else cells.float())
         return F.embedding(cells.long(), self.table).flatten(-2)
+
+    @property
+    def is_categorical(self) -> bool:
+        """Whether the features are a table lookup of each code (see :class:`CategoricalInput`)."""
+        return self.encoding in CATEGORICAL_ENCODINGS
+
+    def categorical(self, grids: Sequence[torch.Tensor], extra: torch.Tensor | None = None,
+                    skip_empty: bool | None = None) -> CategoricalInput:
+        """The concatenated encodings of ``grids`` (each ``(B, C)``), and optionally of one more one-hot
+        block whose hot index is ``extra`` ``(B,)`` (an action), as a :class:`CategoricalInput`.
+
+        Equals ``cat([self(g) for g in grids] + [one_hot(extra)])`` as the input of a first layer.
+        ``skip_empty`` gathers the occupied cells only, relative to code 0 (see
+        :class:`CategoricalInput`); None does so on the CPU only.
+
+        Raises
+        ------
+        ValueError
+            If the encoding is not categorical ("raw" and "scaled" multiply dense features).
+        TypeError
+            If a grid is not an integer tensor.
+        """
+        if not self.is_categorical:
+            raise ValueError(f"encoding {self.encoding!r} is not categorical; one of {CATEGORICAL_ENCODINGS} "
+                             f"is needed for a gathered first layer")
+        n_cells = 0
+        rows = []
+        for grid in grids:
+            _check_integer(grid)
+            cell_index = torch.arange(n_cells, n_cells + grid.shape[-1], device=grid.device)
+            rows.append(grid.long() + cell_index * N_CODES)
+            n_cells += grid.shape[-1]
+        if extra is not None:
+            rows.append(extra.long().view(-1, 1) + n_cells * N_CODES)
+        slots = torch.cat(rows, dim=-1)  # (B, S)
+        table = None if self.encoding == "onehot" else self.table
+        batch_size, n_slots = slots.shape
+        device = slots.device
+        batch_rows = torch.arange(batch_size, device=device)
+        if not (device.type == "cpu" if skip_empty is None else skip_empty):
+            # A selection of the occupied cells has a data-dependent size, for which an accelerator's
+            # host would wait: every cell is gathered there.
+            return CategoricalInput(slots.flatten(), batch_rows.repeat_interleave(n_slots),
+                                    batch_rows * n_slots, None, None, n_cells, table)
+        # Occupied cells (and the extra block), each cell followed by its cell's code-0 row with sign -1,
+        # unless code 0 has no features (factored), in which case empty cells add nothing anyway. A cell
+        # that no batch row leaves empty is gathered as it is: its code-0 row, which none of the rows
+        # uses, then keeps the exact zero gradient of the dense product instead of a rounding residue
+        # (which Adam would turn into full steps).
+        occupied = slots % N_CODES != 0
+        occupied[:, n_cells:] = True
+        counts = occupied.sum(dim=1)
+        kept = slots[occupied]
+        signs = constant_rows = None
+        if table is None or bool(table[0].any()):
+            relative_cells = ~occupied[:, :n_cells].all(dim=0)
+            relative_slots = torch.cat([relative_cells, relative_cells.new_zeros(n_slots - n_cells)])
+            relative = relative_slots.expand_as(slots)[occupied]
+            pairs = torch.stack([torch.ones_like(relative), relative], dim=1).flatten()
+            kept = torch.stack([kept, kept - kept % N_CODES], dim=1).flatten()[pairs]
+            signs = torch.tensor([1.0, -1.0], device=device).repeat(len(relative))[pairs]
+            counts = counts + (occupied & relative_slots).sum(dim=1)
+            constant_rows = torch.arange(n_cells, device=device)[relative_cells] * N_CODES
+        return CategoricalInput(kept, batch_rows.repeat_interleave(counts), torch.cumsum(counts, 0) - counts,
+                                signs, constant_rows, n_cells, table)
 
     def extra_repr(self) -> str:
         return f"encoding={self.encoding!r}"
@@ -218,8 +394,11 @@ class EnsembleLinear(nn.Module):
             self.weight.uniform_(-bound, bound)
             self.bias.zero_()
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Apply every member to ``x`` of shape ``(E, B, in)`` or, shared by all members, ``(B, in)``."""
+    def forward(self, x: torch.Tensor | CategoricalInput) -> torch.Tensor:
+        """Apply every member to ``x`` of shape ``(E, B, in)`` or, shared by all members, ``(B, in)``,
+        or to a :class:`CategoricalInput` shared by all members."""
+        if isinstance(x, CategoricalInput):
+            return self._forward_categorical(x)
         if x.dim() == 2:
             # A stride-0 view: the shared batch is not copied E times.
             x = x.expand(self.n_members, *x.shape)
@@ -229,6 +408,23 @@ class EnsembleLinear(nn.Module):
                 f" got {tuple(x.shape)}"
             )
         return torch.baddbmm(self.bias, x, self.weight)
+
+    def forward_leading(self, x: torch.Tensor | CategoricalInput) -> torch.Tensor:
+        """The layer on an input that holds only its leading features (``(B, n)``, the rest zero).
+
+        A :class:`CategoricalInput` names the rows it uses, so it takes the plain forward.
+        """
+        if isinstance(x, CategoricalInput):
+            return self._forward_categorical(x)
+        return torch.baddbmm(self.bias, x.expand(self.n_members, *x.shape), self.weight[:, :x.shape[-1]])
+
+    def _forward_categorical(self, x: CategoricalInput) -> torch.Tensor:
+        """Gather-sum of the weight rows ``x`` names, in float32 (exact for a sum of weights, and cheap),
+        returned in autocast's dtype inside an autocast region like the dense product's output."""
+        device = x.device.type
+        with torch.autocast(device, enabled=False):
+            out = _GatherSum.apply(x, x.expanded_weight(self.weight)) + self.bias
+        return out.to(torch.get_autocast_dtype(device)) if torch.is_autocast_enabled(device) else out
 
     def extra_repr(self) -> str:
         return f"n_members={self.n_members}, in_features={self.in_features}, out_features={self.out_features}"
@@ -302,8 +498,9 @@ class EnsembleNetwork(nn.Module):
         """The network's layers applied to ``x``, in whatever dtype autocast selects."""
         raise NotImplementedError
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Map ``(E, B, in_dim)`` or shared ``(B, in_dim)`` inputs to float32 ``(E, B, out_dim)``."""
+    def forward(self, x: torch.Tensor | CategoricalInput) -> torch.Tensor:
+        """Map ``(E, B, in_dim)`` or shared ``(B, in_dim)`` inputs, or a shared :class:`CategoricalInput`,
+        to float32 ``(E, B, out_dim)``."""
         if self.precision == "fp32":
             return self.body(x)
         check_precision(self.precision, x.device.type)

@@ -19,7 +19,13 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 
 from envs.validation import check_positive_int
-from sb3_stitch.common.networks import GridEncoding, make_ensemble_network, shared_weight_casts
+from sb3_stitch.common.networks import (
+    CategoricalInput,
+    GridEncoding,
+    make_ensemble_network,
+    shared_weight_casts,
+)
+from sb3_stitch.common.spaces import check_goal_observation
 from sb3_stitch.common.temperature import BoltzmannTemperature
 
 CRITIC_SIZES = {
@@ -68,6 +74,11 @@ class GoalConditionedPolicy(BasePolicy):
         list of hidden sizes (``[256, 256]``: an MLP) or a dict ``{"arch": "mlp" | "residual", ...}``.
     encoding : str
         Input encoding of the grid codes: "raw" (paper default), "scaled", "onehot", "factored".
+    gather_input : bool
+        Evaluate the first layer of "onehot" and "factored" inputs by gathering and summing the weight
+        rows of the hot features (:class:`~sb3_stitch.common.networks.CategoricalInput`): the same values
+        as multiplying the dense features, which ``False`` does, at a fraction of the cost. "raw" and
+        "scaled" always multiply. The parameters are the same either way.
     n_critics : int
         Ensemble size (2, the paper's).
     target_entropy : float
@@ -92,6 +103,7 @@ class GoalConditionedPolicy(BasePolicy):
         lr_schedule: Schedule,
         net_arch: str | dict[str, Any] | None = None,
         encoding: str = "raw",
+        gather_input: bool = True,
         n_critics: int = 2,
         target_entropy: float = 1.1,
         init_alpha: float = 1.0,
@@ -111,6 +123,7 @@ class GoalConditionedPolicy(BasePolicy):
                              f"got {target_entropy}")
         self.net_arch = resolve_critic(net_arch)
         self.encoding = encoding
+        self.gather_input = bool(gather_input)
         self.n_critics = n_critics
         self.n_actions = int(action_space.n)
         self.n_cells = int(np.prod(observation_space["observation"].shape))
@@ -154,6 +167,20 @@ class GoalConditionedPolicy(BasePolicy):
         """Concatenated encodings of uint8 grids (B, C) each."""
         return th.cat([self.grid_encoding(g) for g in grids], dim=-1)
 
+    def network_input(self, *grids: th.Tensor, actions: th.Tensor | None = None) -> th.Tensor | CategoricalInput:
+        """A critic's input: the encoded grids (B, C) each, then the one-hot ``actions`` (B,) if given.
+
+        A :class:`CategoricalInput` where the first layer can gather it (see ``gather_input``), else the
+        dense features.
+        """
+        if self.gather_input and self.grid_encoding.is_categorical:
+            return self.grid_encoding.categorical(grids, extra=actions)
+        features = self.encode(*grids)
+        if actions is None:
+            return features
+        one_hot = th.nn.functional.one_hot(actions.long().view(-1), self.n_actions).to(features.dtype)
+        return th.cat([features, one_hot], dim=-1)
+
     # ------------------------------------------------------------------------------- acting
     @abstractmethod
     def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
@@ -175,6 +202,7 @@ class GoalConditionedPolicy(BasePolicy):
 
     def predict_values(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The critic's action values (Boltzmann logits) for a numpy dict batch, (B, n_actions)."""
+        check_goal_observation(observation, self.observation_space)
         obs, _ = self.obs_to_tensor(observation)
         with th.no_grad(), self.shared_weight_casts():
             logits = self.action_logits(obs["observation"], obs["desired_goal"])
@@ -196,7 +224,7 @@ class GoalConditionedPolicy(BasePolicy):
         data = super()._get_constructor_parameters()
         data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,
                     optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding,
-                    n_critics=self.n_critics, target_entropy=self.target_entropy, init_alpha=self.init_alpha,
+                    gather_input=self.gather_input, n_critics=self.n_critics, target_entropy=self.target_entropy, init_alpha=self.init_alpha,
                     temperature_lr=self.temperature_lr, precision=self.precision)
         return data
 
@@ -235,7 +263,7 @@ class ActionValuePolicy(GoalConditionedPolicy):
         if target and self.critic_target is None:
             raise RuntimeError("this policy was built without a target critic (target_critic=False)")
         network = self.critic_target if target else self.critic
-        return network(self.encode(observation, goal))
+        return network(self.network_input(observation, goal))
 
     def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
         return self.action_values(observation, goal).mean(dim=0)

@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from envs.codes import N_CODES
+
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 
 
@@ -48,3 +50,19 @@ def check_goal_observation(observation: Any, observation_space: spaces.Dict) -> 
     if any(s[-len(shape):] != shape or len(s) not in (len(shape), len(shape) + 1) for s in shapes.values()) \
             or len({s[:-len(shape)] for s in shapes.values()}) != 1:
         raise ValueError(f"observation must be {expected}; got shapes {shapes}")
+    for key in GOAL_KEYS:
+        check_cell_codes(f"observation[{key!r}]", observation[key])
+
+
+def check_cell_codes(name: str, cells: Any) -> None:
+    """Raise a ValueError naming ``name`` unless every value of the array ``cells`` is a code 0..11.
+
+    Called on the host where observations enter a model (``predict``, the replay buffer's ``add``), so
+    that the critics' forwards need not check: a check there would synchronise with the device at every
+    call, and a code out of range would make a gathered first layer read another cell's weights.
+    """
+    cells = np.asarray(cells)
+    if cells.size and (cells.dtype.kind not in "iu" or cells.min() < 0 or cells.max() >= N_CODES):
+        values = f" with values {cells.min()}..{cells.max()}" if cells.dtype.kind in "iuf" else ""
+        raise ValueError(f"{name} must hold integer cell codes in 0..{N_CODES - 1}, got dtype "
+                         f"{cells.dtype}{values}")

@@ -12,7 +12,13 @@ from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 
 from envs.validation import check_positive_int
-from sb3_stitch.common.networks import EnsembleLinear, EnsembleMLP, EnsembleNetwork, EnsembleResidualNet
+from sb3_stitch.common.networks import (
+    CategoricalInput,
+    EnsembleLinear,
+    EnsembleMLP,
+    EnsembleNetwork,
+    EnsembleResidualNet,
+)
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.quasimetrics import euclidean_distances, mrn_distance
 
@@ -128,37 +134,32 @@ class ContrastivePolicy(GoalConditionedPolicy):
     # ---------------------------------------------------------------------------- embeddings
     def embed_state_actions(self, observation: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """phi(s, a) ``(E, B, repr_dim)`` of uint8 observations ``(B, C)`` and actions ``(B,)``/``(B, 1)``."""
-        features = self.encode(observation)
-        one_hot = F.one_hot(actions.long().view(-1), self.n_actions).to(features.dtype)
-        return self.phi(th.cat([features, one_hot], dim=-1))
+        return self.phi(self.network_input(observation, actions=actions))
 
     def embed_every_action(self, observation: th.Tensor) -> th.Tensor:
         """phi(s, a) ``(E, B, n_actions, repr_dim)`` of uint8 observations ``(B, C)`` and every action.
 
         phi's input layer is affine in ``[s, one_hot(a)]``, so its output is ``W_s s + b + W_a[a]``:
         ``W_s s + b`` is computed once per row and each action adds its row of ``W_a``, instead of
-        multiplying ``n_actions`` copies of ``s`` through the layer. A training batch, one action per row,
-        takes the plain network (:meth:`embed_state_actions`): a gather of ``W_a``'s rows would save
-        nothing there and its backward is slower than the one-hot product's.
+        multiplying ``n_actions`` copies of ``s`` through the layer.
         """
         first, rest = _input_layer_and_rest(self.phi)
 
-        def body(features: th.Tensor) -> th.Tensor:
-            n_features = features.shape[-1]
-            state_part = th.baddbmm(first.bias, features.expand(first.n_members, *features.shape),
-                                    first.weight[:, :n_features])
+        def body(state: th.Tensor | CategoricalInput) -> th.Tensor:
+            n_features = state.n_features if isinstance(state, CategoricalInput) else state.shape[-1]
+            state_part = first.forward_leading(state)
             action_rows = first.weight[:, n_features:].to(state_part.dtype)
             hidden = (state_part.unsqueeze(2) + action_rows.unsqueeze(1)).flatten(1, 2)
             for module in rest:
                 hidden = module(hidden)
             return hidden
 
-        phi = _AtPrecisionOf(self.phi, body)(self.encode(observation))
+        phi = _AtPrecisionOf(self.phi, body)(self.network_input(observation))
         return phi.unflatten(1, (len(observation), self.n_actions))
 
     def embed_goals(self, goal: th.Tensor) -> th.Tensor:
         """psi(g) ``(E, B, repr_dim)`` of uint8 goals ``(B, C)``."""
-        return self.psi(self.encode(goal))
+        return self.psi(self.network_input(goal))
 
     # ------------------------------------------------------------------------------ energies
     def energy_matrix(self, observation: th.Tensor, actions: th.Tensor, goal: th.Tensor) -> th.Tensor:
