@@ -145,6 +145,7 @@ def test_training_losses_and_gradients_match_the_dense_path(algo):
     losses, gradients = [], []
     for model in models:
         model.policy.zero_grad()
+        torch.manual_seed(0)  # C-learning TD samples the next actions of its bootstrapped positives
         loss = model.critic_loss(batch).loss
         loss.backward()
         losses.append(loss.detach())
