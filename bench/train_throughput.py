@@ -1,9 +1,12 @@
 """Training throughput: env steps/s of ``learn()``, collection, updates/s in ``train()``, the update ceiling.
 
-Same task for every row (5x5 grid, 3 boxes, batch 256, ``train_freq`` 100 and 50 gradient steps per
-rollout); stock SB3 DQN + HER over DummyVecEnv is measured in the same run with the same number of envs,
-the same replay ratio and, in its "our critic" row, the same network, so the ratios are on one machine
-state. Columns:
+Same task for every row (Few-to-Many 5x5, 3 boxes, 1 on target: the CPU configs' 5x5 task; batch 256,
+``train_freq`` 100 and 50 gradient steps per rollout) and, as in every CPU config, one-hot cells unless a
+row says "raw codes"; stock SB3 DQN + HER over DummyVecEnv is measured in the same run with the same
+number of envs, the same replay ratio and, in its "our critic" row, the same network (raw codes), so the
+ratios are on one machine state. A row "..., dense first layer" multiplies the one-hot features
+through the first layer (``gather_input=False``, the path before the gathered first layer) and takes
+turns with the row without it, the gathered first layer; the two compute the same values. Columns:
 
 - env steps/s of learn(): transitions collected divided by the wall time of the whole ``learn()`` call
   (collection, updates, logging): what a training run gets;
@@ -42,7 +45,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 import envs
 from sb3_stitch import ALGORITHMS
 
-TASK = envs.make_task("no_stitching", grid_size=5, n_boxes=3)
+TASK = envs.make_task("few_to_many", grid_size=5, n_boxes=3, n_on_target=1)
 STEPS_PER_ROLLOUT = 100  # train_freq, in steps of every env
 GRADIENT_STEPS = 50  # per rollout
 BATCH_SIZE = 256
@@ -126,7 +129,8 @@ def ours(name: str, n_envs: int, policy_kwargs: dict[str, Any], **kwargs: Any) -
     env = TASK.make_vec_env("train", n_envs=n_envs, seed=0)
     return ALGORITHMS[name]("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0,
                             train_freq=STEPS_PER_ROLLOUT, gradient_steps=GRADIENT_STEPS,
-                            batch_size=BATCH_SIZE, policy_kwargs=policy_kwargs, seed=0, **kwargs)
+                            batch_size=BATCH_SIZE, policy_kwargs={"encoding": "onehot", **policy_kwargs},
+                            seed=0, **kwargs)
 
 
 class PaperCriticExtractor(BaseFeaturesExtractor):
@@ -171,38 +175,50 @@ def stock_sb3(n_envs: int, policy_kwargs: dict[str, Any]) -> DQN:
 Group = dict[str, Callable[[], OffPolicyAlgorithm]]  # label -> model builder; a group's models take turns
 
 
+def with_dense_twin(label: str, build: Callable[[dict[str, Any]], OffPolicyAlgorithm]) -> Group:
+    """The row ``label`` (gathered first layer) and its twin "..., dense first layer", taking turns."""
+    return {label: lambda: build({}), dense_twin(label): lambda: build({"gather_input": False})}
+
+
 def groups_to_run(args: argparse.Namespace) -> list[tuple[int, Group]]:
     """(rollouts, group) in table order; builders run only for the rows ``--only`` keeps.
 
-    A label ending in ", bf16)" or " (bf16)" is the bf16 twin of the same label without it (see
-    :func:`fp32_twin`) and shares its group, as GCDQN ensemble 1 shares the stock SB3 rows' group.
+    Twins share a group, so their ratio compares runs under the same load: a bf16 row and its fp32 row
+    (see :func:`fp32_twin`), a gathered first layer and its dense one (:func:`dense_twin`), GCDQN ensemble 1 on raw codes and the
+    stock SB3 rows.
     """
     n, r = args.n_envs, args.rollouts
     small, big = {"net_arch": "small"}, {"net_arch": "big"}
     bf16 = {"precision": "bf16"}
+    raw = {"encoding": "raw"}
+
+    def agent(name: str, policy_kwargs: dict[str, Any], **kwargs: Any):
+        return lambda extra: ours(name, n, {**policy_kwargs, **extra}, **kwargs)
+
     groups: list[tuple[int, Group]] = [
-        (r, {"GCDQN-TD (ensemble 2)": lambda: ours("gcdqn", n, small, target="td"),
+        (r, {**with_dense_twin("GCDQN-TD (ensemble 2)", agent("gcdqn", small, target="td")),
+             "GCDQN-TD (ensemble 2, raw codes)": lambda: ours("gcdqn", n, {**small, **raw}, target="td"),
              "GCDQN-TD (ensemble 2, bf16)": lambda: ours("gcdqn", n, {**small, **bf16}, target="td")}),
-        (r, {"GCDQN-TD (ensemble 1)": lambda: ours("gcdqn", n, {**small, "n_critics": 1}, target="td"),
+        (r, {"GCDQN-TD (ensemble 1, raw codes)": lambda: ours("gcdqn", n, {**small, **raw, "n_critics": 1},
+                                                              target="td"),
              **{f"{label} (DummyVecEnv x{n})": lambda p=policy_kwargs: stock_sb3(n, p)
                 for label, policy_kwargs in STOCK_CRITICS.items()}}),
         (r, {"GCDQN-MC (ensemble 2)": lambda: ours("gcdqn", n, small, target="mc")}),
     ]
     if not args.quick:
-        for name in sorted(set(ALGORITHMS) - {"gcdqn", "crl"}):
-            for extra in ([{"target": "td"}, {"target": "mc"}] if name == "clearning" else [{}]):
-                label = f"{name}{'-' + extra['target'].upper() if extra else ''}"
-                groups.append((r, {label: lambda name=name, extra=extra: ours(name, n, small, **extra)}))
         groups += [
-            (r, {"crl": lambda: ours("crl", n, small),
+            (r, with_dense_twin("clearning-TD", agent("clearning", small, target="td"))),
+            (r, {"clearning-MC": lambda: ours("clearning", n, small, target="mc")}),
+            (r, {"cmd": lambda: ours("cmd", n, small)}),
+            (r, {**with_dense_twin("crl", agent("crl", small)),
                  "crl (bf16)": lambda: ours("crl", n, {**small, **bf16})}),
-            (r, {"crl, temperature_batch_size 64 (CPU configs)":
-                 lambda: ours("crl", n, small, temperature_batch_size=64)}),
+            (r, with_dense_twin("crl (temperature_batch_size 64, CPU configs)",
+                                agent("crl", small, temperature_batch_size=64))),
             # The big critic over one rollout: minutes in fp32.
-            (1, {"GCDQN-TD (big critic)": lambda: ours("gcdqn", n, big, target="td"),
-                 "GCDQN-TD (big critic, bf16)": lambda: ours("gcdqn", n, {**big, **bf16}, target="td")}),
-            (1, {"crl (big critic)": lambda: ours("crl", n, big),
-                 "crl (big critic, bf16)": lambda: ours("crl", n, {**big, **bf16})}),
+            (1, {**with_dense_twin("GCDQN-TD (big critic, bf16)", agent("gcdqn", {**big, **bf16}, target="td")),
+                 "GCDQN-TD (big critic)": lambda: ours("gcdqn", n, big, target="td")}),
+            (1, {**with_dense_twin("crl (big critic, bf16)", agent("crl", {**big, **bf16})),
+                 "crl (big critic)": lambda: ours("crl", n, big)}),
             (1, {"crl (big critic, temperature_batch_size 64)":
                  lambda: ours("crl", n, big, temperature_batch_size=64),
                  "crl (big critic, temperature_batch_size 64, bf16)":
@@ -223,6 +239,11 @@ def fp32_twin(label: str) -> str | None:
     return None
 
 
+def dense_twin(label: str) -> str:
+    """The row of ``label`` with a dense first layer: "crl (bf16)" -> "crl (bf16, dense first layer)"."""
+    return f"{label.removesuffix(')')}, dense first layer)" if label.endswith(")") else f"{label} (dense first layer)"
+
+
 def report(rows: dict[str, Figures]) -> None:
     console = Console(width=200)
     table = Table(title=f"Training throughput, {TASK.task_id}, batch {BATCH_SIZE}, torch threads "
@@ -236,16 +257,16 @@ def report(rows: dict[str, Figures]) -> None:
                       f"{100 * f.train_ups / f.fixed_ups:.0f}%", f"{f.sample_ms:.2f}")
     console.print(table)
     for label in rows:
-        if fp32_twin(label) in rows:
-            bf16, fp32 = rows[label], rows[fp32_twin(label)]
-            console.print(f"{fp32_twin(label)}: bf16 / fp32 = {bf16.fixed_ups / fp32.fixed_ups:.2f}x "
-                          f"fixed-batch updates/s "
-                          f"({bf16.fixed_cpu_ups / fp32.fixed_cpu_ups:.2f}x per CPU s), "
-                          f"{bf16.train_ups / fp32.train_ups:.2f}x in train(), "
-                          f"{bf16.learn_tps / fp32.learn_tps:.2f}x env steps/s of learn()")
+        pairs = [(dense_twin(label), "gathered / dense first layer"), (fp32_twin(label), "bf16 / fp32")]
+        for baseline, what in [(baseline, what) for baseline, what in pairs if baseline in rows]:
+            new, old = rows[label], rows[baseline]
+            console.print(f"{label}: {what} = {new.fixed_ups / old.fixed_ups:.2f}x fixed-batch updates/s "
+                          f"({new.fixed_cpu_ups / old.fixed_cpu_ups:.2f}x per CPU s), "
+                          f"{new.train_ups / old.train_ups:.2f}x in train(), "
+                          f"{new.learn_tps / old.learn_tps:.2f}x env steps/s of learn()")
     stock = [label for label in rows if label.startswith("SB3")]
-    if "GCDQN-TD (ensemble 1)" in rows and len(stock) == 2:
-        ours_1, stock_own, stock_ours = rows["GCDQN-TD (ensemble 1)"], rows[stock[0]], rows[stock[1]]
+    if "GCDQN-TD (ensemble 1, raw codes)" in rows and len(stock) == 2:
+        ours_1, stock_own, stock_ours = rows["GCDQN-TD (ensemble 1, raw codes)"], rows[stock[0]], rows[stock[1]]
         console.print(
             f"GCDQN ensemble 1 vs stock DQN + HER with our critic: "
             f"{ours_1.learn_tps / stock_ours.learn_tps:.1f}x env steps/s of learn(), "

@@ -77,10 +77,12 @@ def every_action_by_concatenation(model: CRL, obs: torch.Tensor) -> torch.Tensor
                                       {"arch": "residual", "width": 32, "n_blocks": 1, "block_depth": 2}])
 @pytest.mark.parametrize("encoding", ["raw", "onehot"])
 def test_every_action_embeddings_equal_the_concatenated_input(env, net_arch, encoding):
-    """phi's input layer evaluated as W_s s + b + W_a[a] for every action: phi(s, a) to 1e-6, and gradients.
+    """phi's input layer evaluated as W_s s + b + W_a[a] for every action: phi(s, a) to 1e-5, gradients 1e-4.
 
-    The gradients sum the same float32 terms in another order (W_a's over rows, not over a one-hot
-    product), hence 1e-5; nothing trains through this path today, the temperature step reads it detached.
+    Both sum the same float32 terms in another order (W_a's over rows, not over a one-hot product; with
+    one-hot cells, the gathered rows of the occupied cells relative to code 0), and the gradients of
+    these all-occupied random grids accumulate over many rows; nothing trains through this path, the
+    temperature step reads it detached.
     """
     model = CRL("MultiInputPolicy", env, **SMALL, policy_kwargs={"net_arch": net_arch, "encoding": encoding})
     obs = grid_batch(9).observations["observation"]
@@ -91,9 +93,9 @@ def test_every_action_embeddings_equal_the_concatenated_input(env, net_arch, enc
         embeddings.append(every_action(obs))
         (embeddings[-1] * weights).sum().backward()
         gradients.append([p.grad.clone() for p in model.policy.phi.parameters()])
-    torch.testing.assert_close(*embeddings, rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(*embeddings, rtol=1e-5, atol=1e-5)
     for split, concatenated in zip(*gradients):
-        torch.testing.assert_close(split, concatenated, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(split, concatenated, rtol=1e-4, atol=1e-4)
 
 
 @pytest.mark.skipif(not native_bf16("cpu"), reason="this CPU has no native bfloat16")
