@@ -125,12 +125,13 @@ def measure(models: dict[str, OffPolicyAlgorithm], n_envs: int, rollouts: int, r
                            *np.median(rates[label], axis=0).tolist(), sample_ms[label]) for label in models}
 
 
-def ours(name: str, n_envs: int, policy_kwargs: dict[str, Any], **kwargs: Any) -> OffPolicyAlgorithm:
+def ours(name: str, n_envs: int, policy_kwargs: dict[str, Any], device: str = "cpu",
+         **kwargs: Any) -> OffPolicyAlgorithm:
     env = TASK.make_vec_env("train", n_envs=n_envs, seed=0)
     return ALGORITHMS[name]("MultiInputPolicy", env, buffer_size=n_envs * 1000, learning_starts=0,
                             train_freq=STEPS_PER_ROLLOUT, gradient_steps=GRADIENT_STEPS,
                             batch_size=BATCH_SIZE, policy_kwargs={"encoding": "onehot", **policy_kwargs},
-                            seed=0, **kwargs)
+                            seed=0, device=device, **kwargs)
 
 
 class PaperCriticExtractor(BaseFeaturesExtractor):
@@ -184,7 +185,8 @@ def groups_to_run(args: argparse.Namespace) -> list[tuple[int, Group]]:
     """(rollouts, group) in table order; builders run only for the rows ``--only`` keeps.
 
     Twins share a group, so their ratio compares runs under the same load: a bf16 row and its fp32 row
-    (see :func:`fp32_twin`), a gathered first layer and its dense one (:func:`dense_twin`), GCDQN ensemble 1 on raw codes and the
+    (see :func:`fp32_twin`), a gathered first layer and its dense one (:func:`dense_twin`), GCDQN
+    ensemble 1 on raw codes and the
     stock SB3 rows.
     """
     n, r = args.n_envs, args.rollouts
@@ -192,37 +194,41 @@ def groups_to_run(args: argparse.Namespace) -> list[tuple[int, Group]]:
     bf16 = {"precision": "bf16"}
     raw = {"encoding": "raw"}
 
+    def build(name: str, policy_kwargs: dict[str, Any], **kwargs: Any) -> OffPolicyAlgorithm:
+        return ours(name, n, policy_kwargs, device=args.device, **kwargs)
+
     def agent(name: str, policy_kwargs: dict[str, Any], **kwargs: Any):
-        return lambda extra: ours(name, n, {**policy_kwargs, **extra}, **kwargs)
+        return lambda extra: build(name, {**policy_kwargs, **extra}, **kwargs)
 
     groups: list[tuple[int, Group]] = [
         (r, {**with_dense_twin("GCDQN-TD (ensemble 2)", agent("gcdqn", small, target="td")),
-             "GCDQN-TD (ensemble 2, raw codes)": lambda: ours("gcdqn", n, {**small, **raw}, target="td"),
-             "GCDQN-TD (ensemble 2, bf16)": lambda: ours("gcdqn", n, {**small, **bf16}, target="td")}),
-        (r, {"GCDQN-TD (ensemble 1, raw codes)": lambda: ours("gcdqn", n, {**small, **raw, "n_critics": 1},
+             "GCDQN-TD (ensemble 2, raw codes)": lambda: build("gcdqn", {**small, **raw}, target="td"),
+             "GCDQN-TD (ensemble 2, bf16)": lambda: build("gcdqn", {**small, **bf16}, target="td")}),
+        (r, {"GCDQN-TD (ensemble 1, raw codes)": lambda: build("gcdqn", {**small, **raw, "n_critics": 1},
                                                               target="td"),
              **{f"{label} (DummyVecEnv x{n})": lambda p=policy_kwargs: stock_sb3(n, p)
                 for label, policy_kwargs in STOCK_CRITICS.items()}}),
-        (r, {"GCDQN-MC (ensemble 2)": lambda: ours("gcdqn", n, small, target="mc")}),
+        (r, {"GCDQN-MC (ensemble 2)": lambda: build("gcdqn", small, target="mc")}),
     ]
     if not args.quick:
         groups += [
             (r, with_dense_twin("clearning-TD", agent("clearning", small, target="td"))),
-            (r, {"clearning-MC": lambda: ours("clearning", n, small, target="mc")}),
-            (r, {"cmd": lambda: ours("cmd", n, small)}),
+            (r, {"clearning-MC": lambda: build("clearning", small, target="mc")}),
+            (r, {"cmd": lambda: build("cmd", small)}),
             (r, {**with_dense_twin("crl", agent("crl", small)),
-                 "crl (bf16)": lambda: ours("crl", n, {**small, **bf16})}),
+                 "crl (bf16)": lambda: build("crl", {**small, **bf16})}),
             (r, with_dense_twin("crl (temperature_batch_size 64, CPU configs)",
                                 agent("crl", small, temperature_batch_size=64))),
             # The big critic over one rollout: minutes in fp32.
-            (1, {**with_dense_twin("GCDQN-TD (big critic, bf16)", agent("gcdqn", {**big, **bf16}, target="td")),
-                 "GCDQN-TD (big critic)": lambda: ours("gcdqn", n, big, target="td")}),
+            (1, {**with_dense_twin("GCDQN-TD (big critic, bf16)",
+                                   agent("gcdqn", {**big, **bf16}, target="td")),
+                 "GCDQN-TD (big critic)": lambda: build("gcdqn", big, target="td")}),
             (1, {**with_dense_twin("crl (big critic, bf16)", agent("crl", {**big, **bf16})),
-                 "crl (big critic)": lambda: ours("crl", n, big)}),
+                 "crl (big critic)": lambda: build("crl", big)}),
             (1, {"crl (big critic, temperature_batch_size 64)":
-                 lambda: ours("crl", n, big, temperature_batch_size=64),
+                 lambda: build("crl", big, temperature_batch_size=64),
                  "crl (big critic, temperature_batch_size 64, bf16)":
-                 lambda: ours("crl", n, {**big, **bf16}, temperature_batch_size=64)}),
+                 lambda: build("crl", {**big, **bf16}, temperature_batch_size=64)}),
         ]
     if args.only:
         groups = [(rollouts, {label: build for label, build in group.items()
@@ -241,7 +247,9 @@ def fp32_twin(label: str) -> str | None:
 
 def dense_twin(label: str) -> str:
     """The row of ``label`` with a dense first layer: "crl (bf16)" -> "crl (bf16, dense first layer)"."""
-    return f"{label.removesuffix(')')}, dense first layer)" if label.endswith(")") else f"{label} (dense first layer)"
+    if label.endswith(")"):
+        return f"{label.removesuffix(')')}, dense first layer)"
+    return f"{label} (dense first layer)"
 
 
 def report(rows: dict[str, Figures]) -> None:
@@ -266,7 +274,8 @@ def report(rows: dict[str, Figures]) -> None:
                           f"{new.learn_tps / old.learn_tps:.2f}x env steps/s of learn()")
     stock = [label for label in rows if label.startswith("SB3")]
     if "GCDQN-TD (ensemble 1, raw codes)" in rows and len(stock) == 2:
-        ours_1, stock_own, stock_ours = rows["GCDQN-TD (ensemble 1, raw codes)"], rows[stock[0]], rows[stock[1]]
+        ours_1 = rows["GCDQN-TD (ensemble 1, raw codes)"]
+        stock_own, stock_ours = rows[stock[0]], rows[stock[1]]
         console.print(
             f"GCDQN ensemble 1 vs stock DQN + HER with our critic: "
             f"{ours_1.learn_tps / stock_ours.learn_tps:.1f}x env steps/s of learn(), "
@@ -285,6 +294,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads (more than one per core makes small updates spin, not speed up)")
     parser.add_argument("--only", nargs="+", metavar="WORD", help="rows whose label contains one of these")
+    parser.add_argument("--device", default="cpu",
+                        help="torch device of our rows (stock SB3 stays on the CPU)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     rows: dict[str, Figures] = {}

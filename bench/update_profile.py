@@ -91,14 +91,16 @@ def profile_agent(agent: str, critic: str, precision: str, n_updates: int, n_env
     profiled_s = sum(seconds.values())
     width = 1024 if critic == "big" else 256
     rate = gemm_rate(model.policy.n_critics, width, th.bfloat16 if precision == "bf16" else th.float32)
-    return {"update ms": update_s * 1e3, **{kind: 1e3 * s * update_s / profiled_s for kind, s in seconds.items()},
+    kinds = {kind: 1e3 * s * update_s / profiled_s for kind, s in seconds.items()}
+    return {"update ms": update_s * 1e3, **kinds,
             "temperature logits ms": 1e3 * float(np.mean(temperature.durations)),
             "sample(256) ms": sample_s * 1e3, "GFLOP per update": flops / 1e9, "GEMM GFLOP/s": rate / 1e9,
             "share of the GEMM limit": flops / rate / update_s}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--agents", nargs="+", choices=sorted(AGENTS), default=["gcdqn-td", "crl"])
     parser.add_argument("--critic", choices=["small", "big"], default="big")
     parser.add_argument("--precision", choices=["fp32", "bf16"], default="bf16")
@@ -109,8 +111,8 @@ def main() -> None:
     th.set_num_threads(args.threads)
     columns = {agent: profile_agent(agent, args.critic, args.precision, args.updates, args.n_envs)
                for agent in args.agents}
-    table = Table(title=f"One update, {TASK.task_id}, {args.critic} critic, {args.precision}, batch {BATCH_SIZE}, "
-                        f"torch threads {th.get_num_threads()} (kinds: ms of the update, profiler self time "
+    table = Table(title=f"One update, {TASK.task_id}, {args.critic} critic, {args.precision}, "
+                        f"batch {BATCH_SIZE}, torch threads {th.get_num_threads()} (kinds: ms of the update, profiler self time "
                         f"scaled to the unprofiled wall time)")
     table.add_column("")
     for agent in columns:
@@ -119,7 +121,8 @@ def main() -> None:
             "sample(256) ms", "GFLOP per update", "GEMM GFLOP/s", "share of the GEMM limit"]
     for row in rows:
         cells = [columns[agent].get(row, 0.0) for agent in columns]
-        table.add_row(row, *(f"{value:.0%}" if row.startswith("share") else f"{value:,.1f}" for value in cells))
+        table.add_row(row, *(f"{value:.0%}" if row.startswith("share") else f"{value:,.1f}"
+                             for value in cells))
     Console(width=160).print(table)
 
 

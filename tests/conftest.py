@@ -18,6 +18,20 @@ torch.set_num_threads(1)
 pytest.register_assert_rewrite("algo_fixtures")
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--device", default="cpu",
+                     help="torch device of the tests marked device_sensitive (bench/gpu_check.py: cuda)")
+
+
+@pytest.fixture
+def device(request: pytest.FixtureRequest) -> str:
+    """The torch device the device-sensitive tests run on (``pytest --device cuda``)."""
+    name = request.config.getoption("--device")
+    if name != "cpu" and (torch.device(name).type != "cuda" or not torch.cuda.is_available()):
+        pytest.fail(f"--device {name}: only cpu, or cuda on a machine with a CUDA device, can run the tests")
+    return name
+
+
 @pytest.fixture
 def one_torch_thread() -> Iterator[None]:
     """Re-pin one torch thread for a test (the CLI's ``--num-threads`` may have changed it in this worker).

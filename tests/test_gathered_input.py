@@ -22,6 +22,7 @@ from sb3_stitch.common.networks import (
 )
 
 N_CELLS = 16
+pytestmark = pytest.mark.device_sensitive
 
 
 def grids(batch_size: int, seed: int, occupied: float = 0.3) -> torch.Tensor:
@@ -46,20 +47,20 @@ def dense_input(encoding: GridEncoding, observation, goal, actions=None) -> torc
 @pytest.mark.parametrize("skip_empty", [True, False])
 @pytest.mark.parametrize("with_action", [False, True])
 def test_gathered_network_matches_dense_values_and_gradients(encoding, n_members, arch, skip_empty,
-                                                             with_action):
+                                                             with_action, device):
     torch.manual_seed(0)
-    grid_encoding = GridEncoding(encoding)
+    grid_encoding = GridEncoding(encoding).to(device)
     in_dim = 2 * grid_encoding.out_dim(N_CELLS) + (6 if with_action else 0)
     kwargs = {"width": 64, "n_blocks": 1, "block_depth": 2} if arch == "residual" else {"hidden_sizes": (32,)}
-    network = make_ensemble_network(arch, n_members, in_dim, 5, **kwargs)
-    observation, goal = grids(24, seed=1), grids(24, seed=2)
-    actions = torch.arange(24) % 6 if with_action else None
+    network = make_ensemble_network(arch, n_members, in_dim, 5, **kwargs).to(device)
+    observation, goal = grids(24, seed=1).to(device), grids(24, seed=2).to(device)
+    actions = torch.arange(24, device=device) % 6 if with_action else None
     outputs, gradients = [], []
     for x in (dense_input(grid_encoding, observation, goal, actions),
               grid_encoding.categorical([observation, goal], extra=actions, skip_empty=skip_empty)):
         network.zero_grad()
         out = network(x)
-        (out * torch.linspace(-1, 1, out.numel()).view_as(out)).sum().backward()
+        (out * torch.linspace(-1, 1, out.numel(), device=device).view_as(out)).sum().backward()
         outputs.append(out.detach())
         gradients.append({name: p.grad.clone() for name, p in network.named_parameters()})
     torch.testing.assert_close(outputs[1], outputs[0], rtol=1e-5, atol=1e-5)
@@ -95,27 +96,27 @@ def test_a_batch_of_empty_grids_gathers_the_bias_and_code_zero_rows():
     torch.testing.assert_close(layer(x), expected)
 
 
-def _models(algo, encoding: str, precision: str = "fp32"):
+def _models(algo, encoding: str, precision: str = "fp32", device: str = "cpu"):
     task = envs.make_task("few_to_many", grid_size=4, n_boxes=3, n_on_target=1)
     models = []
     for gather_input in (False, True):
         env = task.make_vec_env("train", 2, seed=0)
         kwargs = {"target": "td"} if algo in (GCDQN, CLearning) else {}
-        models.append(algo("MultiInputPolicy", env, seed=0, learning_starts=0, policy_kwargs={
+        models.append(algo("MultiInputPolicy", env, seed=0, learning_starts=0, device=device, policy_kwargs={
             "encoding": encoding, "gather_input": gather_input, "precision": precision}, **kwargs))
     models[1].policy.load_state_dict(models[0].policy.state_dict())
     return env, models
 
 
 @pytest.mark.parametrize("algo", [GCDQN, CRL])
-def test_policies_act_on_the_same_values_and_save_the_same_state(algo, tmp_path):
-    env, (dense, gathered) = _models(algo, "onehot")
+def test_policies_act_on_the_same_values_and_save_the_same_state(algo, tmp_path, device):
+    env, (dense, gathered) = _models(algo, "onehot", device=device)
     assert dense.policy.state_dict().keys() == gathered.policy.state_dict().keys()
     obs = env.reset()
     np.testing.assert_allclose(gathered.policy.predict_values(obs), dense.policy.predict_values(obs),
                                rtol=1e-5, atol=1e-5)
     dense.save(tmp_path / "dense")  # a model saved from the dense path loads into the gathered one
-    loaded = algo.load(tmp_path / "dense", env=env)
+    loaded = algo.load(tmp_path / "dense", env=env, device=device)
     assert loaded.policy.gather_input is False
     loaded.policy.gather_input = True
     np.testing.assert_allclose(loaded.policy.predict_values(obs), dense.policy.predict_values(obs),
@@ -125,20 +126,20 @@ def test_policies_act_on_the_same_values_and_save_the_same_state(algo, tmp_path)
 @pytest.mark.skipif(not cpu_has_native_bf16(), reason="this CPU has no native bfloat16")
 @pytest.mark.parametrize("algo", [GCDQN, CRL])
 def test_bf16_gathered_values_are_within_bf16_rounding_of_the_dense_ones(algo):
-    env, (dense, gathered) = _models(algo, "onehot", precision="bf16")
+    env, (dense, gathered) = _models(algo, "onehot", precision="bf16")  # the CPU's bf16
     obs = env.reset()
     values = dense.policy.predict_values(obs)
     np.testing.assert_allclose(gathered.policy.predict_values(obs), values, rtol=0, atol=0.05)
 
 
 @pytest.mark.parametrize("algo", [GCDQN, CLearning, CRL])
-def test_training_losses_and_gradients_match_the_dense_path(algo):
+def test_training_losses_and_gradients_match_the_dense_path(algo, device):
     """One relabeled batch through each algorithm's own loss: the same loss and critic gradients.
 
     (Whole runs are not compared: Adam turns float32 rounding in near-zero gradients into full steps,
     so two runs drift apart even between the dense path and itself on a permuted batch.)
     """
-    _, models = _models(algo, "onehot")
+    _, models = _models(algo, "onehot", device=device)
     models[0].learn(300)
     models[1].policy.load_state_dict(models[0].policy.state_dict())
     batch = models[0].replay_buffer.sample(64, env=None)

@@ -92,7 +92,8 @@ def test_encoding_rejects_bad_input():
 @pytest.mark.parametrize("codes", [[0, 12], [0, -1], [0.0, 1.0]])
 def test_cell_codes_are_checked_where_observations_enter(codes):
     """Forwards do not range-check (a device sync per call); predict and the buffer's add do."""
-    with pytest.raises(ValueError, match=r"observation\['observation'\] must hold integer cell codes in 0..11"):
+    message = r"observation\['observation'\] must hold integer cell codes in 0..11"
+    with pytest.raises(ValueError, match=message):
         check_cell_codes("observation['observation']", np.array(codes))
 
 

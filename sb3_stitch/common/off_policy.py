@@ -227,9 +227,12 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         optimizers = (self.policy.optimizer, self.policy.temperature_optimizer)
         for _ in range(gradient_steps):
             batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            loss, logs, random_goal_logits = self.critic_loss(batch)
-            temperature_loss = self.policy.temperature.loss(
-                self._temperature_logits(batch, random_goal_logits))
+            # One bf16 cast of each weight serves the loss and the temperature's logits (weights change
+            # only at the optimizer step, outside the scope).
+            with self.policy.shared_weight_casts():
+                loss, logs, random_goal_logits = self.critic_loss(batch)
+                temperature_loss = self.policy.temperature.loss(
+                    self._temperature_logits(batch, random_goal_logits))
             # The temperature loss reads detached logits and the critic loss ignores log_alpha, so one
             # backward pass fills the two disjoint parameter sets.
             for optimizer in optimizers:

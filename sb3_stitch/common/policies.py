@@ -167,7 +167,8 @@ class GoalConditionedPolicy(BasePolicy):
         """Concatenated encodings of uint8 grids (B, C) each."""
         return th.cat([self.grid_encoding(g) for g in grids], dim=-1)
 
-    def network_input(self, *grids: th.Tensor, actions: th.Tensor | None = None) -> th.Tensor | CategoricalInput:
+    def network_input(self, *grids: th.Tensor,
+                      actions: th.Tensor | None = None) -> th.Tensor | CategoricalInput:
         """A critic's input: the encoded grids (B, C) each, then the one-hot ``actions`` (B,) if given.
 
         A :class:`CategoricalInput` where the first layer can gather it (see ``gather_input``), else the
@@ -224,8 +225,8 @@ class GoalConditionedPolicy(BasePolicy):
         data = super()._get_constructor_parameters()
         data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,
                     optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding,
-                    gather_input=self.gather_input, n_critics=self.n_critics, target_entropy=self.target_entropy, init_alpha=self.init_alpha,
-                    temperature_lr=self.temperature_lr, precision=self.precision)
+                    gather_input=self.gather_input, n_critics=self.n_critics,
+                    target_entropy=self.target_entropy, init_alpha=self.init_alpha, temperature_lr=self.temperature_lr, precision=self.precision)
         return data
 
 
