@@ -74,7 +74,8 @@ def main() -> int:
               "nothing to check.")
         return 0
     print(f"gpu_check: {torch.cuda.get_device_name(0)}, torch {torch.__version__}, "
-          f"CUDA {torch.version.cuda}, native bf16: {torch.cuda.is_bf16_supported(including_emulation=False)}", flush=True)
+          f"CUDA {torch.version.cuda}, native bf16: "
+          f"{torch.cuda.is_bf16_supported(including_emulation=False)}", flush=True)
     python = sys.executable
     statuses = {}
     with tempfile.TemporaryDirectory(prefix="gpu_check_") as scratch:

@@ -112,7 +112,8 @@ def main() -> None:
     columns = {agent: profile_agent(agent, args.critic, args.precision, args.updates, args.n_envs)
                for agent in args.agents}
     table = Table(title=f"One update, {TASK.task_id}, {args.critic} critic, {args.precision}, "
-                        f"batch {BATCH_SIZE}, torch threads {th.get_num_threads()} (kinds: ms of the update, profiler self time "
+                        f"batch {BATCH_SIZE}, torch threads {th.get_num_threads()} (kinds: ms of the update, "
+                        f"profiler self time "
                         f"scaled to the unprofiled wall time)")
     table.add_column("")
     for agent in columns:

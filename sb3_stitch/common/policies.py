@@ -226,7 +226,8 @@ class GoalConditionedPolicy(BasePolicy):
         data.update(lr_schedule=self._dummy_schedule, optimizer_class=self.optimizer_class,
                     optimizer_kwargs=self.optimizer_kwargs, net_arch=self.net_arch, encoding=self.encoding,
                     gather_input=self.gather_input, n_critics=self.n_critics,
-                    target_entropy=self.target_entropy, init_alpha=self.init_alpha, temperature_lr=self.temperature_lr, precision=self.precision)
+                    target_entropy=self.target_entropy, init_alpha=self.init_alpha,
+                    temperature_lr=self.temperature_lr, precision=self.precision)
         return data
 
 
