@@ -117,9 +117,13 @@ PAPER_TASKS: dict[str, Task] = {
         make_task("few_to_many", 4, 3, 1),
         make_task("few_to_many", 5, 3, 1),
         make_task("few_to_many", 6, 3, 1),
-        make_task("few_to_many", 4, 4, 1),
         make_task("no_stitching", 4, 2),
         make_task("no_stitching", 3, 1),
+        # The box-count sweep (figure all_three_setups_generalized): 4 boxes with 1, 2 or 3 of them on
+        # their targets in training (none at test), and 0 on target, which is no stitching.
+        *[make_task("few_to_many", grid_size, 4, n_on_target)
+          for grid_size in (4, 5) for n_on_target in (1, 2, 3)],
+        *[make_task("no_stitching", grid_size, 4) for grid_size in (4, 5)],
     ]
 }
 
