@@ -70,28 +70,34 @@ def test_gathered_network_matches_dense_values_and_gradients(encoding, n_members
 
 def test_skipping_empty_cells_gathers_only_occupied_ones():
     encoding = GridEncoding("onehot")
-    grid = torch.tensor([[0, 3, 0, 1]], dtype=torch.uint8)
-    skipped = encoding.categorical([torch.cat([grid, torch.zeros_like(grid)])], skip_empty=True)
-    # Cell 1 (code 3) and cell 3 (code 1), each followed by its cell's code-0 row with sign -1.
-    assert skipped.rows.tolist() == [15, 12, 37, 36]
-    assert skipped.signs.tolist() == [1.0, -1.0, 1.0, -1.0]
-    assert skipped.constant_rows.tolist() == [0, 12, 24, 36]
-    assert skipped.offsets.tolist() == [0, 4] and skipped.bags.tolist() == [0, 0, 0, 0]
-    # A cell every row occupies is gathered as it is: its code-0 row keeps an exact zero gradient.
-    always = encoding.categorical([grid], skip_empty=True)
-    assert always.rows.tolist() == [15, 37] and always.constant_rows.tolist() == [0, 24]
+    grid = torch.tensor([[0, 3, 0, 1], [0, 0, 0, 0]], dtype=torch.uint8)
+    skipped = encoding.categorical([grid], skip_empty=True)
+    assert skipped.rows.tolist() == [15, 37]  # cell 1 (code 3) and cell 3 (code 1)
+    assert skipped.counts.tolist() == [2, 0] and skipped.offsets.tolist() == [0, 2]
+    assert skipped.empty.tolist() == [[1, 0, 1, 0], [1, 1, 1, 1]]  # their code-0 rows enter as a product
     every = encoding.categorical([grid], skip_empty=False)
-    assert every.rows.tolist() == [0, 15, 24, 37] and every.signs is None and every.constant_rows is None
-    # Factored code 0 has no features: empty cells add nothing, so no code-0 rows are needed.
+    assert every.rows.tolist() == [0, 15, 24, 37, 0, 12, 24, 36] and every.empty is None
+    # Factored code 0 has no features: empty cells add nothing, so no product is needed.
     factored = GridEncoding("factored").categorical([grid], skip_empty=True)
-    assert factored.rows.tolist() == [15, 37] and factored.signs is None
+    assert factored.rows.tolist() == [15, 37] and factored.empty is None
+    # An extra block (an action) is always gathered, action 0 included.
+    with_action = encoding.categorical([grid], extra=torch.tensor([0, 5]), skip_empty=True)
+    assert with_action.rows.tolist() == [15, 37, 48, 53] and with_action.counts.tolist() == [3, 1]
+
+
+def test_a_cell_no_row_leaves_empty_keeps_an_exact_zero_gradient_on_its_code_zero_row():
+    layer = EnsembleLinear(2, 4 * 12, 3)
+    grid = torch.tensor([[1, 0, 2, 0], [5, 0, 0, 3]], dtype=torch.uint8)  # cell 0 always occupied
+    layer(GridEncoding("onehot").categorical([grid], skip_empty=True)).sum().backward()
+    assert torch.count_nonzero(layer.weight.grad[:, 0]) == 0
+    assert torch.count_nonzero(layer.weight.grad[:, 12]) > 0  # cell 1's code-0 row is used
 
 
 def test_a_batch_of_empty_grids_gathers_the_bias_and_code_zero_rows():
     layer = EnsembleLinear(2, N_CELLS * 12, 4)
     empty = torch.zeros(3, N_CELLS, dtype=torch.uint8)
     x = GridEncoding("onehot").categorical([empty], skip_empty=True)
-    assert isinstance(x, CategoricalInput) and x.rows.numel() == 0
+    assert isinstance(x, CategoricalInput) and x.rows.numel() == 0 and x.counts.tolist() == [0, 0, 0]
     expected = layer(GridEncoding("onehot")(empty))
     torch.testing.assert_close(layer(x), expected)
 

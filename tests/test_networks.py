@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -20,6 +21,7 @@ from sb3_stitch.common.networks import (
     ResidualBlock,
     make_ensemble_network,
 )
+from sb3_stitch.common.spaces import check_cell_codes
 
 # A 3x3 grid, flattened: agent carrying a box on a target, a box, a box on a target, empty cells.
 GRID = torch.tensor([[0, 1, 10], [7, 0, 2], [0, 0, 0]], dtype=torch.uint8).reshape(1, 9)

@@ -134,10 +134,10 @@ class CategoricalInput(NamedTuple):
     sums weight rows instead (:class:`EnsembleLinear`): the same values as the dense product at a
     fraction of its cost, with a scatter-add of the output gradient into those rows as weight gradient.
 
-    On the CPU, where most cells of a grid are empty (code 0), the sum is taken relative to code 0,
-    ``sum_c W[12 c] + sum_{c: x_c != 0} (W[12 c + x_c] - W[12 c])``: the first term is the same for every
-    batch row, so only the occupied cells (and extra blocks, such as an action) are gathered, each with
-    its cell's code-0 row subtracted. Elsewhere every cell is gathered, keeping shapes static.
+    On the CPU, where most cells of a grid are empty (code 0), only the occupied cells (and extra blocks,
+    such as an action) are gathered; the empty cells' code-0 rows enter through a product with the
+    0/1 matrix ``empty`` (one column per cell, not 12), which is exact. Elsewhere every cell is
+    gathered, keeping shapes static.
 
     Attributes
     ----------
@@ -145,15 +145,13 @@ class CategoricalInput(NamedTuple):
         ``(n,)`` int64, batch row by batch row: the expanded-weight rows to sum. Grid cell ``c`` with
         code ``x`` is row ``12 c + x``; extra one-hot blocks follow the cells (an action ``a`` is row
         ``12 n_cells + a``).
-    bags : Tensor
-        ``(n,)`` int64: the batch row each entry of ``rows`` belongs to (non-decreasing).
+    counts : Tensor
+        ``(B,)`` int64: how many entries of ``rows`` each batch row has.
     offsets : Tensor
         ``(B,)`` int64: where each batch row's entries start in ``rows`` (``embedding_bag``'s offsets).
-    signs : Tensor or None
-        ``(n,)`` float32 +1 / -1 weights of the rows (the subtracted code-0 rows) or None (all +1).
-    constant_rows : Tensor or None
-        Rows added to every batch row (the code-0 row of each cell some batch row leaves empty), or
-        None.
+    empty : Tensor or None
+        ``(B, n_cells)`` float32, 1 where a cell holds code 0 and was left out of ``rows``; None when
+        every cell is in ``rows`` or code 0 has no features (factored), so that empty cells add nothing.
     n_cells : int
         Number of grid cells per batch row.
     table : Tensor or None
@@ -162,10 +160,9 @@ class CategoricalInput(NamedTuple):
     """
 
     rows: torch.Tensor
-    bags: torch.Tensor
+    counts: torch.Tensor
     offsets: torch.Tensor
-    signs: torch.Tensor | None
-    constant_rows: torch.Tensor | None
+    empty: torch.Tensor | None
     n_cells: int
     table: torch.Tensor | None
 
@@ -191,16 +188,24 @@ class CategoricalInput(NamedTuple):
         per_code = torch.einsum("qk,enko->enqo", self.table, cells).flatten(1, 2)
         return torch.cat([per_code, weight[:, self.n_cells * k:]], dim=1)
 
+    def affine(self, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        """``x @ W + b`` for every member ``(E, B, out)``, from the layer's ``(E, in, out)`` weight."""
+        expanded = self.expanded_weight(weight)
+        gathered = _GatherSum.apply(self, expanded)
+        if self.empty is None:
+            return gathered + bias
+        empty_rows = expanded[:, :self.n_cells * N_CODES:N_CODES]  # each cell's code-0 row
+        return torch.baddbmm(bias, self.empty.expand(len(expanded), *self.empty.shape), empty_rows).add_(gathered)
+
 
 class _GatherSum(torch.autograd.Function):
-    """``out[e, b] = sum_{i: bags[i] = b} signs[i] weight[e, rows[i]] + sum_r weight[e, constant_rows[r]]``.
+    """``out[e, b] = sum of weight[e, r]`` over the rows ``r`` of batch row ``b`` in a CategoricalInput.
 
     Both directions are sparse kernels. Forward: one ``embedding_bag`` (sum mode) over the members'
     weights stacked into one table, each member's rows offset into its own part. Backward: the
-    sparse-dense product ``S^T @ grad`` with the signed matrix ``S`` of the gathered (row, bag) pairs,
-    which on the CPU runs as one row-add per pair with the members' gradients side by side in one row
-    (autograd's own embedding_bag backward is several times slower), plus the summed gradient on the
-    constant rows.
+    sparse-dense product ``S^T @ grad`` with the 0/1 matrix ``S`` of the gathered (row, batch row)
+    pairs, which on the CPU runs as one row-add per pair with the members' gradients side by side in one
+    row (autograd's own embedding_bag backward is several times slower).
     """
 
     @staticmethod
@@ -208,28 +213,23 @@ class _GatherSum(torch.autograd.Function):
         n_members, n_rows, out_dim = weight.shape
         member = torch.arange(n_members, device=x.rows.device).view(-1, 1)
         out = F.embedding_bag((x.rows + n_rows * member).flatten(), weight.reshape(-1, out_dim),
-                              (x.offsets + len(x.rows) * member).flatten(), mode="sum",
-                              per_sample_weights=None if x.signs is None else x.signs.repeat(n_members))
-        out = out.view(n_members, x.offsets.shape[0], out_dim)
-        if x.constant_rows is not None:
-            out += weight[:, x.constant_rows].sum(dim=1, keepdim=True)
+                              (x.offsets + len(x.rows) * member).flatten(), mode="sum")
         ctx.input = x
         ctx.weight_shape = weight.shape
-        return out
+        return out.view(n_members, x.offsets.shape[0], out_dim)
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[None, torch.Tensor]:
         x = ctx.input
         n_members, n_rows, out_dim = ctx.weight_shape
         batch_size = x.offsets.shape[0]
-        values = torch.ones(len(x.rows), dtype=grad.dtype, device=grad.device) if x.signs is None else x.signs
+        bags = torch.repeat_interleave(torch.arange(batch_size, device=grad.device), x.counts,
+                                       output_size=len(x.rows))
         # Uncoalesced on purpose: coalescing sorts the pairs, which costs more than the product saves.
-        gathered = torch.sparse_coo_tensor(torch.stack([x.rows, x.bags]), values, (n_rows, batch_size),
-                                           check_invariants=False)
-        side_by_side = grad.transpose(0, 1).reshape(batch_size, -1)  # (B, E * out)
-        grad_weight = torch.sparse.mm(gathered, side_by_side)
-        if x.constant_rows is not None:
-            grad_weight[x.constant_rows] += side_by_side.sum(dim=0)
+        gathered = torch.sparse_coo_tensor(torch.stack([x.rows, bags]),
+                                           torch.ones(len(x.rows), dtype=grad.dtype, device=grad.device),
+                                           (n_rows, batch_size), check_invariants=False)
+        grad_weight = torch.sparse.mm(gathered, grad.transpose(0, 1).reshape(batch_size, -1))
         return None, grad_weight.view(n_rows, n_members, out_dim).transpose(0, 1)
 
 
@@ -325,34 +325,19 @@ class GridEncoding(nn.Module):
         slots = torch.cat(rows, dim=-1)  # (B, S)
         table = None if self.encoding == "onehot" else self.table
         batch_size, n_slots = slots.shape
-        device = slots.device
-        batch_rows = torch.arange(batch_size, device=device)
-        if not (device.type == "cpu" if skip_empty is None else skip_empty):
+        if not (slots.device.type == "cpu" if skip_empty is None else skip_empty):
             # A selection of the occupied cells has a data-dependent size, for which an accelerator's
             # host would wait: every cell is gathered there.
-            return CategoricalInput(slots.flatten(), batch_rows.repeat_interleave(n_slots),
-                                    batch_rows * n_slots, None, None, n_cells, table)
-        # Occupied cells (and the extra block), each cell followed by its cell's code-0 row with sign -1,
-        # unless code 0 has no features (factored), in which case empty cells add nothing anyway. A cell
-        # that no batch row leaves empty is gathered as it is: its code-0 row, which none of the rows
-        # uses, then keeps the exact zero gradient of the dense product instead of a rounding residue
-        # (which Adam would turn into full steps).
-        occupied = slots % N_CODES != 0
-        occupied[:, n_cells:] = True
-        counts = occupied.sum(dim=1)
-        kept = slots[occupied]
-        signs = constant_rows = None
-        if table is None or bool(table[0].any()):
-            relative_cells = ~occupied[:, :n_cells].all(dim=0)
-            relative_slots = torch.cat([relative_cells, relative_cells.new_zeros(n_slots - n_cells)])
-            relative = relative_slots.expand_as(slots)[occupied]
-            pairs = torch.stack([torch.ones_like(relative), relative], dim=1).flatten()
-            kept = torch.stack([kept, kept - kept % N_CODES], dim=1).flatten()[pairs]
-            signs = torch.tensor([1.0, -1.0], device=device).repeat(len(relative))[pairs]
-            counts = counts + (occupied & relative_slots).sum(dim=1)
-            constant_rows = torch.arange(n_cells, device=device)[relative_cells] * N_CODES
-        return CategoricalInput(kept, batch_rows.repeat_interleave(counts), torch.cumsum(counts, 0) - counts,
-                                signs, constant_rows, n_cells, table)
+            counts = torch.full((batch_size,), n_slots, device=slots.device)
+            return CategoricalInput(slots.flatten(), counts, torch.cumsum(counts, 0) - counts, None, n_cells,
+                                    table)
+        gathered = slots % N_CODES != 0
+        gathered[:, n_cells:] = True  # extra blocks are always gathered
+        counts = gathered.sum(dim=1)
+        empty = None
+        if table is None or bool(table[0].any()):  # code 0 has features: empty cells add their row
+            empty = (~gathered[:, :n_cells]).to(torch.float32)
+        return CategoricalInput(slots[gathered], counts, torch.cumsum(counts, 0) - counts, empty, n_cells, table)
 
     def extra_repr(self) -> str:
         return f"encoding={self.encoding!r}"
@@ -423,7 +408,7 @@ class EnsembleLinear(nn.Module):
         returned in autocast's dtype inside an autocast region like the dense product's output."""
         device = x.device.type
         with torch.autocast(device, enabled=False):
-            out = _GatherSum.apply(x, x.expanded_weight(self.weight)) + self.bias
+            out = x.affine(self.weight, self.bias)
         return out.to(torch.get_autocast_dtype(device)) if torch.is_autocast_enabled(device) else out
 
     def extra_repr(self) -> str:
