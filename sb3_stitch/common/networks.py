@@ -449,8 +449,10 @@ class EnsembleLayerNorm(nn.Module):
         # Normalisation is member-agnostic, so the fused kernel runs once over all members. The affine
         # parameters take the activations' dtype: float32 parameters would promote bf16 activations
         # (under autocast) to float32 and double the memory traffic of every following elementwise op.
+        # A product and a sum, not one addcmul: addcmul's backward reduces its broadcast operands about
+        # twice as slowly on the CPU (fwd + bwd 0.71 -> 0.40 ms at (2, 256, 256)).
         normalised = F.layer_norm(x, (self.dim,), self.unit_weight, None, self.eps)
-        return torch.addcmul(self.bias.to(x.dtype), normalised, self.weight.to(x.dtype))
+        return normalised * self.weight.to(x.dtype) + self.bias.to(x.dtype)
 
     def extra_repr(self) -> str:
         return f"n_members={self.n_members}, dim={self.dim}, eps={self.eps}"
