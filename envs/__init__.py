@@ -17,6 +17,7 @@ from envs.codes import Action, Cell
 from envs.config import EnvConfig, compute_reward
 from envs.render import grid_to_rgb, grid_to_text, save_gif
 from envs.tasks import PAPER_TASKS, REGIMES, SPLITS, Task, make_task, task_from_id
+from envs.validation import TaskError
 from envs.vec_env import BoxMovingVecEnv
 from envs.vector import BoxMovingVectorEnv
 
@@ -48,6 +49,6 @@ _register_all()
 
 __all__ = [
     "Action", "BoxMovingEnv", "BoxMovingVecEnv", "BoxMovingVectorEnv", "Cell", "EnvConfig", "PAPER_TASKS",
-    "REGIMES", "SPLITS", "Task", "compute_reward", "env_id", "grid_to_rgb", "grid_to_text", "make_task",
+    "REGIMES", "SPLITS", "Task", "TaskError", "compute_reward", "env_id", "grid_to_rgb", "grid_to_text", "make_task",
     "save_gif", "task_from_id",
 ]

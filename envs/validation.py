@@ -6,6 +6,10 @@ rules, wherever a user passes it.
 from numbers import Integral
 
 
+class TaskError(ValueError):
+    """A task id or task parameters that name no task of the benchmark (the message says what is allowed)."""
+
+
 def check_positive_int(**values: object) -> None:
     """Raise ValueError naming the first argument that is not a positive integer.
 

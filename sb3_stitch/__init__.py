@@ -7,6 +7,7 @@ from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer
 from sb3_stitch.common.evaluation import StitchingEvalCallback, evaluate_stitching
 from sb3_stitch.crl import CRL
 from sb3_stitch.dqn import GCDQN
+from sb3_stitch.errors import CheckpointError, ConfigError, SpecError, TaskError, TrainingDivergedError
 
 __version__ = "0.1.0"
 
@@ -17,8 +18,13 @@ __all__ = [
     "CLearning",
     "CMD",
     "CRL",
+    "CheckpointError",
+    "ConfigError",
     "GCDQN",
     "GoalRelabelingReplayBuffer",
+    "SpecError",
     "StitchingEvalCallback",
+    "TaskError",
+    "TrainingDivergedError",
     "evaluate_stitching",
 ]

@@ -22,6 +22,7 @@ from typing import Any
 import yaml
 
 from sb3_stitch.common.policies import resolve_critic
+from sb3_stitch.errors import ConfigError
 
 # The repository's config folder; the CPU-scale files, the default of both launchers, sit in cpu/.
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "zoo_configs"
@@ -37,10 +38,6 @@ LAUNCHER_KEYS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log"
 POLICY_LAUNCHER_KEYS = frozenset({"observation_space", "action_space", "lr_schedule", "target_critic"})
 # Keys whose string values rl-zoo evaluates as Python (the CLI takes plain YAML values only).
 ZOO_EVALUATED = frozenset({"policy_kwargs", "replay_buffer_kwargs", "monitor_kwargs", "learning_rate"})
-
-
-class ConfigError(ValueError):
-    """A config file, section, key or value that cannot be used (the message names it)."""
 
 
 def config_path(algo: str, scale: str = "cpu", critic: str | None = None) -> Path:

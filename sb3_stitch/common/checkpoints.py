@@ -38,6 +38,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from envs.validation import check_positive_int
+from sb3_stitch.errors import CheckpointError
 
 MODEL_FILE = "model.zip"
 BUFFER_FILE = "replay_buffer.pkl"
@@ -54,10 +55,6 @@ class Resumable(Protocol):
     def state_dict(self) -> dict[str, Any]: ...
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
-
-
-class CheckpointError(ValueError):
-    """A checkpoint directory that is missing, incomplete or does not match its manifest."""
 
 
 def random_states() -> dict[str, Any]:

@@ -35,8 +35,8 @@ from typing import Any
 from envs import make_task, task_from_id
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli.train import add_train_arguments, algorithms_with, resolve
-from sb3_stitch.config import ConfigError
 from sb3_stitch.config import read_yaml
+from sb3_stitch.errors import ConfigError, SpecError
 from sb3_stitch.runs import DEFAULT_VARIANT, algo_label
 
 SPEC_KEYS = ("name", "description", "base", "axes", "groups")
@@ -47,10 +47,6 @@ SWEEP_OPTIONS = frozenset({"algo", "target", "task", "grid_size", "n_boxes", "n_
                            "seed", "params", "variant", "run_dir", "resume", "overwrite",
                            "no_progress_bar"})
 TASK_OPTIONS = {"grid_size": "--grid-size", "n_boxes": "--n-boxes", "n_on_target": "--n-on-target"}
-
-
-class SpecError(ConfigError):
-    """A sweep spec that cannot be run (the message names the key)."""
 
 
 @dataclass(frozen=True)
