@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import math
 import numbers
 from collections.abc import Mapping
 from pathlib import Path
@@ -129,15 +130,40 @@ def policy_class(algo_class: type, policy: Any) -> type:
 
 def _number(key: str, value: Any, low: float, strict: bool = True, integer: bool = False) -> None:
     kind = numbers.Integral if integer else numbers.Real
-    ok = isinstance(value, kind) and not isinstance(value, bool) and (value > low if strict else value >= low)
+    ok = (isinstance(value, kind) and not isinstance(value, bool) and math.isfinite(value)
+          and (value > low if strict else value >= low))
     if not ok:
-        what = "an integer" if integer else "a number"
+        what = "an integer" if integer else "a finite number"
         bound = f"> {low}" if strict else f">= {low}"
         raise ConfigError(f"{key} must be {what} {bound}, got {value!r}")
 
 
+def non_finite_keys(values: Any, prefix: str = "") -> list[str]:
+    """Dotted keys of the NaN and infinite numbers in ``values`` (mappings and lists walked through).
+
+    A non-finite hyperparameter (``learning_rate=.inf``, ``policy_kwargs.temperature_lr=nan``) turns
+    every weight into NaN at the first update, after which training "completes" with a policy that
+    always takes action 0: it is refused wherever it appears.
+    """
+    if isinstance(values, Mapping):
+        return [key for name, value in values.items() for key in non_finite_keys(value, f"{prefix}{name}.")]
+    if isinstance(values, (list, tuple)):
+        return [key for i, value in enumerate(values) for key in non_finite_keys(value, f"{prefix}{i}.")]
+    if isinstance(values, numbers.Real) and not isinstance(values, bool) and not math.isfinite(values):
+        return [f"{prefix.rstrip('.')}={values!r}"]
+    return []
+
+
+def check_finite(section: Mapping[str, Any]) -> None:
+    """Refuse NaN and infinite values anywhere in ``section`` (ConfigError naming each key)."""
+    bad = non_finite_keys(section)
+    if bad:
+        raise ConfigError(f"hyperparameters must be finite numbers, got {', '.join(bad)}")
+
+
 def check_values(section: Mapping[str, Any]) -> None:
     """Range checks of the keys whose bad values SB3 would only notice during training (or never)."""
+    check_finite(section)
     for key in ("n_envs", "n_timesteps", "batch_size"):
         if key in section:
             _number(key, section[key], 0, integer=True)

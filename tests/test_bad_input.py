@@ -132,3 +132,60 @@ def test_help_shows_every_constructor_parameter(name):
         assert expected in parameters, expected
     assert parameters["learning_rate"].kind is inspect.Parameter.KEYWORD_ONLY
     assert parameters["learning_rate"].default == 3e-4
+
+
+# ------------------------------------------------------------------ silent wrong results (issue 28)
+def tiny_conf(tmp_path, **changes) -> str:
+    """The tiny CPU config of the CLI tests, with ``changes``, as a config file."""
+    from algo_fixtures import TINY_CONFIG
+
+    conf = tmp_path / "tiny.yml"
+    conf.write_text(yaml.safe_dump({"default": {**TINY_CONFIG, **changes}}))
+    return str(conf)
+
+
+@pytest.mark.parametrize("value", [".inf", "-.inf", ".nan"])
+def test_a_non_finite_learning_rate_is_a_config_error(value, tmp_path, capsys):
+    argv = ["train", "--conf", tiny_conf(tmp_path), "--run-dir", str(tmp_path / "runs"),
+            "--params", f"learning_rate={value}"]
+    assert main(argv) == 2
+    assert "hyperparameters must be finite numbers, got learning_rate=" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_non_finite_hyperparameters_are_refused_by_the_api():
+    from sb3_stitch import ConfigError
+
+    env = BoxMovingVecEnv(2, grid_size=3, n_boxes=1, seed=0)
+    with pytest.raises(ConfigError, match="must be finite numbers, got learning_rate=inf"):
+        GCDQN("MultiInputPolicy", env, learning_rate=float("inf"), buffer_size=100)
+    with pytest.raises(ConfigError, match=r"got policy_kwargs.temperature_lr=nan"):
+        GCDQN("MultiInputPolicy", env, policy_kwargs={"temperature_lr": float("nan")}, buffer_size=100)
+    with pytest.raises(ConfigError, match="learning_rate must be a finite number >= 0 or a schedule, got -1"):
+        GCDQN("MultiInputPolicy", env, learning_rate=-1.0, buffer_size=100)
+
+
+def test_a_diverging_loss_stops_learn_naming_the_updates_and_the_loss():
+    from sb3_stitch import TrainingDivergedError
+
+    model = GCDQN("MultiInputPolicy", BoxMovingVecEnv(2, grid_size=3, n_boxes=1, seed=0), learning_rate=1e30,
+                  learning_starts=10, batch_size=8, buffer_size=100, train_freq=10, gradient_steps=2)
+    with pytest.raises(TrainingDivergedError, match=r"mean loss nan.* over updates 1-2 \(at env step 20\)"):
+        model.learn(200)
+    assert isinstance(TrainingDivergedError("x"), FloatingPointError)
+
+
+def test_a_diverging_run_fails_naming_its_last_finite_checkpoint(tmp_path, capsys):
+    from sb3_stitch.common.run_state import read_run_state
+
+    argv = ["train", "--conf", tiny_conf(tmp_path, learning_rate=1e30, learning_starts=200, n_timesteps=800),
+            "--run-dir", str(tmp_path / "runs"), "--checkpoint-freq", "200", "--eval-freq", "800",
+            "--no-progress-bar"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    run_dir = tmp_path / "runs" / "gcdqn_td" / "quarters-g4-b1" / "seed_0"
+    assert "training diverged: mean loss nan" in err and "at env step 400" in err
+    assert f"the last finite checkpoint is {run_dir / 'checkpoint'} at 200 env steps" in err
+    state = read_run_state(run_dir)
+    assert state.state == "failed" and "TrainingDivergedError" in state.error
+    assert not (run_dir / "model.zip").exists()  # the NaN weights are never saved as the run's model

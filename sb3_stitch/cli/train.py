@@ -36,9 +36,10 @@ from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING,
                                          write_run_state)
 from sb3_stitch.common.tracker import SupportTracker
 from sb3_stitch.config import (
-    SCALES, ConfigError, apply_overrides, check_section, config_path, constructor_parameters,
+    SCALES, apply_overrides, check_section, config_path, constructor_parameters,
     load_config_file, model_kwargs, parse_params, select_section,
 )
+from sb3_stitch.errors import ConfigError, TrainingDivergedError
 
 N_EVALUATIONS = 10  # evaluations during training when --eval-freq is not given (the last at the end)
 EVAL_SEED_OFFSET = 10_000  # evaluation layouts are drawn from a stream the training envs never use
@@ -444,6 +445,8 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
                 model.learn(total - model.num_timesteps, callback=[session.evaluation, session.support,
                                                                    session.checkpointer],
                             progress_bar=progress_bar, reset_num_timesteps=session.resumed_from is None)
+        except TrainingDivergedError as error:
+            return _diverged(session, error)
         except Exception as error:
             write_run_state(run_dir, FAILED, model.num_timesteps, total,
                             error=f"{type(error).__name__}: {error}")
@@ -462,6 +465,23 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
                   f"{title}: {model.num_timesteps:,} env steps in {seconds:.0f} s", console)
     console.print(f"Run directory: {run_dir}", markup=False, highlight=False, soft_wrap=True)
     return 0
+
+
+def _diverged(session: TrainingSession, error: TrainingDivergedError) -> int:
+    """A run whose loss became non-finite: marked failed, pointing to its last finite checkpoint.
+
+    The NaN weights are not saved (no ``model.zip``, no new checkpoint): the last checkpoint is the
+    newest finite model. Resuming would diverge again with the same config, so the hint is to change it.
+    """
+    last = session.checkpointer.last or session.resumed_from
+    where = (f"the last finite checkpoint is {last.path} at {last.num_timesteps:,} env steps"
+             if last is not None else "no checkpoint was written before it")
+    message = f"{error}; {where}"
+    write_run_state(session.run_dir, FAILED, session.model.num_timesteps, session.request.n_timesteps,
+                    error=f"{type(error).__name__}: {message}")
+    session.model.logger.close()
+    return report_error("train", f"{message}. Train again with a changed config (e.g. --params "
+                                 f"learning_rate=...) and --overwrite, or into another --run-dir")
 
 
 def _stop(session: TrainingSession, signals: StopOnSignals, console: Console) -> int:

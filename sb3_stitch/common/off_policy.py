@@ -24,7 +24,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, GoalReplaySamples
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.spaces import check_goal_observation, check_goal_spaces
-from sb3_stitch.config import constructor_parameters
+from sb3_stitch.config import check_finite, constructor_parameters
+from sb3_stitch.errors import ConfigError, TrainingDivergedError
 
 TEMPERATURE_GOALS = ("random", "fresh_random", "batch")
 TARGETS = ("td", "mc")  # the critic targets of the algorithms that have both (GCDQN, C-learning)
@@ -131,6 +132,11 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         ):
             raise ValueError(f"temperature_batch_size must be None or an integer in "
                              f"[1, batch_size={batch_size}], got {temperature_batch_size!r}")
+        check_finite({"learning_rate": learning_rate, "tau": tau, "gamma": gamma, "goal_mixture": goal_mixture,
+                      "policy_kwargs": policy_kwargs, "replay_buffer_kwargs": replay_buffer_kwargs})
+        if not callable(learning_rate) and not learning_rate >= 0:  # 0 freezes the critic (tests do)
+            raise ConfigError(f"learning_rate must be a finite number >= 0 or a schedule, "
+                              f"got {learning_rate!r}")
         if not 0.0 < tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {tau}")
         if not 0.0 < gamma < 1.0:
@@ -244,11 +250,31 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             logs["temperature_loss"] = temperature_loss.detach()
             for key, value in logs.items():
                 sums[key] = sums.get(key, 0.0) + value
+        # The phase's means are read once for the log anyway: checking them costs no extra device sync.
+        means = {key: float(value) / max(gradient_steps, 1) for key, value in sums.items()}
+        self._check_finite_losses(means, gradient_steps)
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/alpha", self.policy.temperature.alpha.item())
-        for key, value in sums.items():
-            self.logger.record(f"train/{key}", float(value) / max(gradient_steps, 1))
+        for key, value in means.items():
+            self.logger.record(f"train/{key}", value)
+
+    def _check_finite_losses(self, means: dict[str, float], gradient_steps: int) -> None:
+        """Stop training when an update phase's mean loss is not finite.
+
+        A NaN or infinite loss (a critic output that overflowed, an unstable learning rate) makes every
+        later weight NaN and the policy's argmax action 0 forever; training on would only finish a run
+        of NaNs. One NaN or infinite loss makes the phase's mean non-finite, so the mean, which the log
+        reads anyway, is the one check of the phase.
+        """
+        bad = {key: means[key] for key in ("loss", "temperature_loss")
+               if key in means and not np.isfinite(means[key])}
+        if bad:
+            losses = ", ".join(f"{key} {value}" for key, value in bad.items())
+            raise TrainingDivergedError(
+                f"training diverged: mean {losses} over updates {self._n_updates + 1:,}-"
+                f"{self._n_updates + gradient_steps:,} (at env step {self.num_timesteps:,}); the weights "
+                f"are no longer finite (lower learning_rate, or check the inputs)")
 
     def _temperature_logits(self, batch: GoalReplaySamples,
                             random_goal_logits: th.Tensor | None) -> th.Tensor:
