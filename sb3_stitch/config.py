@@ -188,6 +188,34 @@ def check_values(section: Mapping[str, Any]) -> None:
                               f"(>= 2 * n_envs = {2 * n_envs}), got {section['buffer_size']}")
 
 
+def check_feasible(algo_class: type, section: Mapping[str, Any]) -> None:
+    """Refuse a budget under which training cannot do what the section asks (keys missing from it take
+    the constructor's defaults).
+
+    Without this, ``learning_starts`` at or above the budget finishes a "complete" run with zero
+    updates, and a batch larger than the buffer (or than the transitions the budget collects) samples
+    the same few transitions over and over.
+    """
+    parameters = constructor_parameters(algo_class)
+
+    def value(key: str) -> Any:
+        return section[key] if key in section else parameters[key].default
+
+    batch_size, buffer_size, learning_starts = value("batch_size"), value("buffer_size"), value("learning_starts")
+    if batch_size > buffer_size:
+        raise ConfigError(f"batch_size ({batch_size:,}) must be <= buffer_size ({buffer_size:,}): a batch "
+                          f"cannot hold more transitions than the buffer")
+    n_timesteps = section.get("n_timesteps")
+    if n_timesteps is None:
+        return
+    if learning_starts >= n_timesteps:
+        raise ConfigError(f"learning_starts ({learning_starts:,}) must be below n_timesteps ({n_timesteps:,}): "
+                          f"no update would ever run")
+    if batch_size > n_timesteps:
+        raise ConfigError(f"batch_size ({batch_size:,}) must be <= n_timesteps ({n_timesteps:,}): the budget "
+                          f"collects fewer transitions than one batch")
+
+
 def _check_policy_kwargs(algo_class: type, section: Mapping[str, Any]) -> None:
     policy = policy_class(algo_class, section.get("policy", "MultiInputPolicy"))
     policy_kwargs = section.get("policy_kwargs") or {}
@@ -235,6 +263,7 @@ def check_section(algo_class: type, section: Mapping[str, Any], where: str = "co
         if unknown:
             raise ConfigError(f"unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
         check_values(section)
+        check_feasible(algo_class, section)
         _check_policy_kwargs(algo_class, section)
     except ConfigError as error:
         raise ConfigError(f"{where}: {error}") from None

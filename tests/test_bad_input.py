@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import yaml
@@ -189,3 +191,19 @@ def test_a_diverging_run_fails_naming_its_last_finite_checkpoint(tmp_path, capsy
     state = read_run_state(run_dir)
     assert state.state == "failed" and "TrainingDivergedError" in state.error
     assert not (run_dir / "model.zip").exists()  # the NaN weights are never saved as the run's model
+
+
+@pytest.mark.parametrize("changes, argv, message", [
+    ({}, ["--params", "learning_starts=100000000", "--timesteps", "6400"],
+     r"learning_starts \(100,000,000\) must be below n_timesteps \(6,400\): no update would ever run"),
+    ({"batch_size": 1000}, [], r"batch_size \(1,000\) must be <= buffer_size \(800\)"),
+    ({"batch_size": 500, "buffer_size": 4000}, [], r"batch_size \(500\) must be <= n_timesteps \(400\)"),
+    ({}, ["--n-envs", "10000000"], r"the replay buffer \(buffer_size=2,000,000,000 over n_envs=10,000,000\) "
+                                   r"needs [\d,.]+ GiB, more than this machine's [\d,.]+ GiB of memory"),
+])
+def test_an_infeasible_budget_is_refused_before_training(changes, argv, message, tmp_path, capsys):
+    assert main(["train", "--conf", tiny_conf(tmp_path, **changes), "--run-dir", str(tmp_path / "runs"),
+                 *argv]) == 2
+    assert re.search(message, capsys.readouterr().err)
+    assert not (tmp_path / "runs").exists()
+

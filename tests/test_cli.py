@@ -149,10 +149,10 @@ def test_overrides_pick_configs_and_keep_the_per_env_replay():
     parser = add_train_arguments(argparse.ArgumentParser())
     request = resolve(parser.parse_args(["--algo", "crl", "--task", "few_to_many", "--grid-size", "5",
                                          "--n-boxes", "3", "--n-on-target", "1", "--critic", "big",
-                                         "--n-envs", "8", "--timesteps", "1000"]))
+                                         "--n-envs", "8", "--timesteps", "2000"]))
     assert request.conf == CONFIG_DIR / "cpu" / "big" / "crl.yml"
     assert request.section == "BoxMoving-few_to_many-g5-b3-m1-train-v0"
-    assert request.n_envs == 8 and request.n_timesteps == 1000
+    assert request.n_envs == 8 and request.n_timesteps == 2000
     assert request.hyperparams["buffer_size"] == 8 * 1000
     assert request.hyperparams["policy_kwargs"]["net_arch"] == "big"
     full = resolve(parser.parse_args(["--scale", "full", "--target", "mc"]))

@@ -26,6 +26,7 @@ from sb3_stitch import runs
 from sb3_stitch.cli.options import non_negative_int, positive_int, report_error
 from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
+from sb3_stitch.common.buffers import check_buffer_fits
 from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
 from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.networks import PRECISIONS
@@ -173,6 +174,11 @@ def resolve_section(args: argparse.Namespace) -> tuple[Task, Path, str, dict[str
     check_section(algo_class, section, f"{conf} [{name}]")
     if "n_timesteps" not in section:
         raise ConfigError(f"{conf} [{name}]: n_timesteps is missing (set it there or pass --timesteps)")
+    buffer_size = section.get("buffer_size", constructor_parameters(algo_class)["buffer_size"].default)
+    try:  # before the envs are built: n_envs alone may not fit either
+        check_buffer_fits(task.make_env("train").observation_space, buffer_size, section.get("n_envs", 1))
+    except ConfigError as error:
+        raise ConfigError(f"{conf} [{name}]: {error}") from None
     return task, Path(conf), name, section
 
 

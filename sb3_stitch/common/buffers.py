@@ -28,6 +28,7 @@ appending to the interrupted one.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any, NamedTuple
@@ -41,6 +42,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from envs.validation import check_positive_int
 from sb3_stitch.common.spaces import check_goal_spaces
+from sb3_stitch.errors import ConfigError
 
 # Canonical order of the relabeling sources: ``GoalReplaySamples.goal_sources`` indexes into it.
 GOAL_SOURCES = ("future", "random", "next", "env")
@@ -159,6 +161,38 @@ class _StateLayout:
         return rows[:, where].view(dtype).reshape(len(rows), *shape)
 
 
+# Bytes a slot holds besides its packed state: the action and the step and episode ordinals (int64),
+# the terminated flag (float32) and its share of the per-episode table (one int64 per two slots).
+SLOT_OVERHEAD_BYTES = 8 + 8 + 8 + 4 + 4
+GIB = 1 << 30
+
+
+def buffer_bytes(observation_space: spaces.Dict, buffer_size: int, n_envs: int) -> int:
+    """Bytes the arrays of a :class:`GoalRelabelingReplayBuffer` of ``buffer_size`` slots take."""
+    return n_envs * (buffer_size // n_envs) * (_StateLayout(observation_space).width + SLOT_OVERHEAD_BYTES)
+
+
+def physical_memory_bytes() -> int | None:
+    """This machine's physical memory (None where the OS does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_buffer_fits(observation_space: spaces.Dict, buffer_size: int, n_envs: int) -> None:
+    """Refuse a buffer larger than this machine's memory, with both figures.
+
+    Its arrays are allocated up front but only touched as they fill, so an oversized buffer would be
+    accepted and then kill the run (or the machine) when it fills, hours later.
+    """
+    needed, limit = buffer_bytes(observation_space, buffer_size, n_envs), physical_memory_bytes()
+    if limit is not None and needed > limit:
+        raise ConfigError(f"the replay buffer (buffer_size={buffer_size:,} over n_envs={n_envs:,}) needs "
+                          f"{needed / GIB:,.1f} GiB, more than this machine's {limit / GIB:,.1f} GiB of "
+                          f"memory: lower buffer_size or n_envs")
+
+
 class GoalRelabelingReplayBuffer(DictReplayBuffer):
     """Replay buffer of GoalEnv trajectories that relabels goals, rewards and MC returns at sample time.
 
@@ -219,6 +253,7 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
                              f"got buffer_size={buffer_size}, n_envs={n_envs}")
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        check_buffer_fits(observation_space, buffer_size, n_envs)
         BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
         n_slots = buffer_size // n_envs
         self.buffer_size = n_slots  # per column, as in SB3's ReplayBuffer
