@@ -119,7 +119,7 @@ class BoxMovingEnv(gym.Env):
         return int(check_actions(action.reshape(1), 1)[0])
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
-        return compute_reward(achieved_goal, desired_goal, info)
+        return compute_reward(achieved_goal, desired_goal, info, n_cells=self.config.grid_size ** 2)
 
     def goal_key(self, goals: np.ndarray) -> np.ndarray:
         """Integer key whose equality is ``compute_reward`` (the replay buffer's fast path)."""

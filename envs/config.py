@@ -90,14 +90,47 @@ class EnvConfig:
         return spaces.Discrete(N_ACTIONS)
 
 
-def compute_reward(achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None) -> np.ndarray:
+def check_goals(achieved_goal: Any, desired_goal: Any, n_cells: int | None = None) -> tuple[np.ndarray, ...]:
+    """The two goals as arrays of cell codes, refused (naming the argument) when they cannot be compared.
+
+    Goals of the wrong length would otherwise compare as equal box layouts (1.0 everywhere), floats be
+    cast silently and codes outside ``envs.Cell`` index past the code tables.
+
+    Raises
+    ------
+    TypeError
+        A goal that does not hold integer cell codes.
+    ValueError
+        Goals with different cell counts, not ``n_cells`` where it is given, or codes outside [0, N_CODES).
+    """
+    arrays = {"achieved_goal": np.asarray(achieved_goal), "desired_goal": np.asarray(desired_goal)}
+    for name, goal in arrays.items():
+        if goal.dtype == bool or not np.issubdtype(goal.dtype, np.integer):
+            raise TypeError(f"{name} must hold integer cell codes (0..{N_CODES - 1}, envs.Cell), "
+                            f"got dtype {goal.dtype}")
+        if goal.ndim == 0 or (n_cells is not None and goal.shape[-1] != n_cells):
+            expected = f"{n_cells} cells (grid_size ** 2)" if n_cells is not None else "a last axis of cells"
+            raise ValueError(f"{name} must have {expected}, got shape {goal.shape}")
+        if goal.size and (goal.min() < 0 or goal.max() >= N_CODES):
+            raise ValueError(f"{name} must hold cell codes 0..{N_CODES - 1} (envs.Cell), got values "
+                             f"{goal.min()}..{goal.max()}")
+    achieved, desired = arrays.values()
+    if achieved.shape[-1] != desired.shape[-1]:
+        raise ValueError(f"achieved_goal and desired_goal must have the same number of cells, got shapes "
+                         f"{achieved.shape} and {desired.shape}")
+    return achieved, desired
+
+
+def compute_reward(achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None,
+                   n_cells: int | None = None) -> np.ndarray:
     """1.0 where the box layouts of achieved and desired goals agree (the agent is ignored).
 
     Vectorised over leading dimensions, as gymnasium's GoalEnv and SB3's HER expect, so that any goal
-    taken from a visited state can be relabeled.
+    taken from a visited state can be relabeled. The goals are checked first (:func:`check_goals`);
+    the envs pass their ``n_cells``.
     """
     del info
-    achieved_goal, desired_goal = np.asarray(achieved_goal), np.asarray(desired_goal)
+    achieved_goal, desired_goal = check_goals(achieved_goal, desired_goal, n_cells)
     if achieved_goal.shape[-1] <= 64:
         return (box_key(achieved_goal) == box_key(desired_goal)).astype(np.float32)
     return np.all(HAS_BOX[achieved_goal] == HAS_BOX[desired_goal], axis=-1).astype(np.float32)

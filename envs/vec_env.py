@@ -165,7 +165,7 @@ class BoxMovingVecEnv(VecEnv):
         return None
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
-        return compute_reward(achieved_goal, desired_goal, info)
+        return compute_reward(achieved_goal, desired_goal, info, n_cells=self.config.grid_size ** 2)
 
     def goal_key(self, goals: np.ndarray) -> np.ndarray:
         return goal_key(goals)

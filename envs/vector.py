@@ -59,7 +59,7 @@ class BoxMovingVectorEnv(VectorEnv):
                 out.result.truncated, infos)
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
-        return compute_reward(achieved_goal, desired_goal, info)
+        return compute_reward(achieved_goal, desired_goal, info, n_cells=self.config.grid_size ** 2)
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -207,3 +207,16 @@ def test_an_infeasible_budget_is_refused_before_training(changes, argv, message,
     assert re.search(message, capsys.readouterr().err)
     assert not (tmp_path / "runs").exists()
 
+
+
+@pytest.mark.parametrize("achieved, desired, error, message", [
+    (np.zeros((2, 15), np.uint8), np.zeros((2, 15), np.uint8), ValueError,
+     r"achieved_goal must have 16 cells \(grid_size \*\* 2\), got shape \(2, 15\)"),
+    (np.zeros(16, np.uint8), np.zeros(36, np.uint8), ValueError, r"desired_goal must have 16 cells .*\(36,\)"),
+    (np.zeros(16), np.zeros(16), TypeError, "achieved_goal must hold integer cell codes .*got dtype float64"),
+    (np.zeros(16, np.int64), np.full(16, 99), ValueError, r"desired_goal must hold cell codes 0..11 .*got values 99..99"),
+])
+def test_compute_reward_refuses_goals_it_cannot_compare(achieved, desired, error, message):
+    for env in (BoxMovingVecEnv(1, grid_size=4), make_task("quarters", grid_size=4).make_env()):
+        with pytest.raises(error, match=message):
+            env.compute_reward(achieved, desired, None)
