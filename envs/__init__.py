@@ -49,6 +49,7 @@ _register_all()
 
 __all__ = [
     "Action", "BoxMovingEnv", "BoxMovingVecEnv", "BoxMovingVectorEnv", "Cell", "EnvConfig", "PAPER_TASKS",
-    "REGIMES", "SPLITS", "Task", "TaskError", "compute_reward", "env_id", "grid_to_rgb", "grid_to_text", "make_task",
+    "REGIMES", "SPLITS", "Task", "TaskError", "compute_reward", "env_id", "grid_to_rgb", "grid_to_text",
+    "make_task",
     "save_gif", "task_from_id",
 ]

@@ -12,6 +12,7 @@ from typing import Any
 import gymnasium as gym
 
 from envs.config import EnvConfig
+from envs.validation import TaskError
 
 REGIMES = ("no_stitching", "quarters", "few_to_many")
 SPLITS = ("train", "test")
@@ -83,12 +84,12 @@ def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: in
       test with none (``1 <= n_on_target < n_boxes``).
     """
     if regime not in REGIMES:
-        raise ValueError(f"regime must be one of {REGIMES}, got {regime!r}")
+        raise TaskError(f"regime must be one of {REGIMES}, got {regime!r}")
     common = {"grid_size": grid_size, "episode_length": episode_length}
     if regime != "few_to_many" and n_on_target is not None:
-        raise ValueError(f"n_on_target applies to regime='few_to_many' only, got regime={regime!r}")
+        raise TaskError(f"n_on_target applies to regime='few_to_many' only, got regime={regime!r}")
     if regime != "quarters" and quarter_size is not None:
-        raise ValueError(f"quarter_size applies to regime='quarters' only, got regime={regime!r}")
+        raise TaskError(f"quarter_size applies to regime='quarters' only, got regime={regime!r}")
     params: dict[str, Any] = {"grid_size": grid_size, "n_boxes": n_boxes, "episode_length": episode_length}
     if regime == "no_stitching":
         train = test = EnvConfig(n_boxes=n_boxes, **common)
@@ -100,7 +101,7 @@ def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: in
     else:
         n_on_target = 1 if n_on_target is None else n_on_target
         if not isinstance(n_on_target, int) or not 1 <= n_on_target < n_boxes:
-            raise ValueError(f"n_on_target must be in [1, n_boxes - 1] = [1, {n_boxes - 1}], "
+            raise TaskError(f"n_on_target must be in [1, n_boxes - 1] = [1, {n_boxes - 1}], "
                              f"got {n_on_target}")
         params["n_on_target"] = n_on_target
         train = EnvConfig(n_boxes=n_boxes, n_moving_max=n_boxes - n_on_target, **common)
@@ -124,14 +125,48 @@ PAPER_TASKS: dict[str, Task] = {
 }
 
 
+# The parts of a task id after the regime: letter, make_task argument, and what it means.
+ID_PARTS = {"g": ("grid_size", "grid"), "b": ("n_boxes", "boxes"), "m": ("n_on_target", "on target"),
+            "q": ("quarter_size", "quarter"), "T": ("episode_length", "episode length")}
+
+
+def _required_parts(regime: str) -> tuple[str, ...]:
+    return ("g", "b", "m") if regime == "few_to_many" else ("g", "b")
+
+
 def task_from_id(task_id: str) -> Task:
-    """Parse a task id (``regime-gN-bK[-mM][-qQ][-TL]``) back into a :class:`Task`."""
+    """Parse a task id (``regime-gN-bK[-mM][-qQ][-TL]``) back into a :class:`Task`.
+
+    Only the id a task prints as its :attr:`Task.task_id` is accepted: an id that leaves a part out
+    (``quarters``, ``quarters-g4``) would otherwise take a default and quietly name another task.
+
+    Raises
+    ------
+    TaskError
+        Naming the unparsable, missing or repeated part, or the id the described task has.
+    """
+    if not isinstance(task_id, str):
+        raise TaskError(f"task id must be a string such as 'quarters-g4-b1', got {task_id!r}")
     regime, *parts = task_id.split("-")
-    keys = {"g": "grid_size", "b": "n_boxes", "m": "n_on_target", "q": "quarter_size", "T": "episode_length"}
+    if regime not in REGIMES:
+        raise TaskError(f"task id {task_id!r}: regime must be one of {REGIMES}, got {regime!r}")
     kwargs: dict[str, int] = {}
     for part in parts:
-        if not part or part[0] not in keys or not part[1:].isdigit():
-            raise ValueError(f"cannot parse task id {task_id!r}: part {part!r} is not one of "
-                             f"g<grid> b<boxes> m<on target> q<quarter> T<episode length>")
-        kwargs[keys[part[0]]] = int(part[1:])
-    return make_task(regime, **kwargs)
+        if not part or part[0] not in ID_PARTS or not part[1:].isdigit():
+            raise TaskError(f"cannot parse task id {task_id!r}: part {part!r} is not one of "
+                            f"{' '.join(f'{key}<{what}>' for key, (_, what) in ID_PARTS.items())}")
+        name = ID_PARTS[part[0]][0]
+        if name in kwargs:
+            raise TaskError(f"task id {task_id!r} gives {part[0]}<{ID_PARTS[part[0]][1]}> twice")
+        kwargs[name] = int(part[1:])
+    missing = [f"{key}<{ID_PARTS[key][1]}>" for key in _required_parts(regime)
+               if ID_PARTS[key][0] not in kwargs]
+    if missing:
+        example = "few_to_many-g5-b3-m1" if regime == "few_to_many" else f"{regime}-g4-b1"
+        raise TaskError(f"task id {task_id!r} lacks {', '.join(missing)}: an id names every part, "
+                        f"e.g. {example} (sb3-stitch tasks lists the paper's)")
+    task = make_task(regime, **kwargs)
+    if task.task_id != task_id:
+        raise TaskError(f"task id {task_id!r} is not written as its task's id {task.task_id!r} "
+                        f"(parts in the order g b m q T, defaults left out)")
+    return task

@@ -201,7 +201,8 @@ def check_feasible(algo_class: type, section: Mapping[str, Any]) -> None:
     def value(key: str) -> Any:
         return section[key] if key in section else parameters[key].default
 
-    batch_size, buffer_size, learning_starts = value("batch_size"), value("buffer_size"), value("learning_starts")
+    batch_size, buffer_size = value("batch_size"), value("buffer_size")
+    learning_starts = value("learning_starts")
     if batch_size > buffer_size:
         raise ConfigError(f"batch_size ({batch_size:,}) must be <= buffer_size ({buffer_size:,}): a batch "
                           f"cannot hold more transitions than the buffer")
@@ -209,8 +210,8 @@ def check_feasible(algo_class: type, section: Mapping[str, Any]) -> None:
     if n_timesteps is None:
         return
     if learning_starts >= n_timesteps:
-        raise ConfigError(f"learning_starts ({learning_starts:,}) must be below n_timesteps ({n_timesteps:,}): "
-                          f"no update would ever run")
+        raise ConfigError(f"learning_starts ({learning_starts:,}) must be below n_timesteps "
+                          f"({n_timesteps:,}): no update would ever run")
     if batch_size > n_timesteps:
         raise ConfigError(f"batch_size ({batch_size:,}) must be <= n_timesteps ({n_timesteps:,}): the budget "
                           f"collects fewer transitions than one batch")

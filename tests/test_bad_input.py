@@ -212,11 +212,29 @@ def test_an_infeasible_budget_is_refused_before_training(changes, argv, message,
 @pytest.mark.parametrize("achieved, desired, error, message", [
     (np.zeros((2, 15), np.uint8), np.zeros((2, 15), np.uint8), ValueError,
      r"achieved_goal must have 16 cells \(grid_size \*\* 2\), got shape \(2, 15\)"),
-    (np.zeros(16, np.uint8), np.zeros(36, np.uint8), ValueError, r"desired_goal must have 16 cells .*\(36,\)"),
+    (np.zeros(16, np.uint8), np.zeros(36, np.uint8), ValueError,
+     r"desired_goal must have 16 cells .*\(36,\)"),
     (np.zeros(16), np.zeros(16), TypeError, "achieved_goal must hold integer cell codes .*got dtype float64"),
-    (np.zeros(16, np.int64), np.full(16, 99), ValueError, r"desired_goal must hold cell codes 0..11 .*got values 99..99"),
+    (np.zeros(16, np.int64), np.full(16, 99), ValueError,
+     r"desired_goal must hold cell codes 0..11 .*got values 99..99"),
 ])
 def test_compute_reward_refuses_goals_it_cannot_compare(achieved, desired, error, message):
     for env in (BoxMovingVecEnv(1, grid_size=4), make_task("quarters", grid_size=4).make_env()):
         with pytest.raises(error, match=message):
             env.compute_reward(achieved, desired, None)
+
+
+@pytest.mark.parametrize("task_id, message", [
+    ("quarters", r"'quarters' lacks g<grid>, b<boxes>: an id names every part, e.g. quarters-g4-b1"),
+    ("quarters-g4", r"'quarters-g4' lacks b<boxes>"),
+    ("few_to_many-g5-b3", r"lacks m<on target>.*e.g. few_to_many-g5-b3-m1"),
+    ("quarters-g4-g6-b1", r"gives g<grid> twice"),
+    ("quarters-b1-g4", r"is not written as its task's id 'quarters-g4-b1'"),
+    ("sokoban-g4-b1", r"regime must be one of \('no_stitching', 'quarters', 'few_to_many'\), got 'sokoban'"),
+])
+def test_a_task_id_names_every_part_or_is_refused(task_id, message):
+    from envs import TaskError, task_from_id
+
+    with pytest.raises(TaskError, match=message):
+        task_from_id(task_id)
+    assert task_from_id("quarters-g4-b1").task_id == "quarters-g4-b1"

@@ -132,8 +132,9 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         ):
             raise ValueError(f"temperature_batch_size must be None or an integer in "
                              f"[1, batch_size={batch_size}], got {temperature_batch_size!r}")
-        check_finite({"learning_rate": learning_rate, "tau": tau, "gamma": gamma, "goal_mixture": goal_mixture,
-                      "policy_kwargs": policy_kwargs, "replay_buffer_kwargs": replay_buffer_kwargs})
+        check_finite({"learning_rate": learning_rate, "tau": tau, "gamma": gamma,
+                      "goal_mixture": goal_mixture, "policy_kwargs": policy_kwargs,
+                      "replay_buffer_kwargs": replay_buffer_kwargs})
         if not callable(learning_rate) and not learning_rate >= 0:  # 0 freezes the critic (tests do)
             raise ConfigError(f"learning_rate must be a finite number >= 0 or a schedule, "
                               f"got {learning_rate!r}")
