@@ -68,20 +68,38 @@ def _stdin_lines(prompt: str = "> ") -> Iterator[str]:
             return
 
 
+DEFAULT_SIZES = {"grid_size": 4, "n_boxes": 1}
+
+
 def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
-    """The env kwargs of the command line: a task's split, or a plain configuration."""
+    """The env kwargs of the command line: a task's split, or a plain configuration.
+
+    A task id names its grid and boxes, so ``--grid-size`` / ``--n-boxes`` beside one are refused
+    rather than silently ignored.
+    """
+    given = {key: getattr(args, key) for key in DEFAULT_SIZES if getattr(args, key) is not None}
+    if args.task is not None and args.task not in REGIMES:
+        if given:
+            options = " and ".join(f"--{key.replace('_', '-')}" for key in given)
+            raise ValueError(f"--task {args.task} is a task id, which names its grid and boxes: {options} "
+                             f"cannot change them (give a regime such as --task quarters with them, or "
+                             f"another task id)")
+        return task_from_id(args.task).env_kwargs(args.split)
+    sizes = {**DEFAULT_SIZES, **given}
     if args.task is None:
-        return {"grid_size": args.grid_size, "n_boxes": args.n_boxes, "generator": args.generator}
-    task = (make_task(args.task, grid_size=args.grid_size, n_boxes=args.n_boxes) if args.task in REGIMES
-            else task_from_id(args.task))
-    return task.env_kwargs(args.split)
+        return {**sizes, "generator": args.generator}
+    return make_task(args.task, **sizes).env_kwargs(args.split)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="box-moving-play", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--grid-size", type=int, default=4, help="side of the square grid")
-    parser.add_argument("--n-boxes", type=int, default=1, help="boxes (and targets) on the grid")
+    parser.add_argument("--grid-size", type=int, default=None,
+                        help=f"side of the square grid; None means {DEFAULT_SIZES['grid_size']} (a task id "
+                             f"names its own)")
+    parser.add_argument("--n-boxes", type=int, default=None,
+                        help=f"boxes (and targets) on the grid; None means {DEFAULT_SIZES['n_boxes']} (a task "
+                             f"id names its own)")
     parser.add_argument("--generator", choices=["default", "quarters"], default="default",
                         help="start/goal generator: uniform layouts, or the Quarters quarter transfers")
     parser.add_argument("--task", default=None,

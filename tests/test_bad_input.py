@@ -238,3 +238,11 @@ def test_a_task_id_names_every_part_or_is_refused(task_id, message):
     with pytest.raises(TaskError, match=message):
         task_from_id(task_id)
     assert task_from_id("quarters-g4-b1").task_id == "quarters-g4-b1"
+
+
+def test_play_refuses_a_grid_size_beside_a_task_id(capsys):
+    from envs.play import main as play_main
+
+    assert play_main(["--task", "quarters-g6-b2", "--grid-size", "4"]) == 2
+    assert ("--task quarters-g6-b2 is a task id, which names its grid and boxes: --grid-size cannot change "
+            "them") in capsys.readouterr().out
