@@ -8,9 +8,11 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from analysis.report import DEFAULT_EPISODES, DEFAULT_VALUE_STATES, write_report
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED
+from sb3_stitch.cli.options import output_dir
 
 
 def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -36,6 +38,7 @@ def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
 def run_analyze(args: argparse.Namespace) -> int:
     """Write the report for parsed arguments; returns the exit status (2 on bad input, with a message)."""
     try:
+        output_dir(Path(args.out), "--out")
         write_report(args.run_dirs, args.out, rollout_episodes=args.episodes, seed=args.seed, reps=args.reps,
                      value_states=args.value_states, include_incomplete=args.include_incomplete)
     except (FileNotFoundError, ValueError) as error:

@@ -98,8 +98,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help=f"side of the square grid; None means {DEFAULT_SIZES['grid_size']} (a task id "
                              f"names its own)")
     parser.add_argument("--n-boxes", type=int, default=None,
-                        help=f"boxes (and targets) on the grid; None means {DEFAULT_SIZES['n_boxes']} (a task "
-                             f"id names its own)")
+                        help=f"boxes (and targets) on the grid; None means {DEFAULT_SIZES['n_boxes']} "
+                             f"(a task id names its own)")
     parser.add_argument("--generator", choices=["default", "quarters"], default="default",
                         help="start/goal generator: uniform layouts, or the Quarters quarter transfers")
     parser.add_argument("--task", default=None,

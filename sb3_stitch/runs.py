@@ -25,6 +25,7 @@ from sb3_stitch.common.checkpoints import MODEL_FILE, latest_checkpoint
 from sb3_stitch.common.policies import CRITIC_SIZES, resolve_critic
 from sb3_stitch.common.run_state import read_run_state
 from sb3_stitch.config import LAUNCHER_KEYS, POLICY_LAUNCHER_KEYS, constructor_parameters, read_yaml
+from sb3_stitch.errors import ConfigError
 
 CONFIG_FILE = "config.yml"
 EVALUATIONS_FILE = "evaluations.csv"
@@ -38,6 +39,19 @@ def algo_label(name: str, hyperparams: Mapping[str, Any]) -> str:
     """The run's algorithm label: the registry name, plus the TD/MC target where the algorithm has one."""
     target = hyperparams.get("target")
     return f"{name}_{target}" if target is not None else name
+
+
+def check_path_part(name: Any, what: str, error: type[ConfigError] = ConfigError) -> str:
+    """``name`` if it is one directory level; else ``error`` (a ConfigError) naming ``what``.
+
+    Names that become directories (sweep names, variants) must stay under the root they are joined
+    to: ``..`` or ``a/b`` would write runs elsewhere, and ``seed_*`` would read as a seed level.
+    """
+    if (not isinstance(name, str) or name in ("", ".", "..") or "/" in name or "\\" in name
+            or name.startswith("seed_")):
+        raise error(f"{what} must be a plain directory name (one level: no '/', not '.', '..' or "
+                          f"'seed_*'), got {name!r}")
+    return name
 
 
 def run_dir_of(root: str | Path, label: str, task: Task, seed: int, variant: str | None = None) -> Path:

@@ -246,3 +246,78 @@ def test_play_refuses_a_grid_size_beside_a_task_id(capsys):
     assert play_main(["--task", "quarters-g6-b2", "--grid-size", "4"]) == 2
     assert ("--task quarters-g6-b2 is a task id, which names its grid and boxes: --grid-size cannot change "
             "them") in capsys.readouterr().out
+
+
+def write_spec(tmp_path, **changes) -> str:
+    """A one-trial sweep spec on the tiny config, with ``changes`` to its top level."""
+    spec = {"name": "tiny", "axes": {"algo": ["gcdqn_td"], "conf": [tiny_conf(tmp_path)],
+                                     "task": ["no_stitching-g3-b1"]}, **changes}
+    path = tmp_path / "spec.yml"
+    path.write_text(yaml.safe_dump(spec))
+    return str(path)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"name": ".."},
+     r"name must be a plain directory name \(one level: no '/', not '.', '..' or 'seed_\*'\), got '..'"),
+    ({"name": "a/b"}, "name must be a plain directory name"),
+    ({"axes": {"algo": ["gcdqn_td"], "task": ["no_stitching-g3-b1"], "variant": {"../up": {}}}},
+     r"axes.variant: a variant name must be a plain directory name .*got '../up'"),
+])
+def test_sweep_names_are_single_path_parts(changes, message, tmp_path, capsys):
+    assert main(["sweep", write_spec(tmp_path, **changes), "--dry-run"]) == 2
+    assert re.search(message, capsys.readouterr().err)
+
+
+# ------------------------------------------------------------------------ output paths (issue 28)
+def test_sweep_dry_run_refuses_an_out_that_is_a_file(tmp_path, capsys):
+    (tmp_path / "FILE").write_text("")
+    assert main(["sweep", write_spec(tmp_path), "--dry-run", "--out", str(tmp_path / "FILE")]) == 2
+    assert f"--out {tmp_path / 'FILE'} is a file, not a directory" in capsys.readouterr().err
+
+
+def test_train_refuses_a_run_dir_that_is_a_file_or_lies_under_one(tmp_path, capsys):
+    (tmp_path / "FILE").write_text("")
+    under = f"cannot be created: {tmp_path / 'FILE'} is a file"
+    for run_dir, message in [(tmp_path / "FILE", "is a file, not a directory"),
+                             (tmp_path / "FILE" / "runs", under)]:
+        assert main(["train", "--conf", tiny_conf(tmp_path), "--run-dir", str(run_dir)]) == 2
+        assert f"--run-dir {run_dir} {message}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("out, message", [
+    ("", "is a directory; give a file path ending in .gif"),
+    ("episode", "must end in .gif (the file format), got no extension"),
+    ("FILE/episode.gif", "folder {tmp}/FILE is a file, not a directory"),
+])
+def test_record_refuses_an_out_it_cannot_write_before_loading_the_run(out, message, tmp_path, capsys):
+    (tmp_path / "FILE").write_text("")
+    path = tmp_path / out
+    assert main(["record", str(tmp_path / "no_run"), "--out", str(path)]) == 2
+    assert message.format(tmp=tmp_path) in capsys.readouterr().err
+
+
+def test_analyze_refuses_an_out_that_is_a_file(tmp_path, capsys):
+    (tmp_path / "FILE").write_text("")
+    assert main(["analyze", str(tmp_path), "--out", str(tmp_path / "FILE")]) == 2
+    assert f"--out {tmp_path / 'FILE'} is a file, not a directory" in capsys.readouterr().err
+
+
+# -------------------------------------------------------------------------------- bounds (issue 28)
+@pytest.mark.parametrize("argv, message", [
+    (["eval", "RUN", "--seed", "-1"], "--seed: must be a non-negative integer, got -1"),
+    (["record", "RUN", "--seed", "-1"], "--seed: must be a non-negative integer, got -1"),
+    (["train", "--num-threads", "100000"],
+     "--num-threads: must be at most {cpus:,} (this machine's CPUs; more torch threads than CPUs only "
+     "contend for them), got 100,000"),
+    (["eval", "RUN", "--episodes", "100000000"], "--episodes: must be at most 100,000 (the success rate's "
+                                                 "standard error is below 0.002 there"),
+    (["eval", "RUN", "--episode-length", "100000000"], "--episode-length: must be at most 10,000 (100x the "
+                                                       "benchmark's horizon"),
+])
+def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
+    import os
+
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert message.format(cpus=os.cpu_count()) in capsys.readouterr().err

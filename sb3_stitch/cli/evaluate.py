@@ -17,12 +17,16 @@ from envs import SPLITS, save_gif
 from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
 from envs.config import EnvConfig
 from sb3_stitch import runs
-from sb3_stitch.cli.options import positive_int, report_error
+from sb3_stitch.cli.options import at_most, non_negative_int, output_file, positive_int, report_error
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.evaluation import evaluate_stitching
 from sb3_stitch.common.rollouts import rollout
 
 BOTH = "both"
+# Bounds of what an evaluation can use: beyond them a command runs for days or fills the memory (the
+# episodes' states are kept), and tells nothing more.
+EPISODES = at_most(100_000, "the success rate's standard error is below 0.002 there; more only costs time")
+EPISODE_LENGTH = at_most(10_000, "100x the benchmark's horizon; a policy not done by then is stuck")
 RUN_DIR_HELP = "a run directory (holding config.yml and model.zip, or the checkpoint of an interrupted run)"
 
 
@@ -30,11 +34,12 @@ def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help=RUN_DIR_HELP)
     parser.add_argument("--split", choices=(*SPLITS, BOTH), default=BOTH,
                         help="split(s) to evaluate; both also reports the generalization gap")
-    parser.add_argument("--episodes", type=positive_int, default=500, help="episodes per split")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the episodes (test split: seed + 1)")
+    parser.add_argument("--episodes", type=EPISODES, default=500, help="episodes per split")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the episodes (test split: seed + 1)")
     parser.add_argument("--deterministic", action="store_true",
                         help="greedy actions instead of sampling the Boltzmann policy (the paper samples)")
-    parser.add_argument("--episode-length", type=positive_int, default=None,
+    parser.add_argument("--episode-length", type=EPISODE_LENGTH, default=None,
                         help="steps per episode instead of the run's task's, on the same start states: "
                              "whether more time turns test failures into successes")
     parser.add_argument("--device", default="auto", help="torch device")
@@ -46,7 +51,8 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     parser.add_argument("--split", choices=SPLITS, default="test", help="split the episode is drawn from")
     parser.add_argument("--out", type=Path, default=None,
                         help="GIF path; None means RUN_DIR/episode_<split>.gif")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the episode layout and of the actions")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the episode layout and of the actions")
     parser.add_argument("--fps", type=positive_int, default=4, help="frames per second")
     parser.add_argument("--full-episode", action="store_true",
                         help="play to the horizon instead of stopping at the first success")
@@ -102,14 +108,15 @@ def record_episode(model: Any, config: EnvConfig, seed: int, deterministic: bool
 
 def run_record(args: argparse.Namespace, console: Console | None = None) -> int:
     console = console or Console()
+    out = args.out if args.out is not None else Path(args.run_dir) / f"episode_{args.split}.gif"
     try:
+        output_file(out, "--out", ".gif")
         config, task, model = runs.load_run(args.run_dir, args.device)
     except (FileNotFoundError, ValueError) as error:
         return report_error("record", error)
     announce_source(model, console)
     grids, first_success = record_episode(model, task.config(args.split), args.seed, args.deterministic,
                                           stop_at_success=not args.full_episode)
-    out = args.out if args.out is not None else Path(args.run_dir) / f"episode_{args.split}.gif"
     path = save_gif(grids, out, fps=args.fps)
     outcome = f"solved at step {first_success}" if first_success is not None else "not solved"
     console.print(f"{config['algo']} on {config['task_id']} ({args.split} split, seed {args.seed}): "

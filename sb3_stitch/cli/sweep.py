@@ -16,8 +16,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from sb3_stitch.cli.options import (non_negative_float, non_negative_int, positive_float, positive_int,
-                                    report_error)
+from sb3_stitch.cli.options import (non_negative_float, non_negative_int, output_dir, positive_float,
+                                    positive_int, report_error)
 
 if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Sweep
@@ -125,6 +125,7 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
     console = console or Console()
     try:
         sweep = load_spec(args.spec, args.out)
+        output_dir(sweep.out, "--out")  # the dry run too: it plans what the real run must be able to do
     except (SpecError, ValueError, FileNotFoundError) as error:
         return report_error("sweep", error)
     out = sweep.out

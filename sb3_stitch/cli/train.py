@@ -23,7 +23,7 @@ from tqdm import TqdmExperimentalWarning
 from envs import REGIMES, SPLITS, Task, env_id, make_task
 from sb3_stitch import ALGORITHMS, StitchingEvalCallback
 from sb3_stitch import runs
-from sb3_stitch.cli.options import non_negative_int, positive_int, report_error
+from sb3_stitch.cli.options import non_negative_int, num_threads, output_dir, positive_int, report_error
 from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.buffers import check_buffer_fits
@@ -101,7 +101,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="also record (state, goal) pairs in train_support.npz")
     parser.add_argument("--device", default="auto",
                         help="torch device; auto takes a CUDA GPU where there is one, else the CPU")
-    parser.add_argument("--num-threads", type=positive_int, default=1,
+    parser.add_argument("--num-threads", type=num_threads, default=1,
                         help="torch CPU threads; small critics train fastest on one (idle OpenMP threads "
                              "spin and steal shared cores)")
     parser.add_argument("--params", nargs="+", default=[], metavar="KEY=VALUE",
@@ -119,11 +119,11 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
 
 
 def variant_name(text: str) -> str:
-    """A variant name usable as one directory level."""
-    if not text or text in (".", "..") or "/" in text or text.startswith("seed_"):
-        raise argparse.ArgumentTypeError(f"must be a plain directory name (no '/', not 'seed_*'), "
-                                         f"got {text!r}")
-    return text
+    """A variant name usable as one directory level (:func:`sb3_stitch.runs.check_path_part`)."""
+    try:
+        return runs.check_path_part(text, "the variant")
+    except ConfigError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 @dataclass
@@ -338,6 +338,7 @@ def _session(request: TrainRequest, config: dict[str, Any], run_dir: Path, devic
 
 def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
     """A new run from the command line."""
+    output_dir(args.run_dir, "--run-dir")
     device = resolve_device(args.device, console)
     request = resolve(args)
     model = build_model(request, device)

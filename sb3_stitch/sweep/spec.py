@@ -37,7 +37,7 @@ from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli.train import add_train_arguments, algorithms_with, resolve
 from sb3_stitch.config import read_yaml
 from sb3_stitch.errors import ConfigError, SpecError
-from sb3_stitch.runs import DEFAULT_VARIANT, algo_label
+from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, check_path_part
 
 SPEC_KEYS = ("name", "description", "base", "axes", "groups")
 AXES = ("algo", "conf", "task", "critic", "variant", "seed", "timesteps")
@@ -124,6 +124,7 @@ def _axis_values(name: str, values: Any, where: str) -> list[Any] | dict[str, An
             raise SpecError(f"{where}.variant must map variant names to overrides (or list names), "
                             f"got {values!r}")
         for variant, overrides in values.items():
+            check_path_part(variant, f"{where}.variant: a variant name", SpecError)
             if overrides is not None and not isinstance(overrides, Mapping):
                 raise SpecError(f"{where}.variant.{variant} must be a mapping of overrides, "
                                 f"got {overrides!r}")
@@ -151,9 +152,7 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
     unknown = sorted(set(spec) - set(SPEC_KEYS))
     if unknown:
         raise SpecError(f"{where}: unknown keys {unknown}; valid keys: {list(SPEC_KEYS)}")
-    name = spec.get("name")
-    if not isinstance(name, str) or not name or "/" in name:
-        raise SpecError(f"{where}: name must be a non-empty string without '/', got {name!r}")
+    name = check_path_part(spec.get("name"), f"{where}: name", SpecError)
     out = Path(out) if out is not None else Path("runs") / name
     actions = _train_options()
     base = spec.get("base") or {}
