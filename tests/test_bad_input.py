@@ -321,3 +321,22 @@ def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
     with pytest.raises(SystemExit):
         main(argv)
     assert message.format(cpus=os.cpu_count()) in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------- rl-zoo launcher (issue 28)
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-n", "-5"],
+     r"-n/--n-timesteps must be a positive integer \(rl-zoo would read -5 as 'keep the config's "
+     r"n_timesteps'\)"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-train-v0"],
+     r"--env 'BoxMoving-quarters-g4-train-v0' is not a registered gymnasium id"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-i", "garbage.zip"],
+     "-i/--trained-agent garbage.zip must be an existing .zip model file"),
+    (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "no_such_logs"],
+     r"-f/--folder no_such_logs is not a directory"),
+])
+def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, capsys):
+    import sb3_stitch.zoo.__main__ as zoo_main
+
+    assert zoo_main.main(argv) == 2
+    assert re.search(message, capsys.readouterr().err)

@@ -29,7 +29,9 @@ import argparse
 import importlib
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
+import gymnasium as gym
 from rl_zoo3.exp_manager import ExperimentManager
 
 from sb3_stitch import ALGORITHMS
@@ -49,7 +51,35 @@ def _peek(args: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("--env")
     parser.add_argument("-conf", "--conf-file")
     parser.add_argument("-params", "--hyperparams", nargs="+", default=[])
-    return parser.parse_known_args(args)[0]
+    parser.add_argument("-n", "--n-timesteps", type=int, default=None)
+    parser.add_argument("-i", "--trained-agent", default="")
+    parser.add_argument("-f", "--folder", default=None)
+    parser.add_argument("--gym-packages", nargs="+", default=[])
+    try:
+        return parser.parse_known_args(args)[0]
+    except SystemExit:  # a malformed value (-n abc): rl-zoo's own parser reports it with its usage
+        return parser.parse_known_args([])[0]
+
+
+def _check_arguments(command: str, peek: argparse.Namespace) -> None:
+    """Refuse what rl-zoo would silently reinterpret or end in a traceback on, before it starts.
+
+    rl-zoo reads ``-n`` below 1 as "keep the config's n_timesteps" (``-n -5`` trains 400k steps), and
+    an unknown env id, a missing ``-i`` model or ``enjoy -f`` folder fail deep inside it.
+    """
+    if peek.n_timesteps is not None and peek.n_timesteps < 1:
+        raise ConfigError(f"-n/--n-timesteps must be a positive integer (rl-zoo would read "
+                          f"{peek.n_timesteps} as 'keep the config's n_timesteps'), got {peek.n_timesteps}")
+    if peek.env and not peek.gym_packages and peek.env not in gym.envs.registry:
+        raise ConfigError(f"--env {peek.env!r} is not a registered gymnasium id; the box-moving ids are "
+                          f"BoxMoving-v0 and BoxMoving-<task id>-<train|test>-v0 (sb3-stitch tasks lists "
+                          f"them); other ids need --gym-packages")
+    if command == "train" and peek.trained_agent and not (
+            peek.trained_agent.endswith(".zip") and Path(peek.trained_agent).is_file()):
+        raise ConfigError(f"-i/--trained-agent {peek.trained_agent} must be an existing .zip model file")
+    if command == "enjoy" and peek.folder is not None and not Path(peek.folder).is_dir():
+        raise ConfigError(f"-f/--folder {peek.folder} is not a directory (rl-zoo's log folder, "
+                          f"holding <algo>/<env>_<id>/)")
 
 
 def _hyperparams(items: Sequence[str]) -> dict:
@@ -66,16 +96,21 @@ def _hyperparams(items: Sequence[str]) -> dict:
     return params
 
 
-def _check_config(algo: str, env_id: str, path: str, params: Sequence[str] = ()) -> None:
-    """Check the section rl-zoo will read from a YAML config, with ``-params`` applied as rl-zoo does.
+def _check_config(algo: str, env_id: str, path: str, params: Sequence[str] = (),
+                  n_timesteps: int | None = None) -> None:
+    """Check the section rl-zoo will read from a YAML config, with ``-params`` (and ``-n``) applied as
+    rl-zoo does.
 
     ``.py`` configs and modules are rl-zoo's own. ``-params`` replaces whole keys (``policy_kwargs``
-    included), as in rl-zoo.
+    included), as in rl-zoo; ``-n`` replaces ``n_timesteps``, so the budget's feasibility is checked
+    on the one that trains.
     """
     if not path.endswith((".yml", ".yaml")):
         return
     name, section = select_section(load_config_file(path), env_id, path)
     where = f"{path} [{name}]" + (" with -params" if params else "")
+    if n_timesteps is not None:
+        section["n_timesteps"] = n_timesteps
     check_section(ALGORITHMS[algo], {**section, **_hyperparams(params)}, where, zoo=True)
 
 
@@ -84,6 +119,7 @@ def prepare(command: str, args: Sequence[str]) -> list[str]:
     register()
     args = list(args)
     peek = _peek(args)
+    _check_arguments(command, peek)
     box_moving = is_box_moving(peek.env)
     if box_moving:
         # A class attribute read through instances: staticmethod keeps the factory unbound.
@@ -93,7 +129,7 @@ def prepare(command: str, args: Sequence[str]) -> list[str]:
         if conf is None:
             conf = str(config_path(peek.algo))
             args += ["--conf-file", conf]
-        _check_config(peek.algo, peek.env or "", conf, peek.hyperparams)
+        _check_config(peek.algo, peek.env or "", conf, peek.hyperparams, peek.n_timesteps)
     if command == "enjoy" and box_moving and "--no-render" not in args:
         args.append("--no-render")
     return args
