@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -340,3 +341,59 @@ def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, capsys
 
     assert zoo_main.main(argv) == 2
     assert re.search(message, capsys.readouterr().err)
+
+
+# ------------------------------------------------------------------ corrupt checkpoints (issue 28)
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A complete tiny run with its final checkpoint (copy it before changing it)."""
+    root = tmp_path_factory.mktemp("finished")
+    assert main(["train", "--conf", tiny_conf(root), "--run-dir", str(root / "runs"), "--eval-freq", "400",
+                 "--eval-episodes", "2", "--no-progress-bar"]) == 0
+    return root / "runs" / "gcdqn_td" / "quarters-g4-b1" / "seed_0"
+
+
+def copied_run(finished_run, tmp_path):
+    import shutil
+
+    return Path(shutil.copytree(finished_run, tmp_path / "run"))
+
+
+def rewrite_in_manifest(checkpoint, name: str, content: bytes) -> None:
+    """Replace a checkpoint file and record it in the manifest, as a hand-made file would be."""
+    import hashlib
+    import json
+
+    (checkpoint / name).write_bytes(content)
+    manifest = json.loads((checkpoint / "manifest.json").read_text())
+    manifest["files"][name] = {"size": len(content), "sha256": hashlib.sha256(content).hexdigest()}
+    (checkpoint / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_a_truncated_checkpoint_is_called_corrupt_and_the_run_kept(finished_run, tmp_path, capsys):
+    run_dir = copied_run(finished_run, tmp_path)
+    buffer = run_dir / "checkpoint" / "replay_buffer.pkl"
+    buffer.write_bytes(buffer.read_bytes()[:100])
+    assert main(["train", "--resume", str(run_dir), "--timesteps", "800"]) == 2
+    err = capsys.readouterr().err
+    assert f"run {run_dir} cannot continue: the checkpoint is corrupt and no earlier one verifies" in err
+    assert f"{buffer} is missing or does not have the size its manifest records" in err
+    assert "The run is kept" in err and "--overwrite" not in err
+
+
+def test_a_hand_made_state_file_is_named_not_a_key_error(finished_run, tmp_path, capsys):
+    import pickle
+
+    run_dir = copied_run(finished_run, tmp_path)
+    rewrite_in_manifest(run_dir / "checkpoint", "state.pkl", pickle.dumps({"random": None}))
+    assert main(["train", "--resume", str(run_dir), "--timesteps", "800"]) == 2
+    assert "state.pkl is not a checkpoint state: it lacks ['env', 'parts']" in capsys.readouterr().err
+
+
+def test_a_corrupt_checkpoint_falls_back_to_a_verified_old_one(finished_run, tmp_path, capsys):
+    import shutil
+
+    run_dir = copied_run(finished_run, tmp_path)
+    shutil.copytree(run_dir / "checkpoint", run_dir / "checkpoint.old")
+    (run_dir / "checkpoint" / "state.pkl").write_bytes(b"")
+    assert main(["train", "--resume", str(run_dir), "--timesteps", "800", "--no-progress-bar"]) == 0

@@ -40,7 +40,7 @@ from sb3_stitch.config import (
     SCALES, apply_overrides, check_section, config_path, constructor_parameters,
     load_config_file, model_kwargs, parse_params, select_section,
 )
-from sb3_stitch.errors import ConfigError, TrainingDivergedError
+from sb3_stitch.errors import CheckpointError, ConfigError, TrainingDivergedError
 
 N_EVALUATIONS = 10  # evaluations during training when --eval-freq is not given (the last at the end)
 EVAL_SEED_OFFSET = 10_000  # evaluation layouts are drawn from a stream the training envs never use
@@ -383,7 +383,10 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
         raise ConfigError(f"run {run_dir} is {state.describe()}: it cannot be resumed while it runs")
     device = resolve_device(args.device, console)
     request = request_from_config(config)
-    checkpoint = latest_checkpoint(Path(run_dir) / runs.CHECKPOINT_DIR)
+    try:
+        checkpoint = latest_checkpoint(Path(run_dir) / runs.CHECKPOINT_DIR, strict=True)
+    except CheckpointError as error:
+        raise _cannot_continue(run_dir, error) from None
     done = checkpoint.num_timesteps if checkpoint is not None else 0
     if checkpoint is None and state is not None and state.num_timesteps > 0:
         raise ConfigError(f"run {run_dir} is {state.describe()} but holds no complete checkpoint "
@@ -408,8 +411,18 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
                                                        console)
         config["checkpoint"] = checkpoint_settings(freq)
     config["n_timesteps"] = request.n_timesteps
+    try:  # a state.pkl that matches its manifest but not the format fails as it loads
+        session = _session(request, config, Path(run_dir), device, model=model, checkpoint=checkpoint)
+    except CheckpointError as error:
+        raise _cannot_continue(run_dir, error) from None
     runs.write_config(run_dir, config)
-    return _session(request, config, Path(run_dir), device, model=model, checkpoint=checkpoint)
+    return session
+
+
+def _cannot_continue(run_dir: Path, error: CheckpointError) -> CheckpointError:
+    """Why a run with an unusable checkpoint cannot be resumed, keeping the run (never --overwrite)."""
+    return CheckpointError(f"run {run_dir} cannot continue: {error}. The run is kept as it is (sb3-stitch "
+                           f"eval reads its newest model); train again into another --run-dir or --seed")
 
 
 def run_train(args: argparse.Namespace, console: Console | None = None) -> int:

@@ -45,6 +45,7 @@ BUFFER_FILE = "replay_buffer.pkl"
 STATE_FILE = "state.pkl"
 MANIFEST_FILE = "manifest.json"
 CHECKPOINT_FILES = (MODEL_FILE, BUFFER_FILE, STATE_FILE)
+STATE_KEYS = ("random", "env", "parts")  # what state.pkl maps
 FORMAT_VERSION = 1
 _HASH_CHUNK = 1 << 22
 
@@ -112,9 +113,25 @@ class Checkpoint:
         return self.path / MODEL_FILE
 
     def load_state(self) -> dict[str, Any]:
-        """The contents of ``state.pkl`` (random states, the training env, the parts' states)."""
-        with (self.path / STATE_FILE).open("rb") as handle:
-            return pickle.load(handle)
+        """The contents of ``state.pkl`` (random states, the training env, the parts' states).
+
+        Raises
+        ------
+        CheckpointError
+            When the file does not unpickle to the mapping :func:`write_checkpoint` writes (a file
+            made or edited by hand that still matches its manifest).
+        """
+        path = self.path / STATE_FILE
+        try:
+            with path.open("rb") as handle:
+                state = pickle.load(handle)
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as error:
+            raise CheckpointError(f"{path} is corrupt: it does not unpickle ({error})") from None
+        missing = sorted(set(STATE_KEYS) - set(state)) if isinstance(state, Mapping) else list(STATE_KEYS)
+        if missing:
+            raise CheckpointError(f"{path} is not a checkpoint state: it lacks {missing} (a state.pkl "
+                                  f"holds {list(STATE_KEYS)}, as write_checkpoint writes it)")
+        return state
 
     def load_model(self, algo_class: type[BaseAlgorithm], device: th.device | str = "auto",
                    parts: Mapping[str, Resumable] | None = None) -> BaseAlgorithm:
@@ -206,15 +223,24 @@ def read_checkpoint(directory: str | os.PathLike, verify_hashes: bool = True) ->
     return Checkpoint(directory, num_timesteps, str(manifest.get("written", "")))
 
 
-def latest_checkpoint(directory: str | os.PathLike, verify_hashes: bool = True) -> Checkpoint | None:
-    """The complete checkpoint at ``directory``, else the previous one a crash left at ``<name>.old``."""
+def latest_checkpoint(directory: str | os.PathLike, verify_hashes: bool = True,
+                      strict: bool = False) -> Checkpoint | None:
+    """The complete checkpoint at ``directory``, else the previous one a crash left at ``<name>.old``.
+
+    None when there is none. With ``strict``, checkpoints that exist but none of which verifies (a
+    truncated or edited file) raise a CheckpointError saying why, rather than reading as "no
+    checkpoint": a run that has one must not be mistaken for a run that can only start again.
+    """
     directory = Path(directory)
+    problems = []
     for candidate in (directory, directory.with_name(f"{directory.name}.old")):
         if candidate.is_dir():
             try:
                 return read_checkpoint(candidate, verify_hashes)
-            except CheckpointError:
-                continue
+            except CheckpointError as error:
+                problems.append(str(error))
+    if strict and problems:
+        raise CheckpointError(f"the checkpoint is corrupt and no earlier one verifies: {'; '.join(problems)}")
     return None
 
 
