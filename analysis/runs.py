@@ -102,13 +102,24 @@ def algo_label(config: dict[str, Any]) -> str:
 
 
 def read_evaluations(run_dir: str | Path) -> pd.DataFrame:
-    """The run's ``evaluations.csv``, checked for the tidy columns."""
+    """The run's ``evaluations.csv``, checked for the tidy columns and their types (a ValueError naming
+    the file, where pandas' own errors name neither file nor row)."""
     path = check_run_dir(run_dir) / EVALUATIONS_FILE
-    table = pd.read_csv(path)
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
+        raise ValueError(f"{path} is not a readable CSV file: {error}") from None
     missing = [column for column in EVALUATION_COLUMNS if column not in table.columns]
     if missing:
         raise ValueError(f"{path} lacks the columns {missing} (it needs {list(EVALUATION_COLUMNS)})")
     table = table[list(EVALUATION_COLUMNS)]
+    for column in ("timesteps", "value"):  # a value may be empty (NaN), a step count may not
+        numbers = pd.to_numeric(table[column], errors="coerce")
+        bad = numbers.isna() & (table[column].notna() | (column == "timesteps"))
+        if bad.any():
+            row = int(bad.to_numpy().argmax())
+            raise ValueError(f"{path}, line {row + 2}: {column} must be a number, got "
+                             f"{table[column].iloc[row]!r}")
     return table.astype({"timesteps": "int64", "split": "str", "metric": "str", "value": "float64"})
 
 

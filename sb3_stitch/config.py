@@ -70,6 +70,9 @@ def read_yaml(path: Path) -> Any:
 def load_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a YAML config: a mapping of section name (env id or ``default``) to a mapping of keys."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"config file {path} is a directory; give a YAML file in it "
+                          f"(e.g. {path / 'gcdqn.yml'})")
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
     try:

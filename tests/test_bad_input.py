@@ -397,3 +397,21 @@ def test_a_corrupt_checkpoint_falls_back_to_a_verified_old_one(finished_run, tmp
     shutil.copytree(run_dir / "checkpoint", run_dir / "checkpoint.old")
     (run_dir / "checkpoint" / "state.pkl").write_bytes(b"")
     assert main(["train", "--resume", str(run_dir), "--timesteps", "800", "--no-progress-bar"]) == 0
+
+
+# ------------------------------------------------------------------- misleading messages (issue 28)
+def test_a_config_or_spec_that_is_a_directory_is_called_one(tmp_path, capsys):
+    assert main(["train", "--conf", str(tmp_path), "--run-dir", str(tmp_path / "runs")]) == 2
+    assert f"config file {tmp_path} is a directory; give a YAML file in it" in capsys.readouterr().err
+    assert main(["sweep", str(tmp_path), "--dry-run"]) == 2
+    assert f"sweep spec {tmp_path} is a directory" in capsys.readouterr().err
+
+
+def test_analyze_names_the_file_and_line_of_a_bad_evaluation(finished_run, tmp_path, capsys):
+    run_dir = copied_run(finished_run, tmp_path)
+    path = run_dir / "evaluations.csv"
+    lines = path.read_text().splitlines()
+    lines[2] = lines[2].rsplit(",", 1)[0] + ",high"
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["analyze", str(run_dir), "--out", str(tmp_path / "report")]) == 2
+    assert f"{path}, line 3: value must be a number, got 'high'" in capsys.readouterr().err

@@ -139,6 +139,9 @@ def _axis_values(name: str, values: Any, where: str) -> list[Any] | dict[str, An
 def load_spec(path: str | Path, out: str | Path | None = None) -> Sweep:
     """Read, expand and check the spec at ``path``; trials run under ``out`` (default ``runs/<name>``)."""
     path = Path(path)
+    if path.is_dir():
+        raise SpecError(f"sweep spec {path} is a directory; give a YAML spec file (e.g. "
+                        f"zoo_configs/sweeps/comparison.yml)")
     if not path.is_file():
         raise SpecError(f"sweep spec {path} does not exist")
     spec = read_yaml(path)
