@@ -24,9 +24,23 @@ _BOX = np.array([150, 95, 45], dtype=np.uint8)
 _AGENT = np.array([210, 40, 40], dtype=np.uint8)
 
 
+def check_grid(grid: np.ndarray) -> np.ndarray:
+    """``grid`` as a 2-D array of cell codes (an N x N grid), else a ValueError saying what was given.
+
+    Observations are flat (N * N cells); drawing one as it is would index rows out of single codes.
+    """
+    array = np.asarray(grid)
+    if array.ndim != 2:
+        side = round(array.size ** 0.5)
+        flat = array.ndim == 1 and side * side == array.size
+        hint = f"; reshape a flat observation with .reshape({side}, {side})" if flat else ""
+        raise ValueError(f"grid must be a 2-D (N, N) array of cell codes, got shape {array.shape}{hint}")
+    return array.astype(np.intp)
+
+
 def grid_to_text(grid: np.ndarray) -> str:
     """A readable text grid, targets shown; the agent's letter is lowercase while carrying."""
-    grid = np.asarray(grid, dtype=np.intp)
+    grid = check_grid(grid)
     lines = []
     for row in grid:
         chars = []
@@ -43,7 +57,7 @@ def grid_to_rgb(grid: np.ndarray, cell_pixels: int = 32) -> np.ndarray:
     Targets fill the cell in yellow, a box is a brown square inside, the agent a red disc; a carried
     box is drawn as a small brown square on the agent.
     """
-    grid = np.asarray(grid, dtype=np.intp)
+    grid = check_grid(grid)
     n = grid.shape[0]
     p = cell_pixels
     yy, xx = np.mgrid[0:p, 0:p]

@@ -415,3 +415,45 @@ def test_analyze_names_the_file_and_line_of_a_bad_evaluation(finished_run, tmp_p
     path.write_text("\n".join(lines) + "\n")
     assert main(["analyze", str(run_dir), "--out", str(tmp_path / "report")]) == 2
     assert f"{path}, line 3: value must be a number, got 'high'" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- Python API (issue 28)
+def test_the_constructor_names_a_missing_env_and_a_goal_mixture_that_is_no_mapping():
+    from sb3_stitch import ConfigError
+
+    with pytest.raises(ConfigError, match="env must be a GoalEnv VecEnv, .*got None"):
+        GCDQN("MultiInputPolicy", None)
+    with pytest.raises(ConfigError, match=r"goal_mixture must map goal sources \['future', 'random', 'next', "
+                                          r"'env'\] to fractions, .*got 'future'"):
+        GCDQN("MultiInputPolicy", BoxMovingVecEnv(1, grid_size=3), goal_mixture="future", buffer_size=100)
+
+
+def test_loading_another_algorithms_file_names_both(model, tmp_path):
+    from sb3_stitch import CRL
+
+    model.save(tmp_path / "gcdqn.zip")
+    with pytest.raises(ValueError, match=r"gcdqn holds a model whose policy comes from "
+                                         r"sb3_stitch.dqn.policies, not a CRL model"):
+        CRL.load(tmp_path / "gcdqn")
+    assert GCDQN.load(tmp_path / "gcdqn").num_timesteps == model.num_timesteps
+
+
+def test_evaluate_stitching_names_a_task_that_is_no_task_or_another_grid(model):
+    from sb3_stitch import evaluate_stitching
+
+    with pytest.raises(TypeError, match="task must be an envs.Task .*got str 'quarters-g4-b1'"):
+        evaluate_stitching(model, "quarters-g4-b1", n_episodes=2)
+    with pytest.raises(ValueError, match=r"built for observations of shape \(9,\), but task quarters-g6-b1 "
+                                         r"has 6x6 grids \(36 cells\)"):
+        evaluate_stitching(model, make_task("quarters", grid_size=6), n_episodes=2)
+
+
+@pytest.mark.parametrize("draw", ["grid_to_text", "grid_to_rgb"])
+def test_drawing_a_flat_observation_says_how_to_reshape_it(draw):
+    import envs
+
+    flat = BoxMovingVecEnv(1, grid_size=4, seed=0).reset()["observation"][0]
+    with pytest.raises(ValueError, match=r"grid must be a 2-D \(N, N\) array of cell codes, got shape "
+                                         r"\(16,\); reshape a flat observation with .reshape\(4, 4\)"):
+        getattr(envs, draw)(flat)
+    assert getattr(envs, draw)(flat.reshape(4, 4)) is not None

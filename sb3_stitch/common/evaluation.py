@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
 from envs.codes import HAS_BOX
@@ -83,6 +84,20 @@ def split_seed(seed: int, split: str) -> int:
     return seed + SPLITS.index(split)
 
 
+def check_model_fits_task(model: Predictor, task: Task) -> None:
+    """Refuse a task that is not a Task, or whose grid is not the one ``model`` was built for."""
+    if not isinstance(task, Task):
+        raise TypeError(f"task must be an envs.Task (envs.make_task(...) or envs.task_from_id(...)), "
+                        f"got {type(task).__name__} {task!r}")
+    space = getattr(model, "observation_space", None)  # a Predictor need not have one
+    cells = task.train.grid_size ** 2
+    observation = space.spaces.get("observation") if isinstance(space, spaces.Dict) else None
+    if observation is not None and observation.shape != (cells,):
+        raise ValueError(f"the model was built for observations of shape {observation.shape}, but "
+                         f"task {task.task_id} has {task.train.grid_size}x{task.train.grid_size} grids "
+                         f"({cells} cells): evaluate it on a task of its own grid size")
+
+
 def evaluate_stitching(model: Predictor, task: Task, n_episodes: int = 200, seed: int = 0,
                        deterministic: bool = False, progress_bar: bool = False,
                        splits: Sequence[str] = SPLITS) -> dict[str, Any]:
@@ -93,7 +108,15 @@ def evaluate_stitching(model: Predictor, task: Task, n_episodes: int = 200, seed
     when both splits are evaluated. Each split keeps its own seed (:func:`split_seed`), so evaluating
     one split draws the same episodes as evaluating both. A tuning run evaluates the train
     split alone, so that the test split is never seen while hyperparameters are chosen.
+
+    Raises
+    ------
+    TypeError
+        ``task`` is not a :class:`~envs.tasks.Task` (a task id string, say).
+    ValueError
+        The model's observations are not the task's grid.
     """
+    check_model_fits_task(model, task)
     results: dict[str, Any] = {
         split: rollout_split(model, task.config(split), n_episodes, split_seed(seed, split), deterministic,
                              progress_bar)

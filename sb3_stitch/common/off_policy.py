@@ -9,7 +9,12 @@ update, Polyak target update), logging and the save parameters. An algorithm add
 from __future__ import annotations
 
 import inspect
+import json
+import os
+import zipfile
 from abc import abstractmethod
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -21,7 +26,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, GoalReplaySamples
+from sb3_stitch.common.buffers import GOAL_SOURCES, GoalRelabelingReplayBuffer, GoalReplaySamples
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.spaces import check_goal_observation, check_goal_spaces
 from sb3_stitch.config import check_finite, constructor_parameters
@@ -143,6 +148,12 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         if not 0.0 < gamma < 1.0:
             raise ValueError(f"gamma must be in (0, 1), got {gamma}")
         check_device(device)
+        if goal_mixture is not None and not isinstance(goal_mixture, Mapping):
+            raise ConfigError(f"goal_mixture must map goal sources {list(GOAL_SOURCES)} to fractions, e.g. "
+                              f"{{'future': 1.0}}, or be None for the default; got {goal_mixture!r}")
+        if env is None and _init_setup_model:  # only load() builds a model without an env
+            raise ConfigError("env must be a GoalEnv VecEnv, e.g. envs.make_task('quarters').make_vec_env("
+                              "'train', n_envs=64), or a registered BoxMoving id; got None")
         if env is not None:
             # Checked before SB3's own action-space assert, whose bare AssertionError names nothing.
             env = maybe_make_env(env, verbose)
@@ -370,6 +381,23 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
                 self.ep_success_buffer.append(info["is_success"])
 
     # -------------------------------------------------------------------------- save / load
+    @classmethod
+    def load(cls, path, env: GymEnv | None = None, device: th.device | str = "auto", custom_objects=None,
+             print_system_info: bool = False, force_reset: bool = True, **kwargs):
+        """SB3's ``load``, after checking that the file holds a model of this class.
+
+        SB3 would build this class's policy and fail on the other algorithm's weights with a
+        ``state_dict`` error that names neither class. Only another sb3-stitch algorithm's policy is
+        refused: a custom policy class may live anywhere.
+        """
+        saved = saved_policy_module(path) or ""
+        expected = cls.policy_aliases["MultiInputPolicy"].__module__
+        if saved.startswith("sb3_stitch.") and saved != expected:
+            raise ValueError(f"{path} holds a model whose policy comes from {saved}, not a {cls.__name__} "
+                             f"model ({expected}): load it with its own class (config.yml's algo_class)")
+        return super().load(path, env=env, device=device, custom_objects=custom_objects,
+                            print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+
     def _excluded_save_params(self) -> list[str]:
         # The Polyak aliases are lists of the policy's own parameters: saved, they would store the
         # critic twice more in model.zip (they are rebuilt by _setup_model on load).
@@ -378,6 +406,22 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer", "policy.temperature_optimizer"], []
+
+
+def saved_policy_module(path: Any) -> str | None:
+    """The module of the policy class a saved model's ``data`` names; None for what it cannot read
+    (a file object, a file that is not a zip: SB3's ``load`` reports those)."""
+    if not isinstance(path, (str, os.PathLike)):
+        return None
+    path = Path(path)
+    path = path if path.is_file() else path.with_name(f"{path.name}.zip")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    policy = data.get("policy_class")
+    return policy.get("__module__") if isinstance(policy, dict) else None
 
 
 def check_device(device: th.device | str) -> None:
