@@ -457,3 +457,76 @@ def test_drawing_a_flat_observation_says_how_to_reshape_it(draw):
                                          r"\(16,\); reshape a flat observation with .reshape\(4, 4\)"):
         getattr(envs, draw)(flat)
     assert getattr(envs, draw)(flat.reshape(4, 4)) is not None
+
+
+# ----------------------------------------------------------------- a CLI that scripts (issue 28)
+def test_tasks_lists_every_paper_task_with_its_gym_ids(capsys):
+    import json
+
+    from envs import PAPER_TASKS
+
+    assert main(["tasks", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [row["task_id"] for row in rows] == list(PAPER_TASKS)
+    assert rows[0] == {"task_id": "quarters-g4-b1", "regime": "quarters", "grid_size": 4, "n_boxes": 1,
+                       "n_on_target": None, "gym_ids": ["BoxMoving-quarters-g4-b1-train-v0",
+                                                        "BoxMoving-quarters-g4-b1-test-v0"]}
+    assert main(["tasks"]) == 0
+    assert "BoxMoving-few_to_many-g5-b3-m1-test-v0" in capsys.readouterr().out  # unfolded at 80 columns
+
+
+def test_runs_lists_run_directories_with_state_steps_and_success(finished_run, capsys):
+    import json
+
+    assert main(["runs", str(finished_run.parents[2]), "--json"]) == 0
+    [row] = json.loads(capsys.readouterr().out)
+    assert row["run_dir"] == str(finished_run) and row["algo"] == "gcdqn_td" and row["seed"] == 0
+    assert row["state"] == "complete" and row["env_steps"] == row["total"] == 400
+    assert 0.0 <= row["train_success"] <= 1.0 and 0.0 <= row["test_success"] <= 1.0
+    assert main(["runs", str(finished_run)]) == 0 and "complete" in capsys.readouterr().out
+
+
+def test_runs_names_a_root_without_runs(tmp_path, capsys):
+    assert main(["runs", str(tmp_path)]) == 2
+    assert f"no run directory (holding config.yml) under {tmp_path}" in capsys.readouterr().err
+
+
+def test_eval_prints_json_or_csv_for_scripts(finished_run, capsys):
+    import json
+
+    assert main(["eval", str(finished_run), "--episodes", "2", "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["task_id"] == "quarters-g4-b1" and document["episodes"] == 2
+    assert set(document["splits"]) == {"train", "test"} and "success" in document["splits"]["test"]
+    assert document["gap"] == document["splits"]["train"]["success"] - document["splits"]["test"]["success"]
+    assert main(["eval", str(finished_run), "--episodes", "2", "--split", "test", "--csv"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "split,metric,value" and lines[1].startswith("test,success,")
+
+
+def test_progress_bars_are_drawn_on_a_terminal_only(monkeypatch):
+    import sys
+
+    from sb3_stitch.cli.options import show_progress
+
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: False)
+    assert not show_progress()
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True)
+    assert show_progress() and not show_progress(requested=False)
+
+
+def test_the_last_progress_row_says_its_step(finished_run):
+    import csv
+
+    with (finished_run / "progress.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert rows[-1]["time/total_timesteps"] == "400" and rows[-1]["eval/train/success"] != ""
+
+
+def test_the_checkpoint_rounding_notice_is_only_for_a_value_the_user_gave(tmp_path, capsys):
+    argv = ["train", "--conf", tiny_conf(tmp_path), "--eval-freq", "300", "--eval-episodes", "2",
+            "--no-progress-bar"]
+    assert main([*argv, "--run-dir", str(tmp_path / "a")]) == 0
+    assert "--checkpoint-freq" not in capsys.readouterr().out  # derived from --eval-freq 300: silent
+    assert main([*argv, "--run-dir", str(tmp_path / "b"), "--checkpoint-freq", "300"]) == 0
+    assert "--checkpoint-freq 300 is rounded up to 400 env steps" in capsys.readouterr().out

@@ -79,9 +79,13 @@ def assert_same_run(reference: Path, resumed: Path) -> None:
         else:
             assert value == actual[key], f"{key} differs after resuming"
     assert (reference / "evaluations.csv").read_bytes() == (resumed / "evaluations.csv").read_bytes()
-    logged = pd.read_csv(resumed / "progress.csv")["time/total_timesteps"]
-    assert logged.is_unique, "progress.csv repeats a row"
+    progress = pd.read_csv(resumed / "progress.csv")
+    # One row per rollout (they have time/fps), then the closing update and evaluation at the last step.
+    rollout_rows = progress.dropna(subset=["time/fps"])["time/total_timesteps"]
+    assert rollout_rows.is_unique, "progress.csv repeats a row"
+    logged = progress["time/total_timesteps"]
     assert logged.equals(pd.read_csv(reference / "progress.csv")["time/total_timesteps"])
+    assert logged.iloc[-1] == 800  # the closing row says its step too
     state = read_run_state(resumed)
     assert state.state == "complete" and state.num_timesteps == 800
 

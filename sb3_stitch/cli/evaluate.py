@@ -7,6 +7,8 @@ on any run, whichever algorithm produced it.
 from __future__ import annotations
 
 import argparse
+import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +19,10 @@ from envs import SPLITS, save_gif
 from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
 from envs.config import EnvConfig
 from sb3_stitch import runs
-from sb3_stitch.cli.options import at_most, non_negative_int, output_file, positive_int, report_error
+from sb3_stitch.cli.options import (at_most, non_negative_int, output_file, positive_int, report_error,
+                                    show_progress)
 from sb3_stitch.cli.tables import print_results
-from sb3_stitch.common.evaluation import evaluate_stitching
+from sb3_stitch.common.evaluation import evaluate_stitching, evaluation_rows
 from sb3_stitch.common.rollouts import rollout
 
 BOTH = "both"
@@ -43,6 +46,12 @@ def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
                         help="steps per episode instead of the run's task's, on the same start states: "
                              "whether more time turns test failures into successes")
     parser.add_argument("--device", default="auto", help="torch device")
+    output = parser.add_mutually_exclusive_group()
+    output.add_argument("--json", action="store_true",
+                        help="print the results as one JSON object (for scripts) instead of the table")
+    output.add_argument("--csv", action="store_true",
+                        help="print the results as CSV rows split,metric,value (evaluations.csv's columns) "
+                             "instead of the table")
     return parser
 
 
@@ -69,8 +78,29 @@ def announce_source(model: Any, console: Console) -> None:
         console.print(f"Using the {source}", markup=False, highlight=False, soft_wrap=True)
 
 
+def results_json(results: dict[str, Any], config: dict[str, Any], args: argparse.Namespace,
+                 episode_length: int) -> str:
+    """The results of ``eval --json``: the run, the settings and every split's metrics (NaN as null)."""
+    splits = {split: {metric: None if math.isnan(value) else value
+                      for metric, value in result.as_dict().items()}
+              for split, result in results.items() if split in SPLITS}
+    document = {"run_dir": str(args.run_dir), "algo": config["algo"], "task_id": config["task_id"],
+                "seed": config["seed"], "episodes": args.episodes, "eval_seed": args.seed,
+                "deterministic": args.deterministic, "episode_length": episode_length, "splits": splits,
+                "gap": results.get("gap")}
+    return json.dumps(document, indent=2)
+
+
+def results_csv(results: dict[str, Any]) -> str:
+    """The results of ``eval --csv``: evaluations.csv's rows without the step column."""
+    rows = evaluation_rows(results, timesteps=0)
+    lines = [f"{row['split']},{row['metric']},{row['value']}" for row in rows]
+    return "\n".join(["split,metric,value", *lines])
+
+
 def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
-    console = console or Console()
+    # With --json / --csv stdout holds the data alone; notes (an interrupted run's model) go to stderr.
+    console = console or Console(stderr=args.json or args.csv)
     try:
         config, task, model = runs.load_run(args.run_dir, args.device)
     except (FileNotFoundError, ValueError) as error:
@@ -78,8 +108,13 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
     announce_source(model, console)
     if args.episode_length is not None:
         task = task.with_episode_length(args.episode_length)
-    results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic, progress_bar=True,
+    results = evaluate_stitching(model, task, args.episodes, args.seed, args.deterministic,
+                                 progress_bar=show_progress(),
                                  splits=SPLITS if args.split == BOTH else [args.split])
+    if args.json or args.csv:
+        print(results_json(results, config, args, task.train.episode_length) if args.json
+              else results_csv(results))
+        return 0
     horizon = "" if args.episode_length is None else f", {task.train.episode_length} steps per episode"
     print_results(results, f"{config['algo']} on {config['task_id']} (seed {config['seed']}): "
                            f"{args.episodes} episodes per split{horizon}", console)

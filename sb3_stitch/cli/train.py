@@ -23,7 +23,8 @@ from tqdm import TqdmExperimentalWarning
 from envs import REGIMES, SPLITS, Task, env_id, make_task
 from sb3_stitch import ALGORITHMS, StitchingEvalCallback
 from sb3_stitch import runs
-from sb3_stitch.cli.options import non_negative_int, num_threads, output_dir, positive_int, report_error
+from sb3_stitch.cli.options import (non_negative_int, num_threads, output_dir, positive_int, report_error,
+                                    show_progress)
 from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.buffers import check_buffer_fits
@@ -222,14 +223,15 @@ def resolve_device(device: str, console: Console) -> str:
     return device
 
 
-def whole_rollouts(steps: int, rollout: int, option: str, console: Console) -> int:
-    """``steps`` rounded up to whole rollouts, with a notice when that changes it.
+def whole_rollouts(steps: int, rollout: int, option: str, console: Console | None) -> int:
+    """``steps`` rounded up to whole rollouts, with a notice on ``console`` when that changes it.
 
     SB3 collects a whole rollout (``train_freq`` steps of every env) before it checks the total, so a
-    total that is not a multiple would silently become the next one.
+    total that is not a multiple would silently become the next one. ``console=None`` rounds a value
+    the user did not give (one derived from others) without a notice about an option never passed.
     """
     rounded = -(-steps // rollout) * rollout
-    if rounded != steps:
+    if rounded != steps and console is not None:
         console.print(f"{option} {steps:,} is rounded up to {rounded:,} env steps (whole rollouts of "
                       f"{rollout:,} = train_freq x n_envs steps)",
                       soft_wrap=True, markup=False, highlight=False)
@@ -348,7 +350,8 @@ def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
     eval_freq = args.eval_freq or max(request.n_timesteps // N_EVALUATIONS, 1)
     checkpoint_freq = eval_freq if args.checkpoint_freq is None else args.checkpoint_freq
     if checkpoint_freq:
-        checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq", console)
+        checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq",
+                                         console if args.checkpoint_freq is not None else None)
     config = run_config(request, model, eval_freq, args.eval_episodes, checkpoint_freq, args.track_pairs,
                         args.variant, check_splits(args.eval_splits))
     run_dir = runs.run_dir_of(args.run_dir, config["algo"], request.task, request.seed, args.variant)
@@ -438,7 +441,7 @@ def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
             session = _resume(args, console) if args.resume is not None else _start(args, console)
         except (ConfigError, ValueError, FileNotFoundError) as error:
             return report_error("train", error)
-        return _train(session, signals, console, progress_bar=not args.no_progress_bar)
+        return _train(session, signals, console, progress_bar=show_progress(not args.no_progress_bar))
 
 
 def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
@@ -475,6 +478,7 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
     if signals.received is not None and model.num_timesteps < total:
         return _stop(session, signals, console)
     if model.logger.name_to_value:  # the final evaluation, recorded after the last periodic dump
+        model.logger.record("time/total_timesteps", model.num_timesteps)  # so the row says its step
         model.logger.dump(model.num_timesteps)
     if session.checkpoints_enabled:  # so that --resume --timesteps can extend the finished run
         session.checkpointer.save()
