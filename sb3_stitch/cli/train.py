@@ -23,9 +23,11 @@ from tqdm import TqdmExperimentalWarning
 from envs import REGIMES, SPLITS, Task, env_id, make_task
 from sb3_stitch import ALGORITHMS, StitchingEvalCallback
 from sb3_stitch import runs
-from sb3_stitch.cli.options import non_negative_int, positive_int, report_error
+from sb3_stitch.cli.options import (non_negative_int, num_threads, output_dir, positive_int, report_error,
+                                    show_progress)
 from sb3_stitch.cli.signals import StopOnSignals
 from sb3_stitch.cli.tables import print_results
+from sb3_stitch.common.buffers import check_buffer_fits
 from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
 from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.networks import PRECISIONS
@@ -36,9 +38,10 @@ from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING,
                                          write_run_state)
 from sb3_stitch.common.tracker import SupportTracker
 from sb3_stitch.config import (
-    SCALES, ConfigError, apply_overrides, check_section, config_path, constructor_parameters,
+    SCALES, apply_overrides, check_section, config_path, constructor_parameters,
     load_config_file, model_kwargs, parse_params, select_section,
 )
+from sb3_stitch.errors import CheckpointError, ConfigError, TrainingDivergedError
 
 N_EVALUATIONS = 10  # evaluations during training when --eval-freq is not given (the last at the end)
 EVAL_SEED_OFFSET = 10_000  # evaluation layouts are drawn from a stream the training envs never use
@@ -99,7 +102,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="also record (state, goal) pairs in train_support.npz")
     parser.add_argument("--device", default="auto",
                         help="torch device; auto takes a CUDA GPU where there is one, else the CPU")
-    parser.add_argument("--num-threads", type=positive_int, default=1,
+    parser.add_argument("--num-threads", type=num_threads, default=1,
                         help="torch CPU threads; small critics train fastest on one (idle OpenMP threads "
                              "spin and steal shared cores)")
     parser.add_argument("--params", nargs="+", default=[], metavar="KEY=VALUE",
@@ -117,11 +120,11 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
 
 
 def variant_name(text: str) -> str:
-    """A variant name usable as one directory level."""
-    if not text or text in (".", "..") or "/" in text or text.startswith("seed_"):
-        raise argparse.ArgumentTypeError(f"must be a plain directory name (no '/', not 'seed_*'), "
-                                         f"got {text!r}")
-    return text
+    """A variant name usable as one directory level (:func:`sb3_stitch.runs.check_path_part`)."""
+    try:
+        return runs.check_path_part(text, "the variant")
+    except ConfigError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 @dataclass
@@ -172,6 +175,11 @@ def resolve_section(args: argparse.Namespace) -> tuple[Task, Path, str, dict[str
     check_section(algo_class, section, f"{conf} [{name}]")
     if "n_timesteps" not in section:
         raise ConfigError(f"{conf} [{name}]: n_timesteps is missing (set it there or pass --timesteps)")
+    buffer_size = section.get("buffer_size", constructor_parameters(algo_class)["buffer_size"].default)
+    try:  # before the envs are built: n_envs alone may not fit either
+        check_buffer_fits(task.make_env("train").observation_space, buffer_size, section.get("n_envs", 1))
+    except ConfigError as error:
+        raise ConfigError(f"{conf} [{name}]: {error}") from None
     return task, Path(conf), name, section
 
 
@@ -215,14 +223,15 @@ def resolve_device(device: str, console: Console) -> str:
     return device
 
 
-def whole_rollouts(steps: int, rollout: int, option: str, console: Console) -> int:
-    """``steps`` rounded up to whole rollouts, with a notice when that changes it.
+def whole_rollouts(steps: int, rollout: int, option: str, console: Console | None) -> int:
+    """``steps`` rounded up to whole rollouts, with a notice on ``console`` when that changes it.
 
     SB3 collects a whole rollout (``train_freq`` steps of every env) before it checks the total, so a
-    total that is not a multiple would silently become the next one.
+    total that is not a multiple would silently become the next one. ``console=None`` rounds a value
+    the user did not give (one derived from others) without a notice about an option never passed.
     """
     rounded = -(-steps // rollout) * rollout
-    if rounded != steps:
+    if rounded != steps and console is not None:
         console.print(f"{option} {steps:,} is rounded up to {rounded:,} env steps (whole rollouts of "
                       f"{rollout:,} = train_freq x n_envs steps)",
                       soft_wrap=True, markup=False, highlight=False)
@@ -331,6 +340,7 @@ def _session(request: TrainRequest, config: dict[str, Any], run_dir: Path, devic
 
 def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
     """A new run from the command line."""
+    output_dir(args.run_dir, "--run-dir")
     device = resolve_device(args.device, console)
     request = resolve(args)
     model = build_model(request, device)
@@ -340,7 +350,8 @@ def _start(args: argparse.Namespace, console: Console) -> TrainingSession:
     eval_freq = args.eval_freq or max(request.n_timesteps // N_EVALUATIONS, 1)
     checkpoint_freq = eval_freq if args.checkpoint_freq is None else args.checkpoint_freq
     if checkpoint_freq:
-        checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq", console)
+        checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq",
+                                         console if args.checkpoint_freq is not None else None)
     config = run_config(request, model, eval_freq, args.eval_episodes, checkpoint_freq, args.track_pairs,
                         args.variant, check_splits(args.eval_splits))
     run_dir = runs.run_dir_of(args.run_dir, config["algo"], request.task, request.seed, args.variant)
@@ -375,7 +386,10 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
         raise ConfigError(f"run {run_dir} is {state.describe()}: it cannot be resumed while it runs")
     device = resolve_device(args.device, console)
     request = request_from_config(config)
-    checkpoint = latest_checkpoint(Path(run_dir) / runs.CHECKPOINT_DIR)
+    try:
+        checkpoint = latest_checkpoint(Path(run_dir) / runs.CHECKPOINT_DIR, strict=True)
+    except CheckpointError as error:
+        raise _cannot_continue(run_dir, error) from None
     done = checkpoint.num_timesteps if checkpoint is not None else 0
     if checkpoint is None and state is not None and state.num_timesteps > 0:
         raise ConfigError(f"run {run_dir} is {state.describe()} but holds no complete checkpoint "
@@ -400,8 +414,18 @@ def _resume(args: argparse.Namespace, console: Console) -> TrainingSession:
                                                        console)
         config["checkpoint"] = checkpoint_settings(freq)
     config["n_timesteps"] = request.n_timesteps
+    try:  # a state.pkl that matches its manifest but not the format fails as it loads
+        session = _session(request, config, Path(run_dir), device, model=model, checkpoint=checkpoint)
+    except CheckpointError as error:
+        raise _cannot_continue(run_dir, error) from None
     runs.write_config(run_dir, config)
-    return _session(request, config, Path(run_dir), device, model=model, checkpoint=checkpoint)
+    return session
+
+
+def _cannot_continue(run_dir: Path, error: CheckpointError) -> CheckpointError:
+    """Why a run with an unusable checkpoint cannot be resumed, keeping the run (never --overwrite)."""
+    return CheckpointError(f"run {run_dir} cannot continue: {error}. The run is kept as it is (sb3-stitch "
+                           f"eval reads its newest model); train again into another --run-dir or --seed")
 
 
 def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
@@ -417,7 +441,7 @@ def run_train(args: argparse.Namespace, console: Console | None = None) -> int:
             session = _resume(args, console) if args.resume is not None else _start(args, console)
         except (ConfigError, ValueError, FileNotFoundError) as error:
             return report_error("train", error)
-        return _train(session, signals, console, progress_bar=not args.no_progress_bar)
+        return _train(session, signals, console, progress_bar=show_progress(not args.no_progress_bar))
 
 
 def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
@@ -444,6 +468,8 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
                 model.learn(total - model.num_timesteps, callback=[session.evaluation, session.support,
                                                                    session.checkpointer],
                             progress_bar=progress_bar, reset_num_timesteps=session.resumed_from is None)
+        except TrainingDivergedError as error:
+            return _diverged(session, error)
         except Exception as error:
             write_run_state(run_dir, FAILED, model.num_timesteps, total,
                             error=f"{type(error).__name__}: {error}")
@@ -452,6 +478,7 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
     if signals.received is not None and model.num_timesteps < total:
         return _stop(session, signals, console)
     if model.logger.name_to_value:  # the final evaluation, recorded after the last periodic dump
+        model.logger.record("time/total_timesteps", model.num_timesteps)  # so the row says its step
         model.logger.dump(model.num_timesteps)
     if session.checkpoints_enabled:  # so that --resume --timesteps can extend the finished run
         session.checkpointer.save()
@@ -462,6 +489,23 @@ def _train(session: TrainingSession, signals: StopOnSignals, console: Console,
                   f"{title}: {model.num_timesteps:,} env steps in {seconds:.0f} s", console)
     console.print(f"Run directory: {run_dir}", markup=False, highlight=False, soft_wrap=True)
     return 0
+
+
+def _diverged(session: TrainingSession, error: TrainingDivergedError) -> int:
+    """A run whose loss became non-finite: marked failed, pointing to its last finite checkpoint.
+
+    The NaN weights are not saved (no ``model.zip``, no new checkpoint): the last checkpoint is the
+    newest finite model. Resuming would diverge again with the same config, so the hint is to change it.
+    """
+    last = session.checkpointer.last or session.resumed_from
+    where = (f"the last finite checkpoint is {last.path} at {last.num_timesteps:,} env steps"
+             if last is not None else "no checkpoint was written before it")
+    message = f"{error}; {where}"
+    write_run_state(session.run_dir, FAILED, session.model.num_timesteps, session.request.n_timesteps,
+                    error=f"{type(error).__name__}: {message}")
+    session.model.logger.close()
+    return report_error("train", f"{message}. Train again with a changed config (e.g. --params "
+                                 f"learning_rate=...) and --overwrite, or into another --run-dir")
 
 
 def _stop(session: TrainingSession, signals: StopOnSignals, console: Console) -> int:

@@ -35,9 +35,9 @@ from typing import Any
 from envs import make_task, task_from_id
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli.train import add_train_arguments, algorithms_with, resolve
-from sb3_stitch.config import ConfigError
 from sb3_stitch.config import read_yaml
-from sb3_stitch.runs import DEFAULT_VARIANT, algo_label
+from sb3_stitch.errors import ConfigError, SpecError
+from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, check_path_part
 
 SPEC_KEYS = ("name", "description", "base", "axes", "groups")
 AXES = ("algo", "conf", "task", "critic", "variant", "seed", "timesteps")
@@ -47,10 +47,6 @@ SWEEP_OPTIONS = frozenset({"algo", "target", "task", "grid_size", "n_boxes", "n_
                            "seed", "params", "variant", "run_dir", "resume", "overwrite",
                            "no_progress_bar"})
 TASK_OPTIONS = {"grid_size": "--grid-size", "n_boxes": "--n-boxes", "n_on_target": "--n-on-target"}
-
-
-class SpecError(ConfigError):
-    """A sweep spec that cannot be run (the message names the key)."""
 
 
 @dataclass(frozen=True)
@@ -128,6 +124,7 @@ def _axis_values(name: str, values: Any, where: str) -> list[Any] | dict[str, An
             raise SpecError(f"{where}.variant must map variant names to overrides (or list names), "
                             f"got {values!r}")
         for variant, overrides in values.items():
+            check_path_part(variant, f"{where}.variant: a variant name", SpecError)
             if overrides is not None and not isinstance(overrides, Mapping):
                 raise SpecError(f"{where}.variant.{variant} must be a mapping of overrides, "
                                 f"got {overrides!r}")
@@ -142,6 +139,9 @@ def _axis_values(name: str, values: Any, where: str) -> list[Any] | dict[str, An
 def load_spec(path: str | Path, out: str | Path | None = None) -> Sweep:
     """Read, expand and check the spec at ``path``; trials run under ``out`` (default ``runs/<name>``)."""
     path = Path(path)
+    if path.is_dir():
+        raise SpecError(f"sweep spec {path} is a directory; give a YAML spec file (e.g. "
+                        f"zoo_configs/sweeps/comparison.yml)")
     if not path.is_file():
         raise SpecError(f"sweep spec {path} does not exist")
     spec = read_yaml(path)
@@ -155,9 +155,7 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
     unknown = sorted(set(spec) - set(SPEC_KEYS))
     if unknown:
         raise SpecError(f"{where}: unknown keys {unknown}; valid keys: {list(SPEC_KEYS)}")
-    name = spec.get("name")
-    if not isinstance(name, str) or not name or "/" in name:
-        raise SpecError(f"{where}: name must be a non-empty string without '/', got {name!r}")
+    name = check_path_part(spec.get("name"), f"{where}: name", SpecError)
     out = Path(out) if out is not None else Path("runs") / name
     actions = _train_options()
     base = spec.get("base") or {}
