@@ -195,7 +195,8 @@ class CategoricalInput(NamedTuple):
         if self.empty is None:
             return gathered + bias
         empty_rows = expanded[:, :self.n_cells * N_CODES:N_CODES]  # each cell's code-0 row
-        return torch.baddbmm(bias, self.empty.expand(len(expanded), *self.empty.shape), empty_rows).add_(gathered)
+        empty = self.empty.expand(len(expanded), *self.empty.shape)
+        return torch.baddbmm(bias, empty, empty_rows).add_(gathered)
 
 
 class _GatherSum(torch.autograd.Function):
@@ -337,7 +338,8 @@ class GridEncoding(nn.Module):
         empty = None
         if table is None or bool(table[0].any()):  # code 0 has features: empty cells add their row
             empty = (~gathered[:, :n_cells]).to(torch.float32)
-        return CategoricalInput(slots[gathered], counts, torch.cumsum(counts, 0) - counts, empty, n_cells, table)
+        return CategoricalInput(slots[gathered], counts, torch.cumsum(counts, 0) - counts, empty, n_cells,
+                                table)
 
     def extra_repr(self) -> str:
         return f"encoding={self.encoding!r}"
