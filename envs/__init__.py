@@ -4,7 +4,9 @@ Importing this package registers the gymnasium ids:
 
 - ``BoxMoving-v0``: any configuration through kwargs (see :class:`envs.config.EnvConfig`);
 - ``BoxMoving-<task id>-<split>-v0`` for the paper's set-ups in :data:`envs.tasks.PAPER_TASKS`, e.g.
-  ``BoxMoving-quarters-g4-b1-train-v0`` or ``BoxMoving-few_to_many-g5-b3-m1-test-v0``.
+  ``BoxMoving-quarters-g4-b1-train-v0`` (Quarters as the paper's authors ran it, no training filter)
+  or ``BoxMoving-few_to_many-g5-b3-m1-test-v0``, and each Quarters set-up's filtered ablation,
+  ``BoxMoving-quarters-g4-b1-filtered-train-v0``.
 
 Each id has a ``vector_entry_point``, so ``gymnasium.make_vec(id, num_envs=...)`` steps all envs as
 arrays.

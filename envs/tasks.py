@@ -15,6 +15,9 @@ from envs.config import EnvConfig
 
 REGIMES = ("no_stitching", "quarters", "few_to_many")
 SPLITS = ("train", "test")
+# The task-id part of a Quarters task trained with the filter (``quarters-g6-b4-filtered``): the
+# ablation, and every Quarters run of this repository before the filter became an option.
+FILTERED_SUFFIX = "filtered"
 
 
 @dataclass(frozen=True)
@@ -37,7 +40,8 @@ class Task:
 
     @property
     def task_id(self) -> str:
-        """A short readable id, e.g. ``few_to_many-g5-b3-m1`` or ``quarters-g4-b1``."""
+        """A short readable id, e.g. ``few_to_many-g5-b3-m1``, ``quarters-g4-b1`` or, with the training
+        filter, ``quarters-g4-b1-filtered``."""
         p = dict(self.params)
         parts = [self.regime, f"g{p['grid_size']}", f"b{p['n_boxes']}"]
         if self.regime == "few_to_many":
@@ -46,6 +50,8 @@ class Task:
             parts.append(f"q{p['quarter_size']}")
         if p.get("episode_length", 100) != 100:
             parts.append(f"T{p['episode_length']}")
+        if p.get("quarter_filter"):
+            parts.append(FILTERED_SUFFIX)
         return "-".join(parts)
 
     def with_episode_length(self, episode_length: int) -> Task:
@@ -73,12 +79,16 @@ class Task:
 
 
 def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: int | None = None,
-              quarter_size: int | None = None, episode_length: int = 100) -> Task:
+              quarter_size: int | None = None, episode_length: int = 100, quarter_filter: bool = False) -> Task:
     """Build the train/test pair of a stitching regime.
 
     - ``no_stitching``: every box moves, train == test.
-    - ``quarters``: train moves boxes between adjacent quarters (with the allowed-region filter), test
-      between diagonal quarters (no filter). Needs an even grid and ``n_boxes <= quarter_size ** 2``.
+    - ``quarters``: train moves boxes between adjacent quarters, test between diagonal quarters. Needs
+      an even grid and ``n_boxes <= quarter_size ** 2``. ``quarter_filter=True`` truncates a training
+      episode when the agent leaves the two quarters' bounding rectangle (the test split never is).
+      It is off by default because the paper's authors ran their exact-stitching agents without it
+      (their launch scripts pass no filtering flag), so the agents roam the whole board in training;
+      with it the task id ends in ``-filtered``.
     - ``few_to_many``: train with ``n_on_target`` of the ``n_boxes`` boxes already on their targets,
       test with none (``1 <= n_on_target < n_boxes``).
     """
@@ -89,13 +99,17 @@ def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: in
         raise ValueError(f"n_on_target applies to regime='few_to_many' only, got regime={regime!r}")
     if regime != "quarters" and quarter_size is not None:
         raise ValueError(f"quarter_size applies to regime='quarters' only, got regime={regime!r}")
+    if not isinstance(quarter_filter, bool):
+        raise ValueError(f"quarter_filter must be True or False, got {quarter_filter!r}")
+    if regime != "quarters" and quarter_filter:
+        raise ValueError(f"quarter_filter applies to regime='quarters' only, got regime={regime!r}")
     params: dict[str, Any] = {"grid_size": grid_size, "n_boxes": n_boxes, "episode_length": episode_length}
     if regime == "no_stitching":
         train = test = EnvConfig(n_boxes=n_boxes, **common)
     elif regime == "quarters":
-        params["quarter_size"] = quarter_size
+        params.update(quarter_size=quarter_size, quarter_filter=quarter_filter)
         quarters = {"generator": "quarters", "n_boxes": n_boxes, "quarter_size": quarter_size, **common}
-        train = EnvConfig(quarter_pairs="adjacent", quarter_filter=True, **quarters)
+        train = EnvConfig(quarter_pairs="adjacent", quarter_filter=quarter_filter, **quarters)
         test = EnvConfig(quarter_pairs="diagonal", quarter_filter=False, **quarters)
     else:
         n_on_target = 1 if n_on_target is None else n_on_target
@@ -108,12 +122,13 @@ def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: in
     return Task(regime, tuple(params.items()), train, test)
 
 
-# The paper's set-ups, named by task id (also registered as gymnasium ids, see envs/__init__.py).
+# The paper's set-ups, named by task id (also registered as gymnasium ids, see envs/__init__.py), and
+# beside each Quarters one its filtered ablation (``-filtered``).
 PAPER_TASKS: dict[str, Task] = {
     task.task_id: task
     for task in [
-        make_task("quarters", 4, 1),
-        *[make_task("quarters", 6, n) for n in (1, 2, 3, 4)],
+        *[make_task("quarters", grid, n, quarter_filter=filtered)
+          for grid, n in ((4, 1), (6, 1), (6, 2), (6, 3), (6, 4)) for filtered in (False, True)],
         make_task("few_to_many", 4, 3, 1),
         make_task("few_to_many", 5, 3, 1),
         make_task("few_to_many", 6, 3, 1),
@@ -125,13 +140,16 @@ PAPER_TASKS: dict[str, Task] = {
 
 
 def task_from_id(task_id: str) -> Task:
-    """Parse a task id (``regime-gN-bK[-mM][-qQ][-TL]``) back into a :class:`Task`."""
+    """Parse a task id (``regime-gN-bK[-mM][-qQ][-TL][-filtered]``) back into a :class:`Task`."""
     regime, *parts = task_id.split("-")
     keys = {"g": "grid_size", "b": "n_boxes", "m": "n_on_target", "q": "quarter_size", "T": "episode_length"}
-    kwargs: dict[str, int] = {}
+    kwargs: dict[str, Any] = {}
+    if parts and parts[-1] == FILTERED_SUFFIX:
+        parts, kwargs["quarter_filter"] = parts[:-1], True
     for part in parts:
         if not part or part[0] not in keys or not part[1:].isdigit():
             raise ValueError(f"cannot parse task id {task_id!r}: part {part!r} is not one of "
-                             f"g<grid> b<boxes> m<on target> q<quarter> T<episode length>")
+                             f"g<grid> b<boxes> m<on target> q<quarter> T<episode length>, "
+                             f"then {FILTERED_SUFFIX!r} for a filtered Quarters task")
         kwargs[keys[part[0]]] = int(part[1:])
     return make_task(regime, **kwargs)

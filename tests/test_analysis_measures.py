@@ -79,9 +79,11 @@ def test_filtered_quarters_reach_the_hand_counted_states() -> None:
     # 4x4, one box, regions are half grids: a box in a quarter lies in two halves, and with the step
     # that leaves a half (observed, then truncated) the agent reaches every cell but the opposite
     # corner: 16 box cells x 15 agent cells, plus the 16 cells where the agent carries the box.
-    train = make_task("quarters", 4, 1).train
+    train = make_task("quarters", 4, 1, quarter_filter=True).train
     assert reachable_state_count(train) == 16 * 15 + 16
     assert reachable_state_count(make_task("quarters", 4, 1).test) == state_count(4, 1, 1)
+    # Without the filter (the paper's set-up) training reaches every state of the grid.
+    assert reachable_state_count(make_task("quarters", 4, 1).train) == state_count(4, 1, 1)
 
 
 def test_coverage_counts_reachable_visited_states() -> None:
@@ -92,7 +94,7 @@ def test_coverage_counts_reachable_visited_states() -> None:
     result = coverage(support, config)
     assert result.n_reachable == 90 and result.n_visited == len(reachable[::3])
     assert result.fraction == pytest.approx(len(reachable[::3]) / 90)
-    quarters = make_task("quarters", 4, 1).train
+    quarters = make_task("quarters", 4, 1, quarter_filter=True).train
     support = SupportIndex(4)
     support.states.add(reachable_states(quarters)[:100])
     assert coverage(support, quarters).fraction == pytest.approx(100 / 256)
@@ -284,7 +286,7 @@ def test_few_to_many_is_closed_and_two_box_quarters_open_on_full_training_suppor
     core.reset()
     closed = closed_vs_open(core.grids(), full_training_support(few.train))
     assert closed.label == "closed" and closed.closed.all()
-    quarters = make_task("quarters", 6, 2)
+    quarters = make_task("quarters", 6, 2, quarter_filter=True)
     core = quarters.test.make_core(40, seed=0)
     core.reset()
     result = closed_vs_open(core.grids(), full_training_support(quarters.train))

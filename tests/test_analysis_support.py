@@ -265,7 +265,7 @@ class Recorder(VecEnvWrapper):
 
 def test_tracker_records_exactly_the_visited_states(tmp_path) -> None:
     # Quarters with the region filter and a short horizon: episodes end by truncation of both kinds.
-    task = make_task("quarters", 4, 1, episode_length=6)
+    task = make_task("quarters", 4, 1, episode_length=6, quarter_filter=True)
     env = Recorder(task.make_vec_env("train", n_envs=4, seed=0))
     tracker = SupportTracker(run_dir=tmp_path, track_pairs=True, buffer_size=37)
     model = DQN("MultiInputPolicy", env, buffer_size=500, learning_starts=10_000, seed=0)

@@ -104,6 +104,24 @@ def test_a_task_with_another_episode_length_keeps_its_splits_and_start_states(ta
         task.with_episode_length(0)
 
 
+def test_the_quarters_filter_is_off_by_default_and_named_in_the_id() -> None:
+    """The paper's authors trained Quarters without the filter; the filtered task is the ablation."""
+    plain, filtered = make_task("quarters", 6, 4), make_task("quarters", 6, 4, quarter_filter=True)
+    assert (plain.task_id, filtered.task_id) == ("quarters-g6-b4", "quarters-g6-b4-filtered")
+    assert not plain.train.level.filter_region and filtered.train.level.filter_region
+    assert plain.test == filtered.test and not filtered.test.level.filter_region
+    assert gym.make("BoxMoving-quarters-g6-b4-train-v0").unwrapped.config == plain.train
+    assert gym.make("BoxMoving-quarters-g6-b4-filtered-train-v0").unwrapped.config == filtered.train
+
+
+@pytest.mark.parametrize("task", [make_task("quarters", 4, 1, quarter_filter=True),
+                                  make_task("quarters", 8, 2, quarter_size=2, episode_length=50,
+                                            quarter_filter=True),
+                                  *PAPER_TASKS.values()], ids=lambda task: task.task_id)
+def test_task_ids_round_trip(task) -> None:
+    assert task_from_id(task.task_id) == task
+
+
 @pytest.mark.parametrize("name", PRESET_IDS)
 def test_gymnasium_make_preset(name: str) -> None:
     task_id, split = name.removeprefix("BoxMoving-").removesuffix("-v0").rsplit("-", 1)
@@ -548,6 +566,9 @@ def test_impossible_configurations(kwargs: dict[str, Any], match: str) -> None:
     (lambda: make_task("quarters", 4, 1, n_on_target=1), r"n_on_target applies to regime='few_to_many'"),
     (lambda: make_task("few_to_many", 4, 3, quarter_size=2), r"quarter_size applies to regime='quarters'"),
     (lambda: task_from_id("quarters-x4-b1"), r"cannot parse task id"),
+    (lambda: task_from_id("quarters-filtered-g4-b1"), r"then 'filtered' for a filtered Quarters task"),
+    (lambda: task_from_id("few_to_many-g4-b3-m1-filtered"), r"quarter_filter applies to regime='quarters'"),
+    (lambda: make_task("quarters", 4, 1, quarter_filter="yes"), r"quarter_filter must be True or False"),
     (lambda: make_task("quarters").config("validation"), r"split must be one of"),
     (lambda: BoxMovingVecEnv(0), r"n_envs must be a positive integer"),
     (lambda: BoxMovingVecEnv([]), r"n_envs must be a positive int or a non-empty list"),

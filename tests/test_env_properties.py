@@ -172,7 +172,7 @@ def test_few_to_many_task_pre_places_exactly(split: str, pre_placed: int) -> Non
 @pytest.mark.parametrize("split", ["train", "test"])
 def test_quarters_placement_and_pairs(n: int, q: int, n_boxes: int, split: str) -> None:
     k = 3000
-    config = make_task("quarters", n, n_boxes, quarter_size=q).config(split)
+    config = make_task("quarters", n, n_boxes, quarter_size=q, quarter_filter=True).config(split)
     core = config.make_core(k, seed=3)
     core.reset()
     grids = core.grids()
@@ -210,7 +210,8 @@ def test_quarters_placement_and_pairs(n: int, q: int, n_boxes: int, split: str) 
 @given(seed=st.integers(0, 2**32 - 1), q=st.sampled_from([2, 3]))
 def test_quarters_train_truncates_exactly_when_leaving_the_region(seed: int, q: int) -> None:
     n = 6
-    core = make_task("quarters", n, 1, quarter_size=q, episode_length=10_000).train.make_core(8, seed)
+    task = make_task("quarters", n, 1, quarter_size=q, episode_length=10_000, quarter_filter=True)
+    core = task.train.make_core(8, seed)
     core.reset()
     allowed = core.allowed.copy()
     actions = np.random.default_rng(seed).integers(0, 4, size=(100, 8))
@@ -233,8 +234,9 @@ def pairs_of(grids: np.ndarray, q: int) -> list[tuple[int, int]]:
 
 @pytest.mark.parametrize("config", [
     make_task("quarters", 6, 2, quarter_size=2, episode_length=10_000).test,
+    make_task("quarters", 6, 2, quarter_size=2, episode_length=10_000).train,
     EnvConfig(grid_size=6, generator="quarters", n_boxes=2, quarter_filter=False, episode_length=10_000),
-], ids=["test-split", "adjacent-unfiltered"])
+], ids=["test-split", "train-split", "adjacent-unfiltered"])
 def test_unfiltered_quarters_never_truncate(config: EnvConfig) -> None:
     n, q, k = config.grid_size, config.level.quarter_size, 64
     core = config.make_core(k, seed=4)
@@ -250,7 +252,7 @@ def test_unfiltered_quarters_never_truncate(config: EnvConfig) -> None:
 
 
 def test_quarters_single_env_ends_on_the_step_leaving_the_region() -> None:
-    env = make_task("quarters", 4, 1).make_env("train")
+    env = make_task("quarters", 4, 1, quarter_filter=True).make_env("train")
     grid = np.zeros((4, 4), dtype=np.int8)
     grid[0, 0], grid[0, 3] = 1, 2
     grid[1, 1] = 3  # box quarter TL, target quarter TR: the region is the top two rows
