@@ -128,7 +128,24 @@ def read_config(run_dir: str | Path, required: tuple[str, ...] = REQUIRED_KEYS) 
     missing = [key for key in required if key not in config]
     if missing:
         raise ValueError(f"{path} lacks the keys {missing} (it needs {list(required)})")
-    return config
+    return with_legacy_quarter_filter(config)
+
+
+def with_legacy_quarter_filter(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` naming the task its run trained on, also when it was written before the Quarters
+    filter became an option.
+
+    Until then every Quarters task truncated its training episodes when the agent left the two
+    quarters' bounding rectangle, and its ``task`` section had no ``quarter_filter`` key; the same
+    section now builds the unfiltered task (the paper's). Such a config gets ``quarter_filter: true``
+    and the filtered task id (``quarters-g6-b4-filtered``), so that every reader (analysis, ``eval``,
+    ``--resume``) rebuilds the task the run trained on. Other configs are returned as they are.
+    """
+    task = config.get("task")
+    if not isinstance(task, Mapping) or task.get("regime") != "quarters" or "quarter_filter" in task:
+        return config
+    task = {**task, "quarter_filter": True}
+    return {**config, "task": task, "task_id": make_task(**task).task_id}
 
 
 def algo_class_of(config: Mapping[str, Any]) -> type:
