@@ -58,6 +58,10 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--n-boxes", type=positive_int, default=1, help="number of boxes")
     parser.add_argument("--n-on-target", type=positive_int, default=None,
                         help="few_to_many only: boxes that start on their target in training; None means 1")
+    parser.add_argument("--quarter-filter", action="store_true",
+                        help="quarters only: truncate a training episode when the agent leaves the two "
+                             "quarters' bounding rectangle (task id ...-filtered: the ablation, and the "
+                             "earlier runs); without it the paper's set-up, as its authors ran it")
     parser.add_argument("--target", choices=TARGETS, default=None,
                         help=f"TD or MC critic target, for {', '.join(algorithms_with('target'))}; "
                              f"None keeps the config's")
@@ -146,7 +150,8 @@ def resolve_section(args: argparse.Namespace) -> tuple[Task, Path, str, dict[str
     applied to the file's section; ConfigError / ValueError name what is wrong. The section is what a
     tuned config committed from this run must hold (``analysis.experiments.tuned_section``).
     """
-    task = make_task(args.task, grid_size=args.grid_size, n_boxes=args.n_boxes, n_on_target=args.n_on_target)
+    task = make_task(args.task, grid_size=args.grid_size, n_boxes=args.n_boxes, n_on_target=args.n_on_target,
+                     quarter_filter=args.quarter_filter)
     algo_class = ALGORITHMS[args.algo]
     conf = args.conf if args.conf is not None else config_path(args.algo, args.scale, args.critic)
     name, section = select_section(load_config_file(conf), env_id(task, "train"), conf)

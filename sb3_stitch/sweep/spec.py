@@ -43,10 +43,12 @@ SPEC_KEYS = ("name", "description", "base", "axes", "groups")
 AXES = ("algo", "conf", "task", "critic", "variant", "seed", "timesteps")
 REQUIRED_AXES = ("algo", "task")
 # Train options a trial's axes or the sweep itself set: a spec's base must not.
-SWEEP_OPTIONS = frozenset({"algo", "target", "task", "grid_size", "n_boxes", "n_on_target", "conf", "critic",
-                           "seed", "params", "variant", "run_dir", "resume", "overwrite",
+SWEEP_OPTIONS = frozenset({"algo", "target", "task", "grid_size", "n_boxes", "n_on_target", "quarter_filter",
+                           "conf", "critic", "seed", "params", "variant", "run_dir", "resume", "overwrite",
                            "no_progress_bar"})
-TASK_OPTIONS = {"grid_size": "--grid-size", "n_boxes": "--n-boxes", "n_on_target": "--n-on-target"}
+# The task parameters a trial passes to sb3-stitch train, and their options (quarter_filter: a flag).
+TASK_OPTIONS = {"grid_size": "--grid-size", "n_boxes": "--n-boxes", "n_on_target": "--n-on-target",
+                "quarter_filter": "--quarter-filter"}
 
 
 class SpecError(ConfigError):
@@ -216,6 +218,13 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
     return Sweep(name, out, tuple(trials))
 
 
+def _task_option(key: str, value: Any) -> list[str]:
+    """The ``sb3-stitch train`` arguments that set task parameter ``key`` to ``value``."""
+    if isinstance(value, bool):  # a flag: given for True, left out for False
+        return [TASK_OPTIONS[key]] if value else []
+    return [TASK_OPTIONS[key], str(value)]
+
+
 def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: list[str], out: Path,
            where: str) -> Trial:
     label = str(combo["algo"])
@@ -229,15 +238,15 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: lis
     cli_task = {key: params[key] for key in TASK_OPTIONS if params.get(key) is not None}
     if make_task(task.regime, **cli_task).task_id != task_id:
         raise SpecError(f"{where}.task: {task_id!r} sets more than sb3-stitch train can pass (grid size, "
-                        f"boxes, boxes on target); use ids of the form regime-gN-bK[-mM], "
-                        f"e.g. {task.task_id.split('-q')[0]}")
+                        f"boxes, boxes on target, Quarters filter); use ids of the form "
+                        f"regime-gN-bK[-mM][-filtered], e.g. {task.task_id.split('-q')[0]}")
     seed = combo.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"{where}.seed: seeds are non-negative integers, got {seed!r}")
     variant = str(combo["variant"])
     argv = ["train", "--algo", algo, "--task", task.regime]
     for key, value in cli_task.items():
-        argv += [TASK_OPTIONS[key], str(value)]
+        argv += _task_option(key, value)
     if target is not None:
         argv += ["--target", target]
     if "conf" in combo:
