@@ -79,7 +79,8 @@ class Task:
 
 
 def make_task(regime: str, grid_size: int = 4, n_boxes: int = 1, n_on_target: int | None = None,
-              quarter_size: int | None = None, episode_length: int = 100, quarter_filter: bool = False) -> Task:
+              quarter_size: int | None = None, episode_length: int = 100,
+              quarter_filter: bool = False) -> Task:
     """Build the train/test pair of a stitching regime.
 
     - ``no_stitching``: every box moves, train == test.

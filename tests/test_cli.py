@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -17,15 +18,16 @@ import torch
 import yaml
 from PIL import Image
 
+from analysis import runs as analysis_runs
 from envs import SPLITS, make_task
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli import main
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments
-from sb3_stitch.cli.train import add_train_arguments, resolve
+from sb3_stitch.cli.train import add_train_arguments, request_from_config, resolve
 from sb3_stitch.common.evaluation import METRICS
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.config import CONFIG_DIR
-from sb3_stitch.runs import algo_class_of
+from sb3_stitch.runs import algo_class_of, load_run, read_config
 
 from algo_fixtures import TINY_CONFIG
 
@@ -145,6 +147,33 @@ def test_default_train_is_the_cpu_scale_main_job():
     assert (hyperparams["train_freq"], hyperparams["gradient_steps"]) == (100, 100)
 
 
+def test_quarter_filter_picks_the_filtered_task_and_its_section():
+    parser = add_train_arguments(argparse.ArgumentParser())
+    request = resolve(parser.parse_args(["--grid-size", "6", "--n-boxes", "4", "--quarter-filter"]))
+    assert request.task == make_task("quarters", 6, 4, quarter_filter=True)
+    assert request.task.task_id == "quarters-g6-b4-filtered"
+    assert request.section == "BoxMoving-quarters-g6-b4-filtered-train-v0"
+    assert resolve(parser.parse_args(["--grid-size", "6", "--n-boxes", "4"])).task.task_id == "quarters-g6-b4"
+
+
+def test_a_run_from_before_the_filter_option_reads_as_the_filtered_task(trained, tmp_path, capsys):
+    """An old Quarters config.yml has no quarter_filter: those runs trained with the filter."""
+    run_dir, _ = trained
+    old = tmp_path / "old" / "gcdqn_td" / "quarters-g4-b1" / f"seed_{SEED}"
+    shutil.copytree(run_dir, old)
+    config = yaml.safe_load((old / "config.yml").read_text())
+    assert config["task"].pop("quarter_filter") is False
+    (old / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    read, task, _ = load_run(old, device="cpu")
+    assert task == make_task("quarters", 4, 1, quarter_filter=True) and task.train.level.filter_region
+    assert read["task_id"] == "quarters-g4-b1-filtered" and read["task"]["quarter_filter"] is True
+    assert request_from_config(read).task == task  # --resume continues the filtered task
+    assert main(["eval", str(old), "--episodes", "2"]) == 0
+    assert "gcdqn_td on quarters-g4-b1-filtered" in capsys.readouterr().out
+    assert set(analysis_runs.load_run(old)["task"]) == {"quarters-g4-b1-filtered"}
+    assert read_config(run_dir)["task_id"] == "quarters-g4-b1"  # a config that says it is kept
+
+
 def test_overrides_pick_configs_and_keep_the_per_env_replay():
     parser = add_train_arguments(argparse.ArgumentParser())
     request = resolve(parser.parse_args(["--algo", "crl", "--task", "few_to_many", "--grid-size", "5",
@@ -218,6 +247,7 @@ BAD_REQUESTS = [
     ({}, ["--task", "few_to_many", "--n-boxes", "3", "--n-on-target", "3"],
      "n_on_target must be in [1, n_boxes - 1]"),
     ({}, ["--task", "quarters", "--n-on-target", "1"], "n_on_target applies to regime='few_to_many' only"),
+    ({}, ["--task", "no_stitching", "--quarter-filter"], "quarter_filter applies to regime='quarters' only"),
     ({}, ["--algo", "crl", "--target", "mc"],
      "--target applies to algorithms with a TD/MC target (clearning, gcdqn)"),
     ({"lr": 0.1}, [], "unknown keys ['lr'] for GCDQN; valid keys: ['batch_size'"),
