@@ -213,7 +213,10 @@ def check_paper_values(path: Path, section: dict) -> None:
     else:
         assert n_envs == 1024 and section["n_timesteps"] == 500_000_000 and section["learning_rate"] == 3e-4
         assert section["buffer_size"] == 10_000 * n_envs and section["learning_starts"] == 1000 * n_envs
-        assert section["n_timesteps"] / transitions_per_update == pytest.approx(1e6, rel=0.01)
+        # The authors' update count: 1,000 updates per rollout, ~5M in 500M env steps (their code and the
+        # paper's text; its table says 1M).
+        assert section["gradient_steps"] == 1000 and transitions_per_update == 102.4
+        assert section["n_timesteps"] / transitions_per_update == pytest.approx(5e6, rel=0.03)
         assert section.get("tau", 0.005) == 0.005 and policy_kwargs.get("encoding", "raw") == "raw"
     if path.stem in ("crl", "cmd"):
         assert section["loss"] == "sigmoid_bce" and policy_kwargs["repr_dim"] == 64

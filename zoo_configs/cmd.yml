@@ -3,8 +3,11 @@
 # quasimetric (8 components) as the energy. Used only in the CMD vs CRL comparison.
 #
 # Collection/update ratio: a rollout is train_freq = 100 steps of each of the 1024 envs (one full
-# episode, 102,400 transitions), then gradient_steps = 205 updates: 499.5 transitions per update, so
-# 500M env steps give ~1.0M updates, the paper's 500M / 1M.
+# episode, 102,400 transitions), then gradient_steps = 1,000 updates: 102.4 transitions per update, so
+# 500M env steps give ~4.9M updates. That is the authors' count: the paper's table says 1M updates, its
+# text 5M, and their code 5M (50 epochs x 100 intervals x 1,000 updates, each interval 100 steps of
+# 1,024 envs: 512M env steps, 102.4 transitions per update). The CPU configs (zoo_configs/cpu/) collect
+# 64 envs x 100 steps per rollout and make 100 updates: 64 transitions per update.
 # Replay: 10,000 transitions per env (buffer_size = 1024 * 10,000), training starts after 1,000 per env.
 
 default: &paper
@@ -18,7 +21,7 @@ default: &paper
   learning_rate: 0.0003
   gamma: 0.99
   train_freq: 100
-  gradient_steps: 205
+  gradient_steps: 1000
   policy_kwargs:
     net_arch: small
     repr_dim: 64

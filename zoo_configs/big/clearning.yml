@@ -1,8 +1,8 @@
 # C-learning (TD / MC) with the big critic (the paper's scaling section) at full scale:
 # the residual network of Wang et al. (2025), width 1024, 2 blocks of 4 dense layers, Swish,
 # pre-activation LayerNorm.
-# Everything else is zoo_configs/clearning.yml (the collection/update ratio is documented there: 499.5
-# transitions per update, 1.0M updates in 500M env steps). Sections are keyed by env id, hence this file.
+# Everything else is zoo_configs/clearning.yml (the collection/update ratio is documented there: 102.4
+# transitions per update, the authors' ~5M updates in 500M env steps; CPU configs: 64). Sections are keyed by env id, hence this file.
 
 default: &paper_big
   n_envs: 1024
@@ -17,7 +17,7 @@ default: &paper_big
   gamma: 0.99
   tau: 0.005
   train_freq: 100
-  gradient_steps: 205
+  gradient_steps: 1000
   policy_kwargs:   # residual: width 1024, 2 blocks of 4 layers
     net_arch: big
     target_entropy: 1.1

@@ -8,8 +8,9 @@
 # episode, 6,400 transitions), then gradient_steps = 100 updates: 64 transitions per update, in every
 # CPU-scale config (~6,300 updates in 400k env steps). This is the known-working CPU setting of GCDQN-TD
 # on Quarters 4x4 (64 envs, 1,000 transitions per env in the buffer, 100 / 100): it keeps the paper's
-# rollout of one full episode per env but performs ~7.8x more updates per transition than the full
-# scale's 499.5, because 16x fewer envs collect far less data per second.
+# rollout of one full episode per env but performs 1.6x more updates per transition than the full
+# scale's 102.4 (the authors' 5M updates; the paper's table says 1M, its text and their code 5M),
+# because 16x fewer envs collect far less data per second.
 # Replay: 1,000 transitions per env (buffer_size = 64 * 1,000); training starts after 1,000 transitions.
 #
 # CPU tuning (as in zoo_configs/compare/): learning_rate 1e-3 (paper 3e-4), one-hot grid encoding (paper:
@@ -39,12 +40,19 @@ default: &cpu
     target_entropy: 1.1
   monitor_kwargs: "dict(info_keywords=('is_success',))"   # rl-zoo's monitor.csv logs success
 
-# Exact stitching (Quarters): 4x4 with 1 box, 6x6 with 1-4 boxes.
+# Exact stitching (Quarters): 4x4 with 1 box, 6x6 with 1-4 boxes,
+# as the paper's authors ran them: without the training filter.
 BoxMoving-quarters-g4-b1-train-v0: *cpu
 BoxMoving-quarters-g6-b1-train-v0: *cpu
 BoxMoving-quarters-g6-b2-train-v0: *cpu
 BoxMoving-quarters-g6-b3-train-v0: *cpu
 BoxMoving-quarters-g6-b4-train-v0: *cpu
+# The filter ablation (sb3-stitch train --quarter-filter), and the earlier runs of docs/results.md.
+BoxMoving-quarters-g4-b1-filtered-train-v0: *cpu
+BoxMoving-quarters-g6-b1-filtered-train-v0: *cpu
+BoxMoving-quarters-g6-b2-filtered-train-v0: *cpu
+BoxMoving-quarters-g6-b3-filtered-train-v0: *cpu
+BoxMoving-quarters-g6-b4-filtered-train-v0: *cpu
 # Generalized stitching (Few-to-Many, 3 boxes of which 1 starts on target): MC vs TD on 5x5, and 4x4.
 BoxMoving-few_to_many-g5-b3-m1-train-v0: *cpu
 BoxMoving-few_to_many-g4-b3-m1-train-v0: *cpu
