@@ -45,7 +45,7 @@ EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13'
 EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_long_cpu.yml: DQN-TD, 6M steps
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
-QUARTERS_6X6 = "quarters-g6-b*"
+QUARTERS_6X6 = "quarters-g6-b?-filtered"  # the records of issue 13, made with the training filter
 EPISODE_LENGTHS = "episode_lengths.csv"  # python -m analysis.horizon (docs/results.md gives the command)
 
 

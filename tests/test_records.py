@@ -6,6 +6,7 @@ one (a tuning run) on the train split alone.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 from pathlib import Path
@@ -21,7 +22,7 @@ from analysis.planner import optimal_lengths
 from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, RECORD_FILE,
                               export_record, export_records, load_episodes, load_examples, load_records, main)
 from analysis.runs import load_model, load_runs
-from envs.tasks import task_from_id
+from envs.tasks import make_task, task_from_id
 from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.evaluation import evaluate_stitching, split_seed
 from sb3_stitch.common.rollouts import rollout
@@ -185,3 +186,68 @@ def test_the_command_line_reports_a_missing_root(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main([str(tmp_path), "--out", str(tmp_path / "out"), "--episodes", "0"])
+
+
+# ------------------------------------------------------------------------- the committed records
+COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "results"
+
+
+def test_every_committed_record_names_the_task_it_trained_on():
+    """config.yml's task_id, record.json's and the record's folder all name the task its ``task`` section
+    builds, and a Quarters section says whether the training filter was on (issue 30: the same section
+    without the key now builds the unfiltered task)."""
+    configs = sorted(COMMITTED.rglob("config.yml"))
+    assert configs, "docs/results/ holds records"
+    for path in configs:
+        where = path.relative_to(COMMITTED)
+        config = yaml.safe_load(path.read_text())
+        task_id = make_task(**config["task"]).task_id
+        assert config["task_id"] == task_id and where.parts[2] == task_id, where
+        assert config["regime"] != "quarters" or "quarter_filter" in config["task"], where
+        assert json.loads((path.parent / RECORD_FILE).read_text())["run"]["task_id"] == task_id, where
+
+
+@pytest.fixture
+def migration():
+    """docs/migrations/quarters_filtered_ids.py as a module."""
+    path = COMMITTED.parent / "migrations" / "quarters_filtered_ids.py"
+    spec = importlib.util.spec_from_file_location("quarters_filtered_ids", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def legacy_copy(record: Path, root: Path, old_id: str) -> Path:
+    """A committed Quarters record as it was before issue 30: no quarter_filter, the id without it."""
+    target = root / "sweep" / record.relative_to(COMMITTED).parts[1] / old_id / record.name
+    shutil.copytree(record, target)
+    config = yaml.safe_load((target / "config.yml").read_text())
+    del config["task"]["quarter_filter"]
+    config["task_id"] = old_id
+    (target / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    content = json.loads((target / RECORD_FILE).read_text())
+    content["run"]["task_id"] = old_id
+    (target / RECORD_FILE).write_text(json.dumps(content, indent=1) + "\n")
+    return target
+
+
+def test_the_migration_gives_old_quarters_records_the_filtered_id_once(migration, tmp_path):
+    committed = COMMITTED / "probe_quarters_6x6" / "gcdqn_td" / "quarters-g6-b1-filtered" / "seed_0"
+    legacy_copy(committed, tmp_path, "quarters-g6-b1")
+    other = COMMITTED / "few_to_many_cpu" / "gcdqn_td" / "few_to_many-g4-b3-m1"
+    shutil.copytree(other, tmp_path / "sweep" / "gcdqn_td" / other.name)
+    (tmp_path / "sweep" / "summary.csv").write_text("task,algo\nquarters-g6-b1,gcdqn_td\n"
+                                                    "quarters-g6-b2-filtered,crl\nfew_to_many-g4-b3-m1,crl\n")
+    assert migration.main([str(tmp_path)]) == 0
+    migrated = tmp_path / "sweep" / "gcdqn_td" / "quarters-g6-b1-filtered" / "seed_0"
+    assert not (tmp_path / "sweep" / "gcdqn_td" / "quarters-g6-b1").exists()
+    for name in ("config.yml", RECORD_FILE):  # byte for byte the committed, migrated record
+        assert (migrated / name).read_text() == (committed / name).read_text(), name
+    summary = (tmp_path / "sweep" / "summary.csv").read_text()
+    assert summary == ("task,algo\nquarters-g6-b1-filtered,gcdqn_td\nquarters-g6-b2-filtered,crl\n"
+                       "few_to_many-g4-b3-m1,crl\n")
+    for path in other.rglob("*"):  # Few-to-Many records are left alone
+        if path.is_file():
+            assert (tmp_path / "sweep" / "gcdqn_td" / path.relative_to(other.parent)).read_bytes() == \
+                path.read_bytes()
+    assert migration.migrate(tmp_path) == []  # a second run changes nothing

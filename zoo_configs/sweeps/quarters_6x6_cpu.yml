@@ -16,6 +16,9 @@
 # DQN-TD 9-15 min, C-learning MC 11-20, CRL 21-40 with 1-2 boxes and 23-30 with 3-4, C-learning TD
 # 16-21; about 20 CPU-hours in all (--dry-run gives the time left at these rates). Run it over
 # sessions with --resume, committing records as they come.
+# With the training filter (task ids ...-filtered, sb3-stitch train --quarter-filter): these are the
+# runs of docs/results.md made before the filter became an option (issue 30), and re-running this spec
+# reproduces them. The paper's authors ran without it: sweeps/quarters_6x6_unfiltered_cpu.yml.
 #   sb3-stitch sweep zoo_configs/sweeps/quarters_6x6_cpu.yml --out runs/quarters_6x6_cpu [--resume]
 #   python -m analysis.records runs/quarters_6x6_cpu --out docs/results/quarters_6x6_cpu --skip-existing
 # On a fresh machine, first copy the committed records into the out folder
@@ -28,11 +31,11 @@ base:
 axes:
   algo: [gcdqn_td, clearning_mc, crl, clearning_td]
   conf: ["zoo_configs/cpu/tuned_quarters/{label}.yml"]
-  task: [quarters-g6-b1, quarters-g6-b2, quarters-g6-b3, quarters-g6-b4]
+  task: [quarters-g6-b1-filtered, quarters-g6-b2-filtered, quarters-g6-b3-filtered, quarters-g6-b4-filtered]
   seed: [0, 1, 2, 3, 4]
 groups:
-  - {task: [quarters-g6-b1], algo: [gcdqn_td, clearning_mc, crl]}
-  - {task: [quarters-g6-b2], algo: [gcdqn_td, clearning_mc, crl]}
-  - {task: [quarters-g6-b3], algo: [gcdqn_td, clearning_mc, crl]}
-  - {task: [quarters-g6-b4], algo: [gcdqn_td, clearning_mc, crl]}
-  - {task: [quarters-g6-b1], algo: [clearning_td]}
+  - {task: [quarters-g6-b1-filtered], algo: [gcdqn_td, clearning_mc, crl]}
+  - {task: [quarters-g6-b2-filtered], algo: [gcdqn_td, clearning_mc, crl]}
+  - {task: [quarters-g6-b3-filtered], algo: [gcdqn_td, clearning_mc, crl]}
+  - {task: [quarters-g6-b4-filtered], algo: [gcdqn_td, clearning_mc, crl]}
+  - {task: [quarters-g6-b1-filtered], algo: [clearning_td]}

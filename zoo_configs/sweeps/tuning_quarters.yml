@@ -5,6 +5,7 @@
 # Outcome (docs/results.md): only DQN-TD learns within the budget (0.835 at best); every trial of
 # C-learning (TD and MC) and CRL stays at chance (at most 0.055), so for them the choice comes from the
 # cheaper proxy, sweeps/tuning_quarters_4x4.yml (analysis.experiments.choose_settings).
+# With the training filter (task id quarters-g6-b1-filtered), as every Quarters run before issue 30.
 #   sb3-stitch sweep zoo_configs/sweeps/tuning_quarters.yml --out runs/tuning_quarters
 #   python -m analysis.records runs/tuning_quarters --out docs/results/tuning_quarters --skip-existing
 #   python docs/make_results.py      # the study's table (block tuning_quarters)
@@ -19,7 +20,7 @@ base:
 axes:
   algo: [crl, clearning_mc, clearning_td, gcdqn_td]
   conf: ["zoo_configs/compare/{algo}.yml"]
-  task: [quarters-g6-b1]
+  task: [quarters-g6-b1-filtered]
   seed: [0]
   variant:
     lr3e-4_tau0.005: {learning_rate: 0.0003, tau: 0.005}

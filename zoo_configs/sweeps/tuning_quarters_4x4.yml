@@ -5,6 +5,7 @@
 # choices there would be tie-breaks; on 4x4 every agent learns within minutes (bench/time_to_success.py:
 # CRL 0.9 in 168 s, C-learning TD in 108 s), so the search has something to choose from.
 # The chosen settings are zoo_configs/cpu/tuned_quarters/<agent>.yml, used by quarters_6x6_cpu.yml.
+# With the training filter (task id quarters-g4-b1-filtered), as every Quarters run before issue 30.
 #   sb3-stitch sweep zoo_configs/sweeps/tuning_quarters_4x4.yml --out runs/tuning_quarters_4x4
 #   python -m analysis.records runs/tuning_quarters_4x4 --out docs/results/tuning_quarters_4x4 --skip-existing
 #   python docs/make_results.py      # the study's table (block tuning_quarters_4x4)
@@ -18,7 +19,7 @@ base:
 axes:
   algo: [crl, clearning_mc, clearning_td, gcdqn_td]
   conf: ["zoo_configs/compare/{algo}.yml"]
-  task: [quarters-g4-b1]
+  task: [quarters-g4-b1-filtered]
   seed: [0]
   variant:
     lr3e-4_tau0.005: {learning_rate: 0.0003, tau: 0.005}
