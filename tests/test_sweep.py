@@ -75,7 +75,7 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     assert len(tuning.trials) == 5 * 4  # the same number of trials for every agent
     tuning_quarters = load_spec(CONFIG_DIR / "sweeps" / "tuning_quarters.yml", out="out")
     assert (len(tuning_quarters.trials) == 4 * 4
-            and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1"})
+            and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1-filtered"})
     for trial in (*tuning.trials, *tuning_quarters.trials):  # the test split is never evaluated while tuning
         at = trial.argv.index("--eval-splits")
         assert trial.argv[at + 1] == "train" and "test" not in trial.argv[at + 1:]
@@ -91,6 +91,24 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     assert [t.algo_label for t in five[:6]] == ["gcdqn_td"] * 5 + ["crl"] and five[-1].variant == "dot"
     paper_quarters = load_spec(CONFIG_DIR / "sweeps" / "quarters_6x6.yml", out="out").trials
     assert len(paper_quarters) == 4 * 4 * 5
+    assert {t.task_id for t in paper_quarters} == {f"quarters-g6-b{boxes}" for boxes in range(1, 5)}
+
+
+def test_the_quarters_specs_name_the_filter_they_ran_with():
+    """The committed Quarters records were made with the training filter, so their specs name it (and
+    pass it to train); the paper's set-up, as its authors ran it, has none (issue 30)."""
+    for name in ("quarters_6x6_cpu", "quarters_6x6_b4_long_cpu", "tuning_quarters", "tuning_quarters_4x4"):
+        for trial in load_spec(CONFIG_DIR / "sweeps" / f"{name}.yml", out="out").trials:
+            assert trial.task_id.endswith("-filtered") and "--quarter-filter" in trial.argv, name
+    unfiltered = load_spec(CONFIG_DIR / "sweeps" / "quarters_6x6_unfiltered_cpu.yml", out="out").trials
+    assert all("--quarter-filter" not in trial.argv for trial in unfiltered)
+    default = {(t.algo_label, t.task_id) for t in unfiltered if t.variant == "default"}
+    assert default == {(agent, f"quarters-g6-b{boxes}") for agent in ("gcdqn_td", "clearning_td", "crl")
+                       for boxes in range(1, 5)}
+    assert len(unfiltered) == 5 * (3 * 4 + 1)  # 5 seeds of each, and of the encoding ablation
+    raw = [t for t in unfiltered if t.variant == "raw"]
+    assert {t.task_id for t in raw} == {"quarters-g6-b4"}
+    assert raw[0].argv[raw[0].argv.index("--params") + 1] == "policy_kwargs.encoding=raw"
 
 
 def test_expansion_is_the_product_of_the_axes(conf, tmp_path):

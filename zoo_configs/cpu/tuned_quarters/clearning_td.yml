@@ -1,7 +1,8 @@
 # clearning_td with the setting its tuning study chose: lr1e-3_tau0.05, final train success 0.940
 # after 300,800 env steps, scored on the train split only (zoo_configs/sweeps/tuning_quarters_4x4.yml;
 # docs/results.md). Everything else is zoo_configs/compare/clearning.yml. Written by
-# docs/write_tuned_configs.py; used by zoo_configs/sweeps/quarters_6x6_cpu.yml.
+# docs/write_tuned_configs.py; used by zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml and, with
+# the training filter, quarters_6x6_cpu.yml.
 
 default:
   n_envs: 64

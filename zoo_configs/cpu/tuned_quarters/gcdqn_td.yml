@@ -1,7 +1,8 @@
 # gcdqn_td with the setting its tuning study chose: lr3e-4_tau0.005, final train success 0.835 after
 # 403,200 env steps, scored on the train split only (zoo_configs/sweeps/tuning_quarters.yml;
 # docs/results.md). Everything else is zoo_configs/compare/gcdqn.yml. Written by
-# docs/write_tuned_configs.py; used by zoo_configs/sweeps/quarters_6x6_cpu.yml.
+# docs/write_tuned_configs.py; used by zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml and, with
+# the training filter, quarters_6x6_cpu.yml.
 
 default:
   n_envs: 64
