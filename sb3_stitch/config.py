@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import math
 import numbers
 from collections.abc import Mapping
 from pathlib import Path
@@ -22,6 +23,7 @@ from typing import Any
 import yaml
 
 from sb3_stitch.common.policies import resolve_critic
+from sb3_stitch.errors import ConfigError
 
 # The repository's config folder; the CPU-scale files, the default of both launchers, sit in cpu/.
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "zoo_configs"
@@ -37,10 +39,6 @@ LAUNCHER_KEYS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log"
 POLICY_LAUNCHER_KEYS = frozenset({"observation_space", "action_space", "lr_schedule", "target_critic"})
 # Keys whose string values rl-zoo evaluates as Python (the CLI takes plain YAML values only).
 ZOO_EVALUATED = frozenset({"policy_kwargs", "replay_buffer_kwargs", "monitor_kwargs", "learning_rate"})
-
-
-class ConfigError(ValueError):
-    """A config file, section, key or value that cannot be used (the message names it)."""
 
 
 def config_path(algo: str, scale: str = "cpu", critic: str | None = None) -> Path:
@@ -72,6 +70,9 @@ def read_yaml(path: Path) -> Any:
 def load_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a YAML config: a mapping of section name (env id or ``default``) to a mapping of keys."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"config file {path} is a directory; give a YAML file in it "
+                          f"(e.g. {path / 'gcdqn.yml'})")
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
     try:
@@ -132,15 +133,40 @@ def policy_class(algo_class: type, policy: Any) -> type:
 
 def _number(key: str, value: Any, low: float, strict: bool = True, integer: bool = False) -> None:
     kind = numbers.Integral if integer else numbers.Real
-    ok = isinstance(value, kind) and not isinstance(value, bool) and (value > low if strict else value >= low)
+    ok = (isinstance(value, kind) and not isinstance(value, bool) and math.isfinite(value)
+          and (value > low if strict else value >= low))
     if not ok:
-        what = "an integer" if integer else "a number"
+        what = "an integer" if integer else "a finite number"
         bound = f"> {low}" if strict else f">= {low}"
         raise ConfigError(f"{key} must be {what} {bound}, got {value!r}")
 
 
+def non_finite_keys(values: Any, prefix: str = "") -> list[str]:
+    """Dotted keys of the NaN and infinite numbers in ``values`` (mappings and lists walked through).
+
+    A non-finite hyperparameter (``learning_rate=.inf``, ``policy_kwargs.temperature_lr=nan``) turns
+    every weight into NaN at the first update, after which training "completes" with a policy that
+    always takes action 0: it is refused wherever it appears.
+    """
+    if isinstance(values, Mapping):
+        return [key for name, value in values.items() for key in non_finite_keys(value, f"{prefix}{name}.")]
+    if isinstance(values, (list, tuple)):
+        return [key for i, value in enumerate(values) for key in non_finite_keys(value, f"{prefix}{i}.")]
+    if isinstance(values, numbers.Real) and not isinstance(values, bool) and not math.isfinite(values):
+        return [f"{prefix.rstrip('.')}={values!r}"]
+    return []
+
+
+def check_finite(section: Mapping[str, Any]) -> None:
+    """Refuse NaN and infinite values anywhere in ``section`` (ConfigError naming each key)."""
+    bad = non_finite_keys(section)
+    if bad:
+        raise ConfigError(f"hyperparameters must be finite numbers, got {', '.join(bad)}")
+
+
 def check_values(section: Mapping[str, Any]) -> None:
     """Range checks of the keys whose bad values SB3 would only notice during training (or never)."""
+    check_finite(section)
     for key in ("n_envs", "n_timesteps", "batch_size"):
         if key in section:
             _number(key, section[key], 0, integer=True)
@@ -163,6 +189,35 @@ def check_values(section: Mapping[str, Any]) -> None:
         if section["buffer_size"] < 2 * n_envs:
             raise ConfigError(f"buffer_size must give at least 2 slots per env "
                               f"(>= 2 * n_envs = {2 * n_envs}), got {section['buffer_size']}")
+
+
+def check_feasible(algo_class: type, section: Mapping[str, Any]) -> None:
+    """Refuse a budget under which training cannot do what the section asks (keys missing from it take
+    the constructor's defaults).
+
+    Without this, ``learning_starts`` at or above the budget finishes a "complete" run with zero
+    updates, and a batch larger than the buffer (or than the transitions the budget collects) samples
+    the same few transitions over and over.
+    """
+    parameters = constructor_parameters(algo_class)
+
+    def value(key: str) -> Any:
+        return section[key] if key in section else parameters[key].default
+
+    batch_size, buffer_size = value("batch_size"), value("buffer_size")
+    learning_starts = value("learning_starts")
+    if batch_size > buffer_size:
+        raise ConfigError(f"batch_size ({batch_size:,}) must be <= buffer_size ({buffer_size:,}): a batch "
+                          f"cannot hold more transitions than the buffer")
+    n_timesteps = section.get("n_timesteps")
+    if n_timesteps is None:
+        return
+    if learning_starts >= n_timesteps:
+        raise ConfigError(f"learning_starts ({learning_starts:,}) must be below n_timesteps "
+                          f"({n_timesteps:,}): no update would ever run")
+    if batch_size > n_timesteps:
+        raise ConfigError(f"batch_size ({batch_size:,}) must be <= n_timesteps ({n_timesteps:,}): the budget "
+                          f"collects fewer transitions than one batch")
 
 
 def _check_policy_kwargs(algo_class: type, section: Mapping[str, Any]) -> None:
@@ -212,6 +267,7 @@ def check_section(algo_class: type, section: Mapping[str, Any], where: str = "co
         if unknown:
             raise ConfigError(f"unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
         check_values(section)
+        check_feasible(algo_class, section)
         _check_policy_kwargs(algo_class, section)
     except ConfigError as error:
         raise ConfigError(f"{where}: {error}") from None

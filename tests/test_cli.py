@@ -178,10 +178,10 @@ def test_overrides_pick_configs_and_keep_the_per_env_replay():
     parser = add_train_arguments(argparse.ArgumentParser())
     request = resolve(parser.parse_args(["--algo", "crl", "--task", "few_to_many", "--grid-size", "5",
                                          "--n-boxes", "3", "--n-on-target", "1", "--critic", "big",
-                                         "--n-envs", "8", "--timesteps", "1000"]))
+                                         "--n-envs", "8", "--timesteps", "2000"]))
     assert request.conf == CONFIG_DIR / "cpu" / "big" / "crl.yml"
     assert request.section == "BoxMoving-few_to_many-g5-b3-m1-train-v0"
-    assert request.n_envs == 8 and request.n_timesteps == 1000
+    assert request.n_envs == 8 and request.n_timesteps == 2000
     assert request.hyperparams["buffer_size"] == 8 * 1000
     assert request.hyperparams["policy_kwargs"]["net_arch"] == "big"
     full = resolve(parser.parse_args(["--scale", "full", "--target", "mc"]))
@@ -252,8 +252,8 @@ BAD_REQUESTS = [
      "--target applies to algorithms with a TD/MC target (clearning, gcdqn)"),
     ({"lr": 0.1}, [], "unknown keys ['lr'] for GCDQN; valid keys: ['batch_size'"),
     ({"seed": 1}, [], "['seed'] are set by the launcher"),
-    ({"learning_rate": -1.0}, [], "learning_rate must be a number > 0, got -1.0"),
-    ({"learning_rate": "3e-4"}, [], "learning_rate must be a number > 0, got '3e-4'"),
+    ({"learning_rate": -1.0}, [], "learning_rate must be a finite number > 0, got -1.0"),
+    ({"learning_rate": "3e-4"}, [], "learning_rate must be a finite number > 0, got '3e-4'"),
     ({"train_freq": 0}, [], "train_freq must be an integer > 0, got 0"),
     ({"buffer_size": 6}, [], "buffer_size must give at least 2 slots per env (>= 2 * n_envs = 8), got 6"),
     ({"target": "lambda"}, [], "target must be one of ('td', 'mc'), got 'lambda'"),
