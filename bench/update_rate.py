@@ -1,0 +1,66 @@
+"""Fixed-batch critic updates per CPU second of one agent: the number to compare two commits by.
+
+It uses only the public API (``ALGORITHMS``, ``make_task``, ``learn``, ``train``), so the same script
+runs on any checkout, e.g. an old commit in a worktree, and the two figures compare the code, not the
+script:
+
+    git worktree add ../before 7de157d
+    (cd ../before && PYTHONPATH=. python ../sb3-stitch/bench/update_rate.py gcdqn --target td)
+    python bench/update_rate.py gcdqn --target td
+
+Few-to-Many 5x5 (3 boxes, 1 on target), one-hot cells, 64 envs, batch 256, one torch thread; one
+rollout fills the buffer, then ``train()`` runs on one fixed batch (no sampling). Per CPU second of
+this process, so a neighbour taking the core does not lower it; the median of the repeats is printed.
+
+    python bench/update_rate.py ALGO [--target td|mc] [--critic small|big] [--precision fp32|bf16]
+                                [--temperature-batch-size N] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch as th
+
+import envs
+from sb3_stitch import ALGORITHMS
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("algo", choices=sorted(ALGORITHMS))
+    parser.add_argument("--target", choices=["td", "mc"], default=None)
+    parser.add_argument("--critic", choices=["small", "big"], default="small")
+    parser.add_argument("--precision", choices=["fp32", "bf16"], default="fp32")
+    parser.add_argument("--temperature-batch-size", type=int, default=None)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    kwargs = {} if args.target is None else {"target": args.target}
+    if args.temperature_batch_size is not None:
+        kwargs["temperature_batch_size"] = args.temperature_batch_size
+    task = envs.make_task("few_to_many", grid_size=5, n_boxes=3, n_on_target=1)
+    model = ALGORITHMS[args.algo]("MultiInputPolicy", task.make_vec_env("train", n_envs=64, seed=0),
+                                  buffer_size=64_000, learning_starts=0, train_freq=100, gradient_steps=2,
+                                  batch_size=256, seed=0, policy_kwargs={
+                                      "encoding": "onehot", "net_arch": args.critic,
+                                      "precision": args.precision}, **kwargs)
+    model.learn(6400)
+    batch = model.replay_buffer.sample(256, env=None)
+    model.replay_buffer.sample = lambda *a, **k: batch
+    n_updates = 10 if args.critic == "small" else 2
+    model.train(n_updates, 256)  # warm-up
+    rates = []
+    for _ in range(args.repeats):
+        start = time.process_time()
+        model.train(n_updates, 256)
+        rates.append(n_updates / (time.process_time() - start))
+    print(f"{args.algo} {args.target or ''} {args.critic} {args.precision}: "
+          f"{np.median(rates):.2f} updates per CPU second")
+
+
+if __name__ == "__main__":
+    main()
