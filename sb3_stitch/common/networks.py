@@ -191,12 +191,24 @@ class CategoricalInput(NamedTuple):
     def affine(self, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
         """``x @ W + b`` for every member ``(E, B, out)``, from the layer's ``(E, in, out)`` weight."""
         expanded = self.expanded_weight(weight)
-        gathered = _GatherSum.apply(self, expanded)
+        # Without a gradient to take (acting, targets) the plain gather skips autograd.Function's
+        # bookkeeping, which costs as much as the gather itself at acting batch sizes.
+        needs_grad = torch.is_grad_enabled() and expanded.requires_grad
+        gathered = _GatherSum.apply(self, expanded) if needs_grad else _gather_sum(self, expanded)
         if self.empty is None:
             return gathered + bias
         empty_rows = expanded[:, :self.n_cells * N_CODES:N_CODES]  # each cell's code-0 row
         empty = self.empty.expand(len(expanded), *self.empty.shape)
         return torch.baddbmm(bias, empty, empty_rows).add_(gathered)
+
+
+def _gather_sum(x: CategoricalInput, weight: torch.Tensor) -> torch.Tensor:
+    """The forward of :class:`_GatherSum`: one ``embedding_bag`` over the members' stacked weights."""
+    n_members, n_rows, out_dim = weight.shape
+    member = torch.arange(n_members, device=x.rows.device).view(-1, 1)
+    out = F.embedding_bag((x.rows + n_rows * member).flatten(), weight.reshape(-1, out_dim),
+                          (x.offsets + len(x.rows) * member).flatten(), mode="sum")
+    return out.view(n_members, x.offsets.shape[0], out_dim)
 
 
 class _GatherSum(torch.autograd.Function):
@@ -211,13 +223,9 @@ class _GatherSum(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: Any, x: CategoricalInput, weight: torch.Tensor) -> torch.Tensor:
-        n_members, n_rows, out_dim = weight.shape
-        member = torch.arange(n_members, device=x.rows.device).view(-1, 1)
-        out = F.embedding_bag((x.rows + n_rows * member).flatten(), weight.reshape(-1, out_dim),
-                              (x.offsets + len(x.rows) * member).flatten(), mode="sum")
         ctx.input = x
         ctx.weight_shape = weight.shape
-        return out.view(n_members, x.offsets.shape[0], out_dim)
+        return _gather_sum(x, weight)
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[None, torch.Tensor]:
