@@ -12,7 +12,7 @@ from pathlib import Path
 
 from analysis.report import DEFAULT_EPISODES, DEFAULT_VALUE_STATES, write_report
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED
-from sb3_stitch.cli.options import output_dir
+from sb3_stitch.paths import output_dir
 
 
 def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:

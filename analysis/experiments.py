@@ -17,7 +17,6 @@
 
 from __future__ import annotations
 
-import argparse
 import re
 from collections.abc import Iterable
 from pathlib import Path
@@ -30,8 +29,8 @@ from analysis.records import load_episodes, load_records
 from analysis.runs import final_values, find_run_dirs, load_runs
 from analysis.stats import (DEFAULT_REPS, DEFAULT_SEED, format_interval, interval_cells, iqm, iqm_ci,
                             summarize)
-from sb3_stitch.cli.train import add_train_arguments, resolve_section
 from sb3_stitch.config import CONFIG_DIR
+from sb3_stitch.experiment import resolve_section
 from sb3_stitch.sweep.spec import load_spec
 
 # A training curve counts as converged when its IQM at the end is at most this much above its IQM at
@@ -191,7 +190,7 @@ def tuned_section(spec_path: str | Path, agent: str, setting: str) -> tuple[Path
     """The config file a tuning study's trial started from, and the section that trial trained.
 
     The trial of ``agent`` (a sweep label: ``crl``, ``gcdqn_td``) with variant ``setting`` is expanded
-    from the spec and resolved as ``sb3-stitch train`` resolves it (its conf's section for the task,
+    from the spec and resolved as every training run is (its conf's section for the task,
     the target of the label, the variant's overrides), so a tuned config is exactly what its trial
     trained, ``n_timesteps`` included (the caller sets the experiment's budget).
     """
@@ -199,8 +198,7 @@ def tuned_section(spec_path: str | Path, agent: str, setting: str) -> tuple[Path
               if trial.algo_label == agent and trial.variant == setting]
     if not trials:
         raise ValueError(f"{spec_path} has no trial of agent {agent!r} with setting {setting!r}")
-    args = add_train_arguments(argparse.ArgumentParser()).parse_args(list(trials[0].argv[1:]))
-    _, conf, _, section = resolve_section(args)
+    _, conf, _, section = resolve_section(trials[0].options)
     return conf, section
 
 

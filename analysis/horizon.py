@@ -25,7 +25,7 @@ from analysis.stats import DEFAULT_REPS, interval_cells, summarize
 from envs import SPLITS
 from envs.tasks import task_from_id
 from envs.validation import check_positive_int
-from sb3_stitch.cli.options import positive_int
+from sb3_stitch.argtypes import positive_int
 from sb3_stitch.common.evaluation import check_splits, split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.runs import DEFAULT_VARIANT

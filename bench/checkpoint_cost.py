@@ -28,9 +28,9 @@ from rich.table import Table
 
 from envs import make_task
 from sb3_stitch import GCDQN
-from sb3_stitch.cli.train import add_train_arguments, build_model, resolve
 from sb3_stitch.common.checkpoints import write_checkpoint
 from sb3_stitch.config import CONFIG_DIR, load_config_file, model_kwargs, select_section
+from sb3_stitch.experiment import TrainOptions, build_model, resolve
 
 MAIN_JOB_CHECKPOINTS = 11  # one per evaluation (10) and one at the end
 
@@ -62,8 +62,7 @@ def time_writes(model, repeats: int) -> tuple[float, int]:
 
 def main_job(repeats: int, train_steps: int) -> tuple[float, int, float]:
     """Write time, size and the share of training time of the main job's checkpoints."""
-    args = add_train_arguments(argparse.ArgumentParser()).parse_args([])
-    request = resolve(args)
+    request = resolve(TrainOptions())
     model = build_model(request, "cpu")
     start = time.perf_counter()
     model.learn(train_steps)

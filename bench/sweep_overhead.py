@@ -1,7 +1,7 @@
 """What a sweep on local Ray costs over running the same trials by hand.
 
 - **Per-trial overhead**: the wall time of one trial under ``run_sweep`` (scheduling, a Ray worker's
-  start-up, imports, training) minus the same ``sb3-stitch train`` run in a fresh process started by
+  start-up, imports, training) minus the same experiment run in a fresh process started by
   hand, one at a time. Ray's own start (``ray.init``, once per sweep) is reported separately.
 - **Throughput**: env steps per second of 2 concurrent trials on local Ray with 2 CPUs, against 2
   processes started by hand at the same time (each with one torch thread), Ray's start excluded.
@@ -14,15 +14,17 @@ Run: ``python bench/sweep_overhead.py``
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
+import multiprocessing
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 
+from sb3_stitch.common.run_state import COMPLETE
+from sb3_stitch.experiment import Experiment, TrainOptions
 from sb3_stitch.sweep.spec import expand
 
 
@@ -31,17 +33,26 @@ def spec(timesteps: int, seeds: list[int]) -> dict:
             "axes": {"algo": ["gcdqn_td"], "task": ["quarters-g4-b1"], "seed": seeds}}
 
 
+def train(options: TrainOptions) -> None:
+    """One trial's experiment, in the process it is called in; exit status 1 unless it completes."""
+    if Experiment.prepare(options).run().state != COMPLETE:
+        raise SystemExit(1)
+
+
 def by_hand(trials, root: Path) -> float:
-    """Wall seconds of the trials' train commands started together as plain processes."""
+    """Wall seconds of the trials started together as fresh Python processes (spawned: Python's start-up
+    and imports included, as for a command started by hand)."""
     start = time.perf_counter()
-    launcher = "import sys; from sb3_stitch.cli import main; sys.exit(main(sys.argv[1:]))"
-    processes = [subprocess.Popen([sys.executable, "-c", launcher, *trial.argv, "--no-progress-bar",
-                                   "--run-dir", str(root / f"hand_{i}")],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    spawn = multiprocessing.get_context("spawn")
+    processes = [spawn.Process(target=train, args=(replace(trial.options, no_progress_bar=True,
+                                                           run_dir=root / f"hand_{i}"),))
                  for i, trial in enumerate(trials)]
     for process in processes:
-        if process.wait() != 0:
-            raise RuntimeError(f"sb3-stitch train exited with {process.returncode}")
+        process.start()
+    for process in processes:
+        process.join()
+        if process.exitcode != 0:
+            raise RuntimeError(f"a trial started by hand exited with {process.exitcode}")
     return time.perf_counter() - start
 
 

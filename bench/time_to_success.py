@@ -30,8 +30,8 @@ from stable_baselines3 import DQN, HerReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
 import envs
-from sb3_stitch.cli.train import add_train_arguments, build_model, resolve
 from sb3_stitch.common.evaluation import rollout_split
+from sb3_stitch.experiment import TrainOptions, build_model, resolve
 
 STOCK = "stock SB3 DQN+HER"
 OURS = ("gcdqn_td", "gcdqn_mc", "clearning_td", "clearning_mc", "crl", "cmd")
@@ -93,9 +93,9 @@ def build(agent: str, task: envs.Task, seed: int):
         return DQN("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=seed, device="cpu")
     algo, _, target = agent.partition("_")
     params = dict(task.params)
-    argv = ["--algo", algo, "--task", task.regime, "--grid-size", str(params["grid_size"]), "--n-boxes",
-            str(params["n_boxes"]), "--seed", str(seed)] + (["--target", target] if target else [])
-    return build_model(resolve(add_train_arguments(argparse.ArgumentParser()).parse_args(argv)), "cpu")
+    options = TrainOptions(algo=algo, task=task.regime, grid_size=params["grid_size"],
+                           n_boxes=params["n_boxes"], seed=seed, target=target or None)
+    return build_model(resolve(options), "cpu")
 
 
 def race(agent: str, task_id: str, every: int, threshold: float, time_limit: float, seed: int) -> Outcome:

@@ -21,10 +21,11 @@ from envs import SPLITS, make_task
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli import main
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments
-from sb3_stitch.cli.train import add_train_arguments, resolve
+from sb3_stitch.cli.train import add_train_arguments, options_from_args
 from sb3_stitch.common.evaluation import METRICS
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.config import CONFIG_DIR
+from sb3_stitch.experiment import TrainRequest, resolve
 from sb3_stitch.runs import algo_class_of
 
 from algo_fixtures import TINY_CONFIG
@@ -134,8 +135,13 @@ def test_train_refuses_to_overwrite_a_run(trained, capsys):
     assert "already holds a run; pass --overwrite" in capsys.readouterr().err
 
 
+def resolve_argv(argv: list[str]) -> TrainRequest:
+    """The request a ``train`` command line resolves to."""
+    return resolve(options_from_args(add_train_arguments(argparse.ArgumentParser()).parse_args(argv)))
+
+
 def test_default_train_is_the_cpu_scale_main_job():
-    request = resolve(add_train_arguments(argparse.ArgumentParser()).parse_args([]))
+    request = resolve_argv([])
     assert request.algo == "gcdqn" and request.task.task_id == "quarters-g4-b1"
     assert request.conf == CONFIG_DIR / "cpu" / "gcdqn.yml"
     assert request.section == "BoxMoving-quarters-g4-b1-train-v0"
@@ -146,16 +152,15 @@ def test_default_train_is_the_cpu_scale_main_job():
 
 
 def test_overrides_pick_configs_and_keep_the_per_env_replay():
-    parser = add_train_arguments(argparse.ArgumentParser())
-    request = resolve(parser.parse_args(["--algo", "crl", "--task", "few_to_many", "--grid-size", "5",
-                                         "--n-boxes", "3", "--n-on-target", "1", "--critic", "big",
-                                         "--n-envs", "8", "--timesteps", "2000"]))
+    request = resolve_argv(["--algo", "crl", "--task", "few_to_many", "--grid-size", "5",
+                            "--n-boxes", "3", "--n-on-target", "1", "--critic", "big",
+                            "--n-envs", "8", "--timesteps", "2000"])
     assert request.conf == CONFIG_DIR / "cpu" / "big" / "crl.yml"
     assert request.section == "BoxMoving-few_to_many-g5-b3-m1-train-v0"
     assert request.n_envs == 8 and request.n_timesteps == 2000
     assert request.hyperparams["buffer_size"] == 8 * 1000
     assert request.hyperparams["policy_kwargs"]["net_arch"] == "big"
-    full = resolve(parser.parse_args(["--scale", "full", "--target", "mc"]))
+    full = resolve_argv(["--scale", "full", "--target", "mc"])
     assert full.conf == CONFIG_DIR / "gcdqn.yml" and full.n_envs == 1024
     assert full.hyperparams["target"] == "mc"
 

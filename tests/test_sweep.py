@@ -12,6 +12,7 @@ import re
 import signal
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -21,6 +22,7 @@ import yaml
 
 from envs import BoxMovingVecEnv
 from sb3_stitch.cli import main
+from sb3_stitch.cli.train import train
 from sb3_stitch.common.checkpoints import latest_checkpoint
 from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, STATE_FILE, read_run_state, write_run_state
 from sb3_stitch.config import CONFIG_DIR
@@ -66,27 +68,25 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
                 *(f"gcdqn_td/few_to_many-g5-b3-m1/default/seed_{seed}" for seed in range(2))]
     assert names == sorted(expected)
     dot = next(t for t in experiments.trials if t.variant == "dot")
-    assert "policy_kwargs.energy=dot" in dot.argv
-    assert dot.argv[dot.argv.index("--conf") + 1].endswith("zoo_configs/cpu/tuned/crl.yml")
+    assert "policy_kwargs.energy=dot" in dot.options.params
+    assert str(dot.options.conf).endswith("zoo_configs/cpu/tuned/crl.yml")
     probe = experiments.trials[-1]
-    assert (probe.task_id == "few_to_many-g5-b3-m1"
-            and probe.argv[probe.argv.index("--timesteps") + 1] == "1600000")
+    assert probe.task_id == "few_to_many-g5-b3-m1" and probe.options.timesteps == 1600000
     tuning = load_spec(CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml", out="out")
     assert len(tuning.trials) == 5 * 4  # the same number of trials for every agent
     tuning_quarters = load_spec(CONFIG_DIR / "sweeps" / "tuning_quarters.yml", out="out")
     assert (len(tuning_quarters.trials) == 4 * 4
             and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1"})
     for trial in (*tuning.trials, *tuning_quarters.trials):  # the test split is never evaluated while tuning
-        at = trial.argv.index("--eval-splits")
-        assert trial.argv[at + 1] == "train" and "test" not in trial.argv[at + 1:]
+        assert trial.options.eval_splits == ("train",)
     paper_scale = load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5.yml", out="out").trials
     assert len(paper_scale) == 5 * 5 + 5  # and CRL with the l2 energy (experiment 2)
     l2 = [trial for trial in paper_scale if trial.variant == "l2"]
     assert {trial.algo_label for trial in l2} == {"crl"} and len(l2) == 5
-    assert l2[0].argv[l2[0].argv.index("--params") + 1] == "policy_kwargs.energy=l2"
+    assert l2[0].options.params[0] == "policy_kwargs.energy=l2"
     five = load_spec(CONFIG_DIR / "sweeps" / "mc_vs_td_few_to_many_5x5_cpu.yml", out="out").trials
     assert len(five) == 5 * 5 + 5 and {t.task_id for t in five} == {"few_to_many-g5-b3-m1"}
-    assert {t.argv[t.argv.index("--timesteps") + 1] for t in five} == {"3000000"}
+    assert {t.options.timesteps for t in five} == {3000000}
     # The best agent first (it sets the budget), the dot energy last.
     assert [t.algo_label for t in five[:6]] == ["gcdqn_td"] * 5 + ["crl"] and five[-1].variant == "dot"
     paper_quarters = load_spec(CONFIG_DIR / "sweeps" / "quarters_6x6.yml", out="out").trials
@@ -111,8 +111,8 @@ def test_a_train_only_sweep_evaluates_the_train_split_alone(conf, tmp_path, spli
         expand(spec, out=tmp_path / "out")
     del spec["base"]["no_progress_bar"]
     (trial,) = expand(spec, out=tmp_path / "out").trials
-    assert trial.argv[trial.argv.index("--eval-splits") + 1] == "train"
-    assert main([*trial.argv, "--no-progress-bar"]) == 0
+    assert trial.options.eval_splits == ("train",)
+    assert train(replace(trial.options, no_progress_bar=True)) == 0
     config = yaml.safe_load((trial.run_dir / "config.yml").read_text())
     assert config["eval"]["splits"] == ["train"]
     evaluations = pd.read_csv(trial.run_dir / "evaluations.csv")
@@ -124,7 +124,7 @@ def test_conf_templates_name_the_algorithm_or_its_label(conf, tmp_path):
     per_label.write_text(conf.read_text())
     spec = tiny_spec(conf, algo=["gcdqn_mc"], seed=[0], conf=[str(tmp_path / "{label}.yml")])
     (trial,) = expand(spec, out=tmp_path / "out").trials
-    assert trial.argv[trial.argv.index("--conf") + 1] == str(per_label.resolve())
+    assert trial.options.conf == per_label.resolve()
     spec["axes"]["conf"] = [str(tmp_path / "{target}.yml")]
     with pytest.raises(SpecError, match=r"conf: .*\{algo\}.*\{label\}"):
         expand(spec, out=tmp_path / "out")
@@ -261,7 +261,7 @@ def test_a_sweep_runs_resumes_and_skips_on_local_ray(conf, tmp_path, monkeypatch
         return original(self)
 
     monkeypatch.setattr(BoxMovingVecEnv, "step_wait", step_wait)
-    assert main(list(first.argv)) == 130  # the trial as the sweep would start it, stopped midway
+    assert train(first.options) == 130  # the trial as the sweep would start it, stopped midway
     monkeypatch.undo()
     assert read_run_state(first.run_dir).state == "interrupted"
     out = str(tmp_path / "out")

@@ -19,11 +19,12 @@ from envs import SPLITS, save_gif
 from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
 from envs.config import EnvConfig
 from sb3_stitch import runs
-from sb3_stitch.cli.options import (at_most, non_negative_int, output_file, positive_int, report_error,
-                                    show_progress)
+from sb3_stitch.argtypes import at_most, non_negative_int, positive_int
+from sb3_stitch.cli.options import report_error, show_progress
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.evaluation import evaluate_stitching, evaluation_rows
 from sb3_stitch.common.rollouts import rollout
+from sb3_stitch.paths import output_file
 
 BOTH = "both"
 # Bounds of what an evaluation can use: beyond them a command runs for days or fills the memory (the

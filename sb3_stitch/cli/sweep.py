@@ -16,8 +16,9 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from sb3_stitch.cli.options import (non_negative_float, non_negative_int, output_dir, positive_float,
-                                    positive_int, report_error)
+from sb3_stitch.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
+from sb3_stitch.cli.options import report_error
+from sb3_stitch.paths import output_dir
 
 if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Sweep
@@ -119,7 +120,8 @@ def summarize_sweep(out: Path, console: Console) -> None:
 
 
 def run_sweep_command(args: argparse.Namespace, console: Console | None = None) -> int:
-    # The spec module builds on the train command: imported here, not while the CLI package loads.
+    # The spec module resolves every trial through the experiment layer: imported here, not while the CLI
+    # package loads.
     from sb3_stitch.sweep.spec import SpecError, load_spec
 
     console = console or Console()

@@ -1,6 +1,6 @@
 """Run a sweep's trials as Ray tasks, on this machine or on a Ray cluster, with a live progress table.
 
-Why Ray core tasks and not Ray Tune: a trial is one ``sb3-stitch train`` run whose run directory
+Why Ray core tasks and not Ray Tune: a trial is one training run whose run directory
 already records whether it is complete, stopped or killed, and resumes exactly from its checkpoint.
 What is left for a scheduler is placement with per-trial resources and retries that distinguish a
 dead process from a failing one. A Ray task gives exactly that: ``max_retries`` re-runs a task whose
@@ -9,7 +9,8 @@ exception instead of retrying it; the retried task finds the checkpoint and resu
 its own experiment state, result reporting and restore logic on top of what the run directories
 already hold.
 
-Ray is imported here only, never by ``import sb3_stitch`` or ``sb3-stitch train``.
+Ray is imported here only, never by ``import sb3_stitch`` or ``sb3-stitch train``. A Ray task gets
+the trial's :class:`~sb3_stitch.experiment.TrainOptions` (a picklable dataclass), never a command line.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ import logging
 import os
 import signal
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -26,12 +26,14 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from sb3_stitch.cli.signals import STOP_SIGNALS
 from sb3_stitch.common.run_state import COMPLETE, read_run_state
+from sb3_stitch.runs import CONFIG_FILE
+from sb3_stitch.signals import STOP_SIGNALS
 from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left, time_left_summary
 from sb3_stitch.sweep.trial import SKIP, attempts_so_far, planned_action, run_trial
 
 if TYPE_CHECKING:
+    from sb3_stitch.experiment import TrainOptions
     from sb3_stitch.sweep.spec import Sweep, Trial
 
 REFRESH_S = 1.0
@@ -54,13 +56,13 @@ class SweepResult:
 
 def existing_trials(sweep: Sweep) -> list[Trial]:
     """Trials whose run directory already holds a run."""
-    return [trial for trial in sweep.trials if (trial.run_dir / "config.yml").is_file()]
+    return [trial for trial in sweep.trials if (trial.run_dir / CONFIG_FILE).is_file()]
 
 
-def _ray_trial(argv: Sequence[str], run_dir: str, num_threads: int) -> dict[str, Any]:
+def _ray_trial(options: TrainOptions, run_dir: str, num_threads: int) -> dict[str, Any]:
     import ray
 
-    summary = run_trial(argv, run_dir, num_threads)
+    summary = run_trial(options, run_dir, num_threads)
     summary["node_id"] = ray.get_runtime_context().get_node_id()
     return summary
 
@@ -153,7 +155,7 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
             while waiting or running:
                 while waiting and len(running) < limit:
                     trial = waiting.pop(0)
-                    running[task.remote(list(trial.argv), str(trial.run_dir), num_threads)] = trial
+                    running[task.remote(trial.options, str(trial.run_dir), num_threads)] = trial
                     result.states[trial.name] = "running"
                 done, _ = ray.wait(list(running), num_returns=1, timeout=REFRESH_S)
                 for ref in done:

@@ -1,4 +1,4 @@
-"""Sweep specs: a YAML grid of ``sb3-stitch train`` runs, expanded and checked before anything starts.
+"""Sweep specs: a YAML grid of training runs, expanded into options and checked before anything starts.
 
 A spec (``zoo_configs/sweeps/*.yml``)::
 
@@ -20,23 +20,24 @@ A spec (``zoo_configs/sweeps/*.yml``)::
       - {algo: [crl], variant: [l2]}
 
 Within ``groups``, each entry gives some axes; the others take their values from ``axes``. Each trial
-is one run directory ``<out>/<algo>/<task id>/<variant>/seed_<s>/``.
+is one run directory ``<out>/<algo>/<task id>/<variant>/seed_<s>/``, trained from its
+:class:`~sb3_stitch.experiment.TrainOptions`, which :func:`~sb3_stitch.experiment.resolve` checks here
+exactly as ``sb3-stitch train`` would.
 """
 
 from __future__ import annotations
 
-import argparse
 import itertools
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from envs import make_task, task_from_id
 from sb3_stitch import ALGORITHMS
-from sb3_stitch.cli.train import add_train_arguments, algorithms_with, resolve
 from sb3_stitch.config import read_yaml
 from sb3_stitch.errors import ConfigError, SpecError
+from sb3_stitch.experiment import TrainOptions, algorithms_with, resolve
 from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, check_path_part
 
 SPEC_KEYS = ("name", "description", "base", "axes", "groups")
@@ -46,19 +47,20 @@ REQUIRED_AXES = ("algo", "task")
 SWEEP_OPTIONS = frozenset({"algo", "target", "task", "grid_size", "n_boxes", "n_on_target", "conf", "critic",
                            "seed", "params", "variant", "run_dir", "resume", "overwrite",
                            "no_progress_bar"})
-TASK_OPTIONS = {"grid_size": "--grid-size", "n_boxes": "--n-boxes", "n_on_target": "--n-on-target"}
+TASK_OPTIONS = ("grid_size", "n_boxes", "n_on_target")
+TRAIN_OPTIONS = frozenset(option.name for option in fields(TrainOptions))
 
 
 @dataclass(frozen=True)
 class Trial:
-    """One ``sb3-stitch train`` run of a sweep."""
+    """One training run of a sweep: its identity, its run directory and the options that train it."""
 
     algo_label: str
     task_id: str
     variant: str
     seed: int
     run_dir: Path
-    argv: tuple[str, ...] = field(repr=False)
+    options: TrainOptions = field(repr=False)
     n_timesteps: int = field(repr=False)  # the env-step budget its config and options resolve to
 
     @property
@@ -71,11 +73,6 @@ class Sweep:
     name: str
     out: Path
     trials: tuple[Trial, ...]
-
-
-def _train_options() -> dict[str, argparse.Action]:
-    parser = add_train_arguments(argparse.ArgumentParser())
-    return {action.dest: action for action in parser._actions if action.option_strings}
 
 
 def split_algo_label(label: str, where: str) -> tuple[str, str | None]:
@@ -91,17 +88,13 @@ def split_algo_label(label: str, where: str) -> tuple[str, str | None]:
     raise SpecError(f"{where}: unknown algorithm {label!r}; valid: {valid}")
 
 
-def _option_args(dest: str, value: Any, actions: Mapping[str, argparse.Action], where: str) -> list[str]:
-    """The command-line form of one base option (a flag for store_true options)."""
-    action = actions[dest]
-    flag = action.option_strings[0]
-    if isinstance(action, argparse._StoreTrueAction):
-        if not isinstance(value, bool):
-            raise SpecError(f"{where}: {dest} is a flag: true or false, got {value!r}")
-        return [flag] if value else []
-    if isinstance(value, list):  # an nargs="+" option, e.g. eval_splits: [train]
-        return [flag, *map(str, value)]
-    return [flag, str(value)]
+def _option_value(dest: str, value: Any, where: str) -> Any:
+    """One base option's value as :class:`TrainOptions` holds it (``eval_splits``: a list or one name)."""
+    if isinstance(getattr(TrainOptions, dest), bool) and not isinstance(value, bool):
+        raise SpecError(f"{where}: {dest} is a flag: true or false, got {value!r}")
+    if dest == "eval_splits":
+        return tuple(value) if isinstance(value, list) else (value,)
+    return value
 
 
 def _flatten(overrides: Mapping[str, Any], prefix: str = "") -> list[str]:
@@ -157,19 +150,18 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
         raise SpecError(f"{where}: unknown keys {unknown}; valid keys: {list(SPEC_KEYS)}")
     name = check_path_part(spec.get("name"), f"{where}: name", SpecError)
     out = Path(out) if out is not None else Path("runs") / name
-    actions = _train_options()
     base = spec.get("base") or {}
     if not isinstance(base, Mapping):
         raise SpecError(f"{where}.base must map train options to values, got {base!r}")
-    base_args: list[str] = []
+    base_options: dict[str, Any] = {}
     for key, value in base.items():
         dest = str(key).replace("-", "_")
-        if dest not in actions:
+        if dest not in TRAIN_OPTIONS:
             raise SpecError(f"{where}.base: unknown train option {key!r}; valid: "
-                            f"{sorted(set(actions) - SWEEP_OPTIONS - {'help'})}")
+                            f"{sorted(TRAIN_OPTIONS - SWEEP_OPTIONS)}")
         if dest in SWEEP_OPTIONS:
             raise SpecError(f"{where}.base: {key!r} is set by the sweep (axes or trial layout), not by base")
-        base_args += _option_args(dest, value, actions, f"{where}.base.{key}")
+        base_options[dest] = _option_value(dest, value, f"{where}.base.{key}")
     axes = spec.get("axes")
     if not isinstance(axes, Mapping):
         raise SpecError(f"{where}.axes must map axis names ({list(AXES)}) to values, got {axes!r}")
@@ -204,7 +196,7 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
         keys = [axis for axis in AXES if axis in chosen and axis != "variant"]
         for values in itertools.product(*(chosen[axis] for axis in keys), variant_names):
             combos.append((dict(zip([*keys, "variant"], values)), label))
-    trials = [_trial(combo, variants, base_args, out, label) for combo, label in combos]
+    trials = [_trial(combo, variants, base_options, out, label) for combo, label in combos]
     seen: dict[Path, str] = {}
     for trial, (combo, label) in zip(trials, combos):
         if trial.run_dir in seen:
@@ -214,7 +206,7 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
     return Sweep(name, out, tuple(trials))
 
 
-def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: list[str], out: Path,
+def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base: Mapping[str, Any], out: Path,
            where: str) -> Trial:
     label = str(combo["algo"])
     algo, target = split_algo_label(label, f"{where}.algo")
@@ -224,40 +216,30 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base_args: lis
     except (ValueError, TypeError) as error:
         raise SpecError(f"{where}.task: {error}") from None
     params = dict(task.params)
-    cli_task = {key: params[key] for key in TASK_OPTIONS if params.get(key) is not None}
-    if make_task(task.regime, **cli_task).task_id != task_id:
-        raise SpecError(f"{where}.task: {task_id!r} sets more than sb3-stitch train can pass (grid size, "
+    task_options = {key: params[key] for key in TASK_OPTIONS if params.get(key) is not None}
+    if make_task(task.regime, **task_options).task_id != task_id:
+        raise SpecError(f"{where}.task: {task_id!r} sets more than a training run can pass (grid size, "
                         f"boxes, boxes on target); use ids of the form regime-gN-bK[-mM], "
                         f"e.g. {task.task_id.split('-q')[0]}")
     seed = combo.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"{where}.seed: seeds are non-negative integers, got {seed!r}")
     variant = str(combo["variant"])
-    argv = ["train", "--algo", algo, "--task", task.regime]
-    for key, value in cli_task.items():
-        argv += [TASK_OPTIONS[key], str(value)]
-    if target is not None:
-        argv += ["--target", target]
+    conf = None
     if "conf" in combo:
         try:
-            conf = str(combo["conf"]).format(algo=algo, label=label)
+            conf = Path(str(combo["conf"]).format(algo=algo, label=label)).resolve()
         except (KeyError, IndexError, ValueError) as error:
             raise SpecError(f"{where}.conf: {combo['conf']!r} is not a valid template ({error!r}); "
                             f"it may use {{algo}} (e.g. gcdqn) and {{label}} (e.g. gcdqn_td)") from None
-        argv += ["--conf", str(Path(conf).resolve())]
-    if "critic" in combo:
-        argv += ["--critic", str(combo["critic"])]
-    if "timesteps" in combo:
-        argv += ["--timesteps", str(combo["timesteps"])]
-    params = _flatten(variants.get(variant) or {})
-    if params:
-        argv += ["--params", *params]
-    argv += ["--variant", variant, "--seed", str(seed), "--run-dir", str(out), *base_args]
-    args = add_train_arguments(argparse.ArgumentParser()).parse_args(argv[1:])
+    axes = {key: combo[key] for key in ("critic", "timesteps") if key in combo}
     try:
-        request = resolve(args)  # every config, key and value is checked before anything starts
+        options = TrainOptions(algo=algo, task=task.regime, **task_options, target=target, conf=conf,
+                               params=tuple(_flatten(variants.get(variant) or {})), variant=variant,
+                               seed=seed, run_dir=out, **axes, **base)
+        request = resolve(options)  # every option, config, key and value is checked before anything starts
     except (ConfigError, ValueError, FileNotFoundError) as error:
         raise SpecError(f"{where} ({label}, {task_id}, {variant}): {error}") from None
     resolved_label = algo_label(algo, request.hyperparams)
     run_dir = out / resolved_label / task.task_id / variant / f"seed_{seed}"
-    return Trial(resolved_label, task.task_id, variant, seed, run_dir, tuple(argv), request.n_timesteps)
+    return Trial(resolved_label, task.task_id, variant, seed, run_dir, options, request.n_timesteps)

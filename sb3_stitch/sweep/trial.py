@@ -1,32 +1,33 @@
-"""One sweep trial: an ``sb3-stitch train`` run that starts, resumes or is skipped by its run state.
+"""One sweep trial: an :class:`~sb3_stitch.experiment.Experiment` that starts, resumes or is skipped by its
+run state.
 
 This is what a Ray task executes, and it knows nothing of Ray: whether the run directory holds a
-complete run (skip it), a stopped or killed one (``--resume`` from its checkpoint) or nothing (start)
+complete run (skip it), a stopped or killed one (resume from its checkpoint) or nothing (start)
 is read from the directory itself, so a retry after a dead worker and a ``sweep --resume`` after a
 dead driver take the same path. Every attempt is logged to ``<run_dir>.log`` beside the run directory.
 """
 
 from __future__ import annotations
 
-import argparse
-import contextlib
 import os
 import socket
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
-
-from rich.console import Console
+from typing import Any, TextIO
 
 from sb3_stitch.common.checkpoints import latest_checkpoint
-from sb3_stitch.common.run_state import INTERRUPTED, RUNNING, RunState, read_run_state, write_run_state
+from sb3_stitch.common.evaluation import SplitResult
+from sb3_stitch.common.run_state import (FAILED, INTERRUPTED, RUNNING, RunState, read_run_state,
+                                         write_run_state)
+from sb3_stitch.errors import ConfigError
+from sb3_stitch.experiment import Experiment, Outcome, TrainOptions
 from sb3_stitch.runs import CHECKPOINT_DIR, CONFIG_FILE
 
-STOPPED_STATUSES = (130, 143)  # sb3-stitch train stopped by SIGINT / SIGTERM
 SKIP, RESUME, START = "skip", "resume", "start"
 
 
 class TrialError(RuntimeError):
-    """A trial whose ``sb3-stitch train`` failed by itself (bad config, a bug): not worth a blind retry."""
+    """A trial whose training failed by itself (bad config, divergence): not worth a blind retry."""
 
 
 def trial_log_path(run_dir: str | os.PathLike) -> Path:
@@ -54,15 +55,12 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None) -> str:
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
 
 
-def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike,
-              num_threads: int = 1) -> dict[str, Any]:
-    """Run, resume or skip the trial whose ``sb3-stitch train`` command line is ``argv``.
+def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: int = 1) -> dict[str, Any]:
+    """Run, resume or skip the trial that ``options`` train into ``run_dir``.
 
     Returns a summary ``{"state", "num_timesteps", "attempt", "host", "pid"}``. Raises
     :class:`TrialError` when training itself fails.
     """
-    from sb3_stitch.cli.train import add_train_arguments, run_train
-
     run_dir = Path(run_dir)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     state = read_run_state(run_dir)
@@ -81,21 +79,33 @@ def run_trial(argv: list[str] | tuple[str, ...], run_dir: str | os.PathLike,
         start = (f"checkpoint at {checkpoint.num_timesteps:,} env steps" if checkpoint
                  else "step 0 (no checkpoint)")
         line = f"attempt {attempt} {where}: resuming from the {start}"
-        command = ["--resume", str(run_dir), "--no-progress-bar", "--num-threads", str(num_threads)]
+        options = TrainOptions(resume=run_dir, no_progress_bar=True, num_threads=num_threads)
     else:
         line = f"attempt {attempt} {where}: starting"
-        command = [*argv[1:], "--no-progress-bar", "--num-threads", str(num_threads), "--overwrite"]
-    args = add_train_arguments(argparse.ArgumentParser()).parse_args(command)
+        options = replace(options, no_progress_bar=True, num_threads=num_threads, overwrite=True)
     with trial_log_path(run_dir).open("a") as log:
-        log.write(line + "\n")
-        log.flush()
-        with contextlib.redirect_stderr(log):
-            status = run_train(args, Console(file=log, width=120, force_terminal=False))
-    final = read_run_state(run_dir)
-    summary = {"state": final.state if final else "failed",
-               "num_timesteps": final.num_timesteps if final else 0,
-               "attempt": attempt, "host": socket.gethostname(), "pid": os.getpid(), "skipped": False}
-    if status == 0 or status in STOPPED_STATUSES:
-        return summary
-    tail = trial_log_path(run_dir).read_text().strip().splitlines()[-1:]
-    raise TrialError(f"{run_dir}: sb3-stitch train exited with status {status}: {' '.join(tail)}")
+        _log(log, line)
+        try:
+            outcome = Experiment.prepare(options, lambda text: _log(log, text)).run()
+        except (ConfigError, ValueError, FileNotFoundError) as error:
+            _log(log, f"error: {error}")
+            raise TrialError(f"{run_dir}: {error}") from None
+        _log(log, _outcome_line(outcome))
+    if outcome.state == FAILED:
+        raise TrialError(f"{run_dir}: {outcome.error}")
+    return {"state": outcome.state, "num_timesteps": outcome.num_timesteps, "attempt": attempt,
+            "host": socket.gethostname(), "pid": os.getpid(), "skipped": False}
+
+
+def _log(log: TextIO, line: str) -> None:
+    log.write(line + "\n")
+    log.flush()
+
+
+def _outcome_line(outcome: Outcome) -> str:
+    """``complete at 800 / 800 env steps (train success 0.750, test success 0.250)``."""
+    success = ", ".join(f"{split} success {result.success:.3f}" for split, result in outcome.results.items()
+                        if isinstance(result, SplitResult))
+    line = f"{outcome.state} at {outcome.num_timesteps:,} / {outcome.n_timesteps:,} env steps"
+    line += f" ({success})" if success else ""
+    return line + (f": {outcome.error}" if outcome.error else "")
