@@ -20,7 +20,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from analysis.records import DEFAULT_EPISODES, DEFAULT_SEED
-from analysis.runs import algo_label, complete_run_dirs, load_model, read_config
+from analysis.runs import agent_label, complete_run_dirs, load_model, read_analysis_config
 from analysis.stats import DEFAULT_REPS, interval_cells, summarize
 from envs import SPLITS
 from envs.tasks import task_from_id
@@ -57,9 +57,9 @@ def success_by_episode_length(paths: str | Path | Iterable[str | Path],
         check_positive_int(episode_length=length)
     rows = []
     for run_dir in tqdm(complete_run_dirs(paths, "left out"), desc="episode lengths", unit="run"):
-        config = read_config(run_dir)
+        config = read_analysis_config(run_dir)
         task, model = task_from_id(config["task_id"]), load_model(run_dir)
-        run = {"algo": algo_label(config), "task": config["task_id"],
+        run = {"algo": agent_label(config), "task": config["task_id"],
                "variant": config.get("variant") or DEFAULT_VARIANT, "seed": config["seed"]}
         splits = check_splits(config.get("eval", {}).get("splits", SPLITS))
         for length in lengths:

@@ -36,21 +36,20 @@ from tqdm import tqdm
 from analysis.measures import (EXAMPLE_FIELDS, OffSupport, closed_vs_open, coverage, episode_table,
                                example_episodes, failures_looping, left_while_solving, off_support)
 from analysis.planner import optimal_lengths
-from analysis.runs import (algo_label, complete_run_dirs, find_run_dirs, incomplete_runs, load_model,
-                           read_config)
+from analysis.runs import (agent_label, complete_run_dirs, find_run_dirs, incomplete_runs, load_model,
+                           read_analysis_config)
 from envs import SPLITS
 from envs.config import EnvConfig
 from envs.tasks import task_from_id
 from sb3_stitch.common.evaluation import check_splits, split_seed
 from sb3_stitch.common.rollouts import Rollouts, rollout
-from sb3_stitch.common.run_state import STATE_FILE
 from sb3_stitch.common.support import SupportIndex
-from sb3_stitch.runs import CONFIG_FILE, EVALUATIONS_FILE, SUPPORT_FILE
+from sb3_stitch.layout import CONFIG_FILE, EVALUATIONS_FILE, RUN_STATE_FILE, SUPPORT_FILE
 
 RECORD_FILE = "record.json"
 EPISODES_FILE = "episodes.csv"
 EXAMPLES_FILE = "examples.npz"
-COPIED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, STATE_FILE)
+COPIED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, RUN_STATE_FILE)
 DEFAULT_EPISODES = 200  # per split, as the training-time evaluation of the results
 IDENTITY = ("algo", "task", "variant", "seed")  # the run columns of the loaded tables, first
 DEFAULT_SEED = 20_000  # a layout stream that neither training (seed) nor its evaluation (seed + 10,000) uses
@@ -69,7 +68,7 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     sees the test split.
     """
     run_dir = Path(run_dir)
-    config = read_config(run_dir)
+    config = read_analysis_config(run_dir)
     task = task_from_id(config["task_id"])
     splits = check_splits(config.get("eval", {}).get("splits", SPLITS))
     model = load_model(run_dir)
@@ -194,7 +193,7 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         run, setup = record["run"], record["test_setup"] or {}
         for split, figures in record["splits"].items():
             _check_current(record_dir, figures, ("greedy_success", "greedy_failures_looping"))
-            rows.append({"algo": algo_label(run), "task": run["task_id"], "variant": run["variant"],
+            rows.append({"algo": agent_label(run), "task": run["task_id"], "variant": run["variant"],
                          "seed": run["seed"], "split": split, **figures,
                          "support_states": record["support"]["n_states"],
                          "support_coverage": record["support"]["coverage"],
@@ -219,7 +218,7 @@ def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         episodes = pd.read_csv(record_dir / EPISODES_FILE)
         _check_current(record_dir, episodes.columns, ("first_off_step", "first_success_step"))
         left_before_solved = left_while_solving(episodes["first_off_step"], episodes["first_success_step"])
-        tables.append(episodes.assign(algo=algo_label(run), task=run["task_id"], variant=run["variant"],
+        tables.append(episodes.assign(algo=agent_label(run), task=run["task_id"], variant=run["variant"],
                                       seed=run["seed"], left_support=episodes["first_off_step"] >= 0,
                                       left_before_solved=left_before_solved))
     table = pd.concat(tables, ignore_index=True)
@@ -244,7 +243,7 @@ def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
         with np.load(path) as examples:
             fields = {key: examples[key] for key in examples.files}
         for i in range(len(fields["kind"])):
-            rows.append({"algo": algo_label(run), "task": run["task_id"], "variant": run["variant"],
+            rows.append({"algo": agent_label(run), "task": run["task_id"], "variant": run["variant"],
                          "seed": run["seed"], **{key: value[i] for key, value in fields.items()}})
     return pd.DataFrame(rows, columns=[*IDENTITY, *EXAMPLE_FIELDS]).astype({"kind": str})
 

@@ -26,16 +26,16 @@ from tqdm import tqdm
 from analysis import plots
 from analysis.measures import closed_vs_open, episode_table, off_support
 from analysis.planner import optimal_lengths_from
-from analysis.runs import SUPPORT_FILE, find_run_dirs, incomplete_runs, load_model, load_runs, read_config
+from analysis.runs import find_run_dirs, incomplete_runs, load_model, load_runs, read_analysis_config
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             markdown_table, print_table, save_table, success_overview)
 from envs import SPLITS
 from envs.tasks import task_from_id
 from envs.validation import check_positive_int
-from sb3_stitch.common.checkpoints import MODEL_FILE
 from sb3_stitch.common.evaluation import split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.support import SupportIndex
+from sb3_stitch.layout import MODEL_FILE, SUPPORT_FILE
 
 DEFAULT_EPISODES = 20
 DEFAULT_VALUE_STATES = 500
@@ -146,7 +146,7 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     Each split's rollouts use its :func:`~sb3_stitch.common.evaluation.split_seed` (as the training-time
     evaluation does); the critic is probed on up to ``value_states`` states drawn from the test rollouts.
     """
-    task = task_from_id(read_config(run_dir)["task_id"])
+    task = task_from_id(read_analysis_config(run_dir)["task_id"])
     model = load_model(run_dir)
     support = api.load_support(run_dir / SUPPORT_FILE)
     episodes, observations = [], {}

@@ -15,11 +15,9 @@ from typing import Any
 
 import pandas as pd
 
-from sb3_stitch.common.checkpoints import MODEL_FILE
 from sb3_stitch.common.run_state import read_run_state
-from sb3_stitch.runs import (CONFIG_FILE, DEFAULT_VARIANT, EVALUATIONS_FILE, SUPPORT_FILE, critic_table_label,
-                             load_model)
-from sb3_stitch.runs import read_config as read_run_config
+from sb3_stitch.layout import CONFIG_FILE, EVALUATIONS_FILE, MODEL_FILE
+from sb3_stitch.runs import DEFAULT_VARIANT, critic_table_label, load_model, read_run_config
 
 RUN_FILES = (CONFIG_FILE, EVALUATIONS_FILE)
 
@@ -90,13 +88,15 @@ def find_run_dirs(paths: str | Path | Iterable[str | Path]) -> list[Path]:
     return sorted(found)
 
 
-def read_config(run_dir: str | Path, required: Sequence[str] = CONFIG_KEYS) -> dict[str, Any]:
-    """The run's ``config.yml`` as a dict, checked for the ``required`` keys (those identifying the run)."""
+def read_analysis_config(run_dir: str | Path, required: Sequence[str] = CONFIG_KEYS) -> dict[str, Any]:
+    """The ``config.yml`` of a run analysis can read (:func:`check_run_dir`), checked for the ``required``
+    keys (those identifying the run); :func:`sb3_stitch.runs.read_run_config` reads any run's."""
     return read_run_config(check_run_dir(run_dir), required=tuple(required))
 
 
-def algo_label(config: dict[str, Any]) -> str:
-    """The run's algorithm label in tables: ``algo``, or ``algo[variant]`` for a named variant."""
+def agent_label(config: dict[str, Any]) -> str:
+    """The run's agent in tables: ``algo`` (the config's algorithm label, e.g. ``gcdqn_td``), or
+    ``algo[variant]`` for a named variant."""
     variant = config.get("variant")
     return f"{config['algo']}[{variant}]" if variant not in (None, DEFAULT_VARIANT) else str(config["algo"])
 
@@ -123,11 +123,11 @@ def read_evaluations(run_dir: str | Path) -> pd.DataFrame:
     return table.astype({"timesteps": "int64", "split": "str", "metric": "str", "value": "float64"})
 
 
-def load_run(run_dir: str | Path) -> pd.DataFrame:
+def load_run_evaluations(run_dir: str | Path) -> pd.DataFrame:
     """One run's evaluations with its identity (algo, task, critic, seed), completeness and folder."""
-    config = read_config(run_dir)
+    config = read_analysis_config(run_dir)
     table = read_evaluations(run_dir)
-    identity = {"algo": algo_label(config), "task": str(config["task_id"]),
+    identity = {"algo": agent_label(config), "task": str(config["task_id"]),
                 "critic": critic_table_label(config["critic"]), "seed": int(config["seed"]),
                 "complete": run_status(run_dir) is None}
     return table.assign(**identity, run_dir=str(Path(run_dir)))[list(COLUMNS)]
@@ -156,8 +156,8 @@ def check_poolable(run_dirs: Sequence[str | Path]) -> None:
     """
     groups: dict[tuple, list[tuple[Path, int, Any]]] = {}
     for run_dir in run_dirs:
-        config = read_config(run_dir)
-        key = (algo_label(config), str(config["task_id"]), critic_table_label(config["critic"]))
+        config = read_analysis_config(run_dir)
+        key = (agent_label(config), str(config["task_id"]), critic_table_label(config["critic"]))
         groups.setdefault(key, []).append((Path(run_dir), int(config["seed"]), config.get("n_timesteps")))
     for (algo, task, critic), members in groups.items():
         group = f"{algo} on {task} ({critic} critic)"
@@ -206,7 +206,7 @@ def load_runs(paths: str | Path | Iterable[str | Path], include_incomplete: bool
                          f"({len(left_out)} incomplete; include_incomplete=True, or --include-incomplete, "
                          f"keeps those with evaluations)")
     check_poolable(chosen)
-    return pd.concat([load_run(run_dir) for run_dir in chosen], ignore_index=True)
+    return pd.concat([load_run_evaluations(run_dir) for run_dir in chosen], ignore_index=True)
 
 
 def final_values(df: pd.DataFrame) -> pd.DataFrame:

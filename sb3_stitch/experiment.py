@@ -34,12 +34,12 @@ from sb3_stitch import ALGORITHMS, StitchingEvalCallback
 from sb3_stitch import runs
 from sb3_stitch.argtypes import CPUS, THREADS_REASON
 from sb3_stitch.common.buffers import check_buffer_fits
-from sb3_stitch.common.checkpoints import Checkpoint, CheckpointCallback, latest_checkpoint
+from sb3_stitch.common.checkpoints import Checkpoint, RunCheckpointer, latest_checkpoint
 from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.networks import PRECISIONS
 from sb3_stitch.common.off_policy import TARGETS, check_device
 from sb3_stitch.common.policies import CRITIC_SIZES
-from sb3_stitch.common.run_logger import PROGRESS_FILE, RunLogState
+from sb3_stitch.common.run_logger import RunLogState
 from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING, read_run_state,
                                          write_run_state)
 from sb3_stitch.common.tracker import SupportTracker
@@ -48,6 +48,7 @@ from sb3_stitch.config import (
     load_config_file, model_kwargs, parse_params, select_section,
 )
 from sb3_stitch.errors import CheckpointError, ConfigError, TrainingDivergedError
+from sb3_stitch.layout import CHECKPOINT_DIR, EVALUATIONS_FILE, MODEL_FILE, PROGRESS_FILE
 from sb3_stitch.paths import output_dir
 from sb3_stitch.signals import StopOnSignals
 
@@ -230,9 +231,10 @@ def request_from_config(config: Mapping[str, Any]) -> TrainRequest:
     algo = config.get("algo_name")
     if algo not in ALGORITHMS:
         raise ConfigError(f"config.yml names algo_name {algo!r}, not one of {sorted(ALGORITHMS)}")
-    return TrainRequest(algo, ALGORITHMS[algo], make_task(**config["task"]), Path(config["conf"]["file"]),
-                        config["conf"]["section"], dict(config["hyperparams"]), int(config["n_envs"]),
-                        int(config["n_timesteps"]), int(config["seed"]))
+    return TrainRequest(algo, ALGORITHMS[algo], make_task(**config["task"]),
+                        Path(config["conf"]["file"]), config["conf"]["section"],
+                        dict(config["hyperparams"]), int(config["n_envs"]), int(config["n_timesteps"]),
+                        int(config["seed"]))
 
 
 def build_model(request: TrainRequest, device: str) -> Any:
@@ -383,7 +385,7 @@ class Experiment:
     run_dir: Path
     evaluation: StitchingEvalCallback
     support: SupportTracker
-    checkpointer: CheckpointCallback
+    checkpointer: RunCheckpointer
     resumed_from: Checkpoint | None = None
     progress_bar: bool = True
 
@@ -424,14 +426,14 @@ class Experiment:
         check_options(options)
         check_resume_options(options)
         run_dir = Path(options.resume)
-        config = runs.read_config(run_dir)
+        config = runs.read_run_config(run_dir)
         state = read_run_state(run_dir)
         if state is not None and state.state == RUNNING:
             raise ConfigError(f"run {run_dir} is {state.describe()}: it cannot be resumed while it runs")
         device = resolve_device(options.device, notify)
         request = request_from_config(config)
         try:
-            checkpoint = latest_checkpoint(run_dir / runs.CHECKPOINT_DIR, strict=True)
+            checkpoint = latest_checkpoint(run_dir / CHECKPOINT_DIR, strict=True)
         except CheckpointError as error:
             raise _cannot_continue(run_dir, error) from None
         done = checkpoint.num_timesteps if checkpoint is not None else 0
@@ -442,7 +444,7 @@ class Experiment:
         model = None
         if checkpoint is None:  # stopped before its first checkpoint: start it again from its config
             model = build_model(request, device)
-            for name in (runs.EVALUATIONS_FILE, PROGRESS_FILE):
+            for name in (EVALUATIONS_FILE, PROGRESS_FILE):
                 (run_dir / name).unlink(missing_ok=True)
         rollout = rollout_size(config["hyperparams"]["train_freq"], request.n_envs)
         if options.timesteps is not None:
@@ -474,7 +476,7 @@ class Experiment:
                                            eval_freq=max(config["eval"]["freq"] // request.n_envs, 1),
                                            n_eval_episodes=config["eval"]["episodes"],
                                            seed=config["eval"]["seed"],
-                                           log_path=run_dir / runs.EVALUATIONS_FILE,
+                                           log_path=run_dir / EVALUATIONS_FILE,
                                            splits=config["eval"].get("splits", SPLITS))
         support = SupportTracker(run_dir, track_pairs=config["support"]["track_pairs"])
         log = RunLogState(run_dir)
@@ -486,10 +488,10 @@ class Experiment:
         def record_progress(saved: Checkpoint) -> None:
             write_run_state(run_dir, RUNNING, saved.num_timesteps, request.n_timesteps)
 
-        checkpointer = CheckpointCallback(run_dir / runs.CHECKPOINT_DIR,
-                                          save_freq=config["checkpoint"]["freq"] or None,
-                                          max_interval=config["checkpoint"]["max_interval_s"], parts=parts,
-                                          on_save=record_progress)
+        checkpointer = RunCheckpointer(run_dir / CHECKPOINT_DIR,
+                                       save_freq=config["checkpoint"]["freq"] or None,
+                                       max_interval=config["checkpoint"]["max_interval_s"], parts=parts,
+                                       on_save=record_progress)
         return cls(model, request, config, run_dir, evaluation, support, checkpointer, checkpoint,
                    progress_bar)
 
@@ -503,12 +505,13 @@ class Experiment:
         return bool(self.config["checkpoint"]["freq"])
 
     def run(self, signals: StopOnSignals | None = None) -> Outcome:
-        """Train to the request's ``n_timesteps``, then write the model, the run state and a final checkpoint.
+        """Train to the request's ``n_timesteps``, then write the model, the run state and a checkpoint.
 
         SIGINT and SIGTERM (through ``signals``, else handlers installed while this runs) and
         ``model.request_stop()`` stop training at the next safe point with a checkpoint and the model so
-        far: the outcome is ``interrupted`` and :meth:`resume` goes on from there. A non-finite loss ends the run ``failed`` without saving the
-        NaN weights; any other error marks it ``failed`` and propagates.
+        far: the outcome is ``interrupted`` and :meth:`resume` goes on from there. A non-finite loss
+        ends the run ``failed`` without saving the NaN weights; any other error marks it ``failed`` and
+        propagates.
         """
         if signals is None:
             with StopOnSignals() as own:
@@ -542,7 +545,7 @@ class Experiment:
         if self.checkpoints_enabled:  # so that resume with a larger total can extend the finished run
             self.checkpointer.save()
         model.logger.close()
-        model.save(run_dir / runs.MODEL_FILE)
+        model.save(run_dir / MODEL_FILE)
         write_run_state(run_dir, COMPLETE, model.num_timesteps, total)
         return Outcome(COMPLETE, model.num_timesteps, total, seconds, self.evaluation.last_results)
 
@@ -567,7 +570,7 @@ class Experiment:
         steps, total = self.model.num_timesteps, self.request.n_timesteps
         if steps > 0:
             self.checkpointer.save()
-            self.model.save(self.run_dir / runs.MODEL_FILE)
+            self.model.save(self.run_dir / MODEL_FILE)
         self.model.logger.close()
         write_run_state(self.run_dir, INTERRUPTED, steps, total)
         return Outcome(INTERRUPTED, steps, total, 0.0, self.evaluation.last_results, signal=signum)

@@ -21,16 +21,13 @@ import numpy as np
 import yaml
 
 from envs import Task, make_task
-from sb3_stitch.common.checkpoints import MODEL_FILE, latest_checkpoint
+from sb3_stitch.common.checkpoints import latest_checkpoint
 from sb3_stitch.common.policies import CRITIC_SIZES, resolve_critic
 from sb3_stitch.common.run_state import read_run_state
 from sb3_stitch.config import LAUNCHER_KEYS, POLICY_LAUNCHER_KEYS, constructor_parameters, read_yaml
 from sb3_stitch.errors import ConfigError
+from sb3_stitch.layout import CHECKPOINT_DIR, CONFIG_FILE, MODEL_FILE
 
-CONFIG_FILE = "config.yml"
-EVALUATIONS_FILE = "evaluations.csv"
-SUPPORT_FILE = "train_support.npz"
-CHECKPOINT_DIR = "checkpoint"
 DEFAULT_VARIANT = "default"  # the variant of a sweep trial without overrides
 REQUIRED_KEYS = ("algo", "algo_class", "task", "task_id", "n_envs", "seed")
 
@@ -131,7 +128,7 @@ def write_config(run_dir: Path, config: Mapping[str, Any]) -> Path:
     return path
 
 
-def read_config(run_dir: str | Path, required: tuple[str, ...] = REQUIRED_KEYS) -> dict[str, Any]:
+def read_run_config(run_dir: str | Path, required: tuple[str, ...] = REQUIRED_KEYS) -> dict[str, Any]:
     """A run's ``config.yml``, checked for the ``required`` keys (FileNotFoundError / ValueError)."""
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
@@ -193,7 +190,7 @@ def load_model(run_dir: str | Path, device: str = "cpu") -> Any:
     one can hold millions of transitions. A run whose config and model disagree on the grid is an
     error naming both.
     """
-    config = read_config(run_dir, required=("algo_class", "task", "n_envs"))
+    config = read_run_config(run_dir, required=("algo_class", "task", "n_envs"))
     path, source = latest_model_path(run_dir)
     algo_class = algo_class_of(config)
     overrides = {"buffer_size": 2 * int(config["n_envs"])}
@@ -209,5 +206,5 @@ def load_model(run_dir: str | Path, device: str = "cpu") -> Any:
 
 def load_run(run_dir: str | Path, device: str = "auto") -> tuple[dict[str, Any], Task, Any]:
     """The config, task and newest model (:func:`load_model`) of a run."""
-    config = read_config(run_dir)
+    config = read_run_config(run_dir)
     return config, make_task(**config["task"]), load_model(run_dir, device=device)

@@ -18,7 +18,7 @@ from analysis import plots, report
 from analysis.__main__ import main
 from analysis.experiments import first_failures
 from analysis.runs import (COLUMNS, final_values, find_run_dirs, incomplete_runs, load_model, load_runs,
-                           read_config)
+                           read_analysis_config)
 from analysis.stats import final_summary
 from sb3_stitch.common.run_state import write_run_state
 
@@ -152,7 +152,7 @@ def test_bad_config_and_evaluations_are_named(tmp_path):
     run_dir = write_run(tmp_path, "crl", 0)
     (run_dir / "config.yml").write_text(yaml.safe_dump({"algo": "crl", "seed": 0}))
     with pytest.raises(ValueError, match="task_id"):
-        read_config(run_dir)
+        read_analysis_config(run_dir)
     run_dir = write_run(tmp_path, "cmd", 0)
     pd.DataFrame({"timesteps": [1], "value": [0.5]}).to_csv(run_dir / "evaluations.csv", index=False)
     with pytest.raises(ValueError, match="split"):
@@ -164,7 +164,7 @@ def test_load_model_resolves_algo_class_and_names_a_missing_model(tmp_path):
     with pytest.raises(FileNotFoundError, match="model.zip"):
         load_model(run_dir)
     (run_dir / "model.zip").write_bytes(b"")
-    config = read_config(run_dir) | {"algo_class": "GCDQN"}
+    config = read_analysis_config(run_dir) | {"algo_class": "GCDQN"}
     (run_dir / "config.yml").write_text(yaml.safe_dump(config))
     with pytest.raises(ValueError, match="algo_class"):
         load_model(run_dir)

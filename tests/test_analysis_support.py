@@ -18,8 +18,9 @@ from envs import BoxMovingVecEnv, EnvConfig, make_task
 from envs.codes import box_key
 from envs.keys import (box_counts, decode_keys, goal_keys, key_layout, pair_keys, sorted_contains,
                            state_keys, tagged_keys)
-from sb3_stitch.common.support import FILE_NAME, KeyCounts, SupportIndex
+from sb3_stitch.common.support import KeyCounts, SupportIndex
 from sb3_stitch.common.tracker import SupportTracker
+from sb3_stitch.layout import SUPPORT_FILE
 
 # Observation code of the agent's cell, by (box under the agent, carrying).
 AGENT_CODE = {(False, False): 3, (False, True): 4, (True, False): 5, (True, True): 11}
@@ -202,7 +203,7 @@ def test_save_load_round_trip(tmp_path, grid_size: int) -> None:
     index = SupportIndex(grid_size, track_pairs=True)
     index.add(obs, goals)
     path = index.save(tmp_path)
-    assert path == tmp_path / FILE_NAME
+    assert path == tmp_path / SUPPORT_FILE
     loaded = SupportIndex.load(tmp_path, grid_size=grid_size)
     assert loaded.track_pairs and loaded.grid_size == grid_size
     for name in ("states", "goals", "pairs"):

@@ -24,8 +24,9 @@ from envs import BoxMovingVecEnv
 from sb3_stitch.cli import main
 from sb3_stitch.cli.train import train
 from sb3_stitch.common.checkpoints import latest_checkpoint
-from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, STATE_FILE, read_run_state, write_run_state
+from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, read_run_state, write_run_state
 from sb3_stitch.config import CONFIG_DIR
+from sb3_stitch.layout import RUN_STATE_FILE
 from sb3_stitch.sweep.progress import TrialProgress, time_left
 from sb3_stitch.sweep.runner import SweepResult, concurrent_slots, progress_table
 from sb3_stitch.sweep.spec import SpecError, expand, load_spec
@@ -228,7 +229,7 @@ def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsy
         (trial.run_dir / "config.yml").write_text("algo: gcdqn_td\n")
     write_run_state(done.run_dir, COMPLETE, 400, 400)
     write_run_state(stopped.run_dir, INTERRUPTED, 100, 400)
-    (corrupt.run_dir / STATE_FILE).write_text("{")
+    (corrupt.run_dir / RUN_STATE_FILE).write_text("{")
     # The complete run trained at 20 env steps/s; its last progress row (the closing update) has no rate.
     progress = "time/total_timesteps,time/fps,time/time_elapsed,train/loss\n400,20,200,0.1\n,,,0.2\n"
     (done.run_dir / "progress.csv").write_text(progress)

@@ -11,7 +11,7 @@ import torch as th
 from envs import BoxMovingVecEnv, make_task
 from envs.validation import check_positive_int
 from sb3_stitch import GCDQN
-from sb3_stitch.common.checkpoints import CheckpointCallback
+from sb3_stitch.common.checkpoints import RunCheckpointer
 from sb3_stitch.common.evaluation import StitchingEvalCallback
 from sb3_stitch.common.quasimetrics import mrn_distance
 
@@ -57,9 +57,9 @@ def test_the_eval_callback_takes_whole_counts(kwargs, name):
 
 
 def test_checkpoint_frequency_is_none_or_a_whole_number_of_steps(tmp_path):
-    CheckpointCallback(tmp_path, save_freq=None)
+    RunCheckpointer(tmp_path, save_freq=None)
     with pytest.raises(ValueError, match="save_freq must be a positive integer, got 10.5"):
-        CheckpointCallback(tmp_path, save_freq=10.5)
+        RunCheckpointer(tmp_path, save_freq=10.5)
 
 
 def test_mrn_takes_a_numpy_component_count():

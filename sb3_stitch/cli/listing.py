@@ -18,6 +18,7 @@ from rich.table import Table
 from envs import PAPER_TASKS, SPLITS, env_id
 from sb3_stitch import runs
 from sb3_stitch.cli.options import report_error
+from sb3_stitch.layout import CONFIG_FILE
 
 
 def add_tasks_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -53,11 +54,11 @@ def run_rows(root: Path) -> list[dict[str, Any]]:
     if not root.is_dir():
         raise FileNotFoundError(f"ROOT {root} is not a directory: pass a run directory or a folder of runs")
     rows = []
-    for config_path in sorted(root.rglob(runs.CONFIG_FILE)):
+    for config_path in sorted(root.rglob(CONFIG_FILE)):
         run_dir = config_path.parent
         row = dict.fromkeys(RUN_COLUMNS)
         try:  # one unreadable run is listed as such, not the end of the listing
-            config, progress = runs.read_config(run_dir), read_progress(run_dir)
+            config, progress = runs.read_run_config(run_dir), read_progress(run_dir)
         except ValueError as error:
             rows.append({**row, "run_dir": str(run_dir), "state": f"unreadable: {error}"})
             continue
@@ -66,7 +67,7 @@ def run_rows(root: Path) -> list[dict[str, Any]]:
                      "env_steps": progress.steps, "total": progress.total, "train_success": progress.train,
                      "test_success": progress.test})
     if not rows:
-        raise FileNotFoundError(f"no run directory (holding {runs.CONFIG_FILE}) under {root}")
+        raise FileNotFoundError(f"no run directory (holding {CONFIG_FILE}) under {root}")
     return rows
 
 

@@ -39,12 +39,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from envs.validation import check_positive_int
 from sb3_stitch.errors import CheckpointError
+from sb3_stitch.layout import (BUFFER_FILE, CHECKPOINT_FILES, CHECKPOINT_STATE_FILE, MANIFEST_FILE,
+                               MODEL_FILE)
 
-MODEL_FILE = "model.zip"
-BUFFER_FILE = "replay_buffer.pkl"
-STATE_FILE = "state.pkl"
-MANIFEST_FILE = "manifest.json"
-CHECKPOINT_FILES = (MODEL_FILE, BUFFER_FILE, STATE_FILE)
 STATE_KEYS = ("random", "env", "parts")  # what state.pkl maps
 FORMAT_VERSION = 1
 _HASH_CHUNK = 1 << 22
@@ -121,7 +118,7 @@ class Checkpoint:
             When the file does not unpickle to the mapping :func:`write_checkpoint` writes (a file
             made or edited by hand that still matches its manifest).
         """
-        path = self.path / STATE_FILE
+        path = self.path / CHECKPOINT_STATE_FILE
         try:
             with path.open("rb") as handle:
                 state = pickle.load(handle)
@@ -173,7 +170,7 @@ def write_checkpoint(directory: str | os.PathLike, model: BaseAlgorithm,
     state = {"random": random_states(),
              "env": pickle.dumps(model.get_env(), protocol=pickle.HIGHEST_PROTOCOL),
              "parts": {name: part.state_dict() for name, part in (parts or {}).items()}}
-    with (tmp / STATE_FILE).open("wb") as handle:
+    with (tmp / CHECKPOINT_STATE_FILE).open("wb") as handle:
         pickle.dump(state, handle, protocol=pickle.HIGHEST_PROTOCOL)
     files = {}
     for name in CHECKPOINT_FILES:
@@ -244,9 +241,13 @@ def latest_checkpoint(directory: str | os.PathLike, verify_hashes: bool = True,
     return None
 
 
-class CheckpointCallback(BaseCallback):
+class RunCheckpointer(BaseCallback):
     """Write a checkpoint at the first safe point after every ``save_freq`` env steps and every
     ``max_interval`` seconds of wall time.
+
+    Not SB3's ``CheckpointCallback``, whose name it does not take: that one saves a model every
+    ``save_freq`` calls of ``_on_step``, mid-rollout; this one writes a whole resumable checkpoint
+    (model, buffer, random states, the run's parts) at rollout starts only, replacing the previous one.
 
     Parameters
     ----------

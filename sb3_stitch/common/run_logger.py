@@ -16,8 +16,8 @@ from typing import Any
 from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, TensorBoardOutputFormat
 
-PROGRESS_FILE = "progress.csv"
-TENSORBOARD_DIR = "tb"
+from sb3_stitch.layout import PROGRESS_FILE, TENSORBOARD_DIR
+
 
 
 class ContinuedCSVOutputFormat(CSVOutputFormat):

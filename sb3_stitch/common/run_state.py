@@ -17,7 +17,8 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-STATE_FILE = "run_state.json"
+from sb3_stitch.layout import RUN_STATE_FILE
+
 RUNNING, INTERRUPTED, FAILED, COMPLETE = "running", "interrupted", "failed", "complete"
 STATES = (RUNNING, INTERRUPTED, FAILED, COMPLETE)
 
@@ -77,8 +78,8 @@ def write_run_state(run_dir: str | os.PathLike, state: str, num_timesteps: int, 
     record = RunState(state, int(num_timesteps), int(n_timesteps),
                       time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), os.getpid(), socket.gethostname(),
                       error)
-    path = Path(run_dir) / STATE_FILE
-    tmp = path.with_name(f".{STATE_FILE}.tmp-{os.getpid()}")
+    path = Path(run_dir) / RUN_STATE_FILE
+    tmp = path.with_name(f".{RUN_STATE_FILE}.tmp-{os.getpid()}")
     fields = asdict(record)
     del fields["stale"]
     tmp.write_text(json.dumps(fields, indent=2) + "\n")
@@ -102,7 +103,7 @@ def read_run_state(run_dir: str | os.PathLike) -> RunState | None:
     A ``running`` state whose process is gone from this host is returned as ``interrupted`` with
     ``stale=True``. Raises ValueError naming the file when it is corrupt.
     """
-    path = Path(run_dir) / STATE_FILE
+    path = Path(run_dir) / RUN_STATE_FILE
     if not path.is_file():
         return None
     try:

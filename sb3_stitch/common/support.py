@@ -19,8 +19,8 @@ import numpy as np
 
 from envs.keys import box_counts, goal_keys, key_layout, pair_keys, state_keys
 from envs.validation import check_positive_int
+from sb3_stitch.layout import SUPPORT_FILE
 
-FILE_NAME = "train_support.npz"
 _FORMAT = "sb3-stitch-support"
 _VERSION = 1
 _STAGE_SIZE = 1 << 20
@@ -318,4 +318,4 @@ class SupportIndex:
 
 def _file_path(path: str | os.PathLike) -> Path:
     path = Path(path)
-    return path / FILE_NAME if path.suffix != ".npz" else path
+    return path / SUPPORT_FILE if path.suffix != ".npz" else path

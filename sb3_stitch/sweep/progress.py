@@ -18,9 +18,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from sb3_stitch.common.checkpoints import latest_checkpoint
-from sb3_stitch.common.run_logger import PROGRESS_FILE
 from sb3_stitch.common.run_state import COMPLETE, read_run_state
-from sb3_stitch.runs import CHECKPOINT_DIR, EVALUATIONS_FILE
+from sb3_stitch.layout import CHECKPOINT_DIR, EVALUATIONS_FILE, PROGRESS_FILE
 
 if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Trial

@@ -27,7 +27,7 @@ from rich.live import Live
 from rich.table import Table
 
 from sb3_stitch.common.run_state import COMPLETE, read_run_state
-from sb3_stitch.runs import CONFIG_FILE
+from sb3_stitch.layout import CONFIG_FILE
 from sb3_stitch.signals import STOP_SIGNALS
 from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left, time_left_summary
 from sb3_stitch.sweep.trial import SKIP, attempts_so_far, planned_action, run_trial

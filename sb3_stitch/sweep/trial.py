@@ -21,7 +21,7 @@ from sb3_stitch.common.run_state import (FAILED, INTERRUPTED, RUNNING, RunState,
                                          write_run_state)
 from sb3_stitch.errors import ConfigError
 from sb3_stitch.experiment import Experiment, Outcome, TrainOptions
-from sb3_stitch.runs import CHECKPOINT_DIR, CONFIG_FILE
+from sb3_stitch.layout import CHECKPOINT_DIR, CONFIG_FILE
 
 SKIP, RESUME, START = "skip", "resume", "start"
 
