@@ -55,6 +55,27 @@ def config_path(algo: str, scale: str = "cpu", critic: str | None = None) -> Pat
     return folder / f"{algo}.yml"
 
 
+def portable_config_path(path: str | Path) -> str:
+    """How a run config records the config file it was built from: relative to :data:`CONFIG_DIR` when the
+    file is one of the shipped configs, else its absolute path.
+
+    A record committed from one machine then names ``cpu/tuned/crl.yml`` rather than that machine's
+    checkout, so that it reads the same on every other one (:func:`recorded_config_path` reads it back).
+    """
+    absolute = Path(path).absolute()
+    try:
+        return absolute.resolve().relative_to(CONFIG_DIR).as_posix()
+    except ValueError:
+        return str(absolute)
+
+
+def recorded_config_path(text: str | Path) -> Path:
+    """The config file a run config's ``conf.file`` names: relative to :data:`CONFIG_DIR`, or absolute
+    (:func:`portable_config_path`; records written before relative paths hold absolute ones)."""
+    path = Path(text)
+    return path if path.is_absolute() else CONFIG_DIR / path
+
+
 def read_yaml(path: Path) -> Any:
     """A YAML file's content; a syntax error is a ValueError naming the file and the line."""
     try:

@@ -45,7 +45,7 @@ from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING,
 from sb3_stitch.common.tracker import SupportTracker
 from sb3_stitch.config import (
     SCALES, apply_overrides, check_section, config_path, constructor_parameters,
-    load_config_file, model_kwargs, parse_params, select_section,
+    load_config_file, model_kwargs, parse_params, portable_config_path, recorded_config_path, select_section,
 )
 from sb3_stitch.errors import CheckpointError, ConfigError, TrainingDivergedError
 from sb3_stitch.layout import CHECKPOINT_DIR, EVALUATIONS_FILE, MODEL_FILE, PROGRESS_FILE
@@ -232,7 +232,7 @@ def request_from_config(config: Mapping[str, Any]) -> TrainRequest:
     if algo not in ALGORITHMS:
         raise ConfigError(f"config.yml names algo_name {algo!r}, not one of {sorted(ALGORITHMS)}")
     return TrainRequest(algo, ALGORITHMS[algo], make_task(**config["task"]),
-                        Path(config["conf"]["file"]), config["conf"]["section"],
+                        recorded_config_path(config["conf"]["file"]), config["conf"]["section"],
                         dict(config["hyperparams"]), int(config["n_envs"]), int(config["n_timesteps"]),
                         int(config["seed"]))
 
@@ -307,7 +307,7 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
         "n_timesteps": request.n_timesteps,
         "hyperparams": hyperparams,
         "algo_name": request.algo,
-        "conf": {"file": str(request.conf), "section": request.section},
+        "conf": {"file": portable_config_path(request.conf), "section": request.section},
         "eval": {"freq": eval_freq, "episodes": eval_episodes, "seed": request.seed + EVAL_SEED_OFFSET,
                  "splits": list(eval_splits)},
         "checkpoint": checkpoint_settings(checkpoint_freq),
