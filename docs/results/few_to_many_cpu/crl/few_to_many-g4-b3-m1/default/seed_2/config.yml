@@ -45,7 +45,7 @@ hyperparams:
   stats_window_size: 100
 algo_name: crl
 conf:
-  file: /work/main/zoo_configs/cpu/tuned/crl.yml
+  file: cpu/tuned/crl.yml
   section: default
 eval:
   freq: 80000

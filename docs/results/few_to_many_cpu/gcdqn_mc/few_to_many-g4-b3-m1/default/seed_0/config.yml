@@ -42,7 +42,7 @@ hyperparams:
   stats_window_size: 100
 algo_name: gcdqn
 conf:
-  file: /work/main/zoo_configs/cpu/tuned/gcdqn_mc.yml
+  file: cpu/tuned/gcdqn_mc.yml
   section: default
 eval:
   freq: 80000

@@ -45,7 +45,7 @@ hyperparams:
   stats_window_size: 100
 algo_name: crl
 conf:
-  file: /work/main/zoo_configs/cpu/tuned_quarters/crl.yml
+  file: cpu/tuned_quarters/crl.yml
   section: default
 eval:
   freq: 200000

@@ -42,7 +42,7 @@ hyperparams:
   stats_window_size: 100
 algo_name: clearning
 conf:
-  file: /work/main/zoo_configs/compare/clearning.yml
+  file: compare/clearning.yml
   section: default
 eval:
   freq: 100000

@@ -42,7 +42,7 @@ hyperparams:
   stats_window_size: 100
 algo_name: gcdqn
 conf:
-  file: /work/main/zoo_configs/compare/gcdqn.yml
+  file: compare/gcdqn.yml
   section: default
 eval:
   freq: 100000

@@ -45,7 +45,7 @@ hyperparams:
   stats_window_size: 100
 algo_name: crl
 conf:
-  file: /work/main/zoo_configs/compare/crl.yml
+  file: compare/crl.yml
   section: default
 eval:
   freq: 100000
