@@ -13,6 +13,7 @@ list of its own) to values. ``policy_kwargs`` is checked against the policy's co
 from __future__ import annotations
 
 import importlib
+import importlib.resources
 import inspect
 import math
 import numbers
@@ -25,8 +26,9 @@ import yaml
 from sb3_stitch.common.policies import resolve_critic
 from sb3_stitch.errors import ConfigError
 
-# The repository's config folder; the CPU-scale files, the default of both launchers, sit in cpu/.
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "zoo_configs"
+# The config folder (zoo_configs/, package data: the repository's folder in a checkout, the installed
+# copy after a wheel install); the CPU-scale files, the default of both launchers, sit in cpu/.
+CONFIG_DIR = Path(str(importlib.resources.files("zoo_configs"))).resolve()
 SCALES = {"cpu": CONFIG_DIR / "cpu", "full": CONFIG_DIR}
 BIG_CRITIC_DIR = "big"
 DEFAULT_SECTION = "default"
