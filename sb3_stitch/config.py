@@ -13,6 +13,7 @@ list of its own) to values. ``policy_kwargs`` is checked against the policy's co
 from __future__ import annotations
 
 import importlib
+import importlib.resources
 import inspect
 import math
 import numbers
@@ -25,8 +26,9 @@ import yaml
 from sb3_stitch.common.policies import resolve_critic
 from sb3_stitch.errors import ConfigError
 
-# The repository's config folder; the CPU-scale files, the default of both launchers, sit in cpu/.
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "zoo_configs"
+# The config folder (zoo_configs/, package data: the repository's folder in a checkout, the installed
+# copy after a wheel install); the CPU-scale files, the default of both launchers, sit in cpu/.
+CONFIG_DIR = Path(str(importlib.resources.files("zoo_configs"))).resolve()
 SCALES = {"cpu": CONFIG_DIR / "cpu", "full": CONFIG_DIR}
 BIG_CRITIC_DIR = "big"
 DEFAULT_SECTION = "default"
@@ -53,6 +55,27 @@ def config_path(algo: str, scale: str = "cpu", critic: str | None = None) -> Pat
     if critic == "big" and (folder / BIG_CRITIC_DIR / f"{algo}.yml").is_file():
         folder = folder / BIG_CRITIC_DIR
     return folder / f"{algo}.yml"
+
+
+def portable_config_path(path: str | Path) -> str:
+    """How a run config records the config file it was built from: relative to :data:`CONFIG_DIR` when the
+    file is one of the shipped configs, else its absolute path.
+
+    A record committed from one machine then names ``cpu/tuned/crl.yml`` rather than that machine's
+    checkout, so that it reads the same on every other one (:func:`recorded_config_path` reads it back).
+    """
+    absolute = Path(path).absolute()
+    try:
+        return absolute.resolve().relative_to(CONFIG_DIR).as_posix()
+    except ValueError:
+        return str(absolute)
+
+
+def recorded_config_path(text: str | Path) -> Path:
+    """The config file a run config's ``conf.file`` names: relative to :data:`CONFIG_DIR`, or absolute
+    (:func:`portable_config_path`; records written before relative paths hold absolute ones)."""
+    path = Path(text)
+    return path if path.is_absolute() else CONFIG_DIR / path
 
 
 def read_yaml(path: Path) -> Any:

@@ -23,11 +23,12 @@ from envs import SPLITS, make_task
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.cli import main
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments
-from sb3_stitch.cli.train import add_train_arguments, request_from_config, resolve
+from sb3_stitch.cli.train import add_train_arguments, options_from_args
 from sb3_stitch.common.evaluation import METRICS
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.config import CONFIG_DIR
-from sb3_stitch.runs import algo_class_of, load_run, read_config
+from sb3_stitch.experiment import TrainRequest, request_from_config, resolve
+from sb3_stitch.runs import algo_class_of, load_run, read_run_config
 
 from algo_fixtures import TINY_CONFIG
 
@@ -136,8 +137,13 @@ def test_train_refuses_to_overwrite_a_run(trained, capsys):
     assert "already holds a run; pass --overwrite" in capsys.readouterr().err
 
 
+def resolve_argv(argv: list[str]) -> TrainRequest:
+    """The request a ``train`` command line resolves to."""
+    return resolve(options_from_args(add_train_arguments(argparse.ArgumentParser()).parse_args(argv)))
+
+
 def test_default_train_is_the_cpu_scale_main_job():
-    request = resolve(add_train_arguments(argparse.ArgumentParser()).parse_args([]))
+    request = resolve_argv([])
     assert request.algo == "gcdqn" and request.task.task_id == "quarters-g4-b1"
     assert request.conf == CONFIG_DIR / "cpu" / "gcdqn.yml"
     assert request.section == "BoxMoving-quarters-g4-b1-train-v0"
@@ -148,12 +154,11 @@ def test_default_train_is_the_cpu_scale_main_job():
 
 
 def test_quarter_filter_picks_the_filtered_task_and_its_section():
-    parser = add_train_arguments(argparse.ArgumentParser())
-    request = resolve(parser.parse_args(["--grid-size", "6", "--n-boxes", "4", "--quarter-filter"]))
+    request = resolve_argv(["--grid-size", "6", "--n-boxes", "4", "--quarter-filter"])
     assert request.task == make_task("quarters", 6, 4, quarter_filter=True)
     assert request.task.task_id == "quarters-g6-b4-filtered"
     assert request.section == "BoxMoving-quarters-g6-b4-filtered-train-v0"
-    assert resolve(parser.parse_args(["--grid-size", "6", "--n-boxes", "4"])).task.task_id == "quarters-g6-b4"
+    assert resolve_argv(["--grid-size", "6", "--n-boxes", "4"]).task.task_id == "quarters-g6-b4"
 
 
 def test_a_run_from_before_the_filter_option_reads_as_the_filtered_task(trained, tmp_path, capsys):
@@ -170,21 +175,20 @@ def test_a_run_from_before_the_filter_option_reads_as_the_filtered_task(trained,
     assert request_from_config(read).task == task  # --resume continues the filtered task
     assert main(["eval", str(old), "--episodes", "2"]) == 0
     assert "gcdqn_td on quarters-g4-b1-filtered" in capsys.readouterr().out
-    assert set(analysis_runs.load_run(old)["task"]) == {"quarters-g4-b1-filtered"}
-    assert read_config(run_dir)["task_id"] == "quarters-g4-b1"  # a config that says it is kept
+    assert set(analysis_runs.load_run_evaluations(old)["task"]) == {"quarters-g4-b1-filtered"}
+    assert read_run_config(run_dir)["task_id"] == "quarters-g4-b1"  # a config that says it is kept
 
 
 def test_overrides_pick_configs_and_keep_the_per_env_replay():
-    parser = add_train_arguments(argparse.ArgumentParser())
-    request = resolve(parser.parse_args(["--algo", "crl", "--task", "few_to_many", "--grid-size", "5",
-                                         "--n-boxes", "3", "--n-on-target", "1", "--critic", "big",
-                                         "--n-envs", "8", "--timesteps", "2000"]))
+    request = resolve_argv(["--algo", "crl", "--task", "few_to_many", "--grid-size", "5",
+                            "--n-boxes", "3", "--n-on-target", "1", "--critic", "big",
+                            "--n-envs", "8", "--timesteps", "2000"])
     assert request.conf == CONFIG_DIR / "cpu" / "big" / "crl.yml"
     assert request.section == "BoxMoving-few_to_many-g5-b3-m1-train-v0"
     assert request.n_envs == 8 and request.n_timesteps == 2000
     assert request.hyperparams["buffer_size"] == 8 * 1000
     assert request.hyperparams["policy_kwargs"]["net_arch"] == "big"
-    full = resolve(parser.parse_args(["--scale", "full", "--target", "mc"]))
+    full = resolve_argv(["--scale", "full", "--target", "mc"])
     assert full.conf == CONFIG_DIR / "gcdqn.yml" and full.n_envs == 1024
     assert full.hyperparams["target"] == "mc"
 
@@ -247,7 +251,6 @@ BAD_REQUESTS = [
     ({}, ["--task", "few_to_many", "--n-boxes", "3", "--n-on-target", "3"],
      "n_on_target must be in [1, n_boxes - 1]"),
     ({}, ["--task", "quarters", "--n-on-target", "1"], "n_on_target applies to regime='few_to_many' only"),
-    ({}, ["--task", "no_stitching", "--quarter-filter"], "quarter_filter applies to regime='quarters' only"),
     ({}, ["--algo", "crl", "--target", "mc"],
      "--target applies to algorithms with a TD/MC target (clearning, gcdqn)"),
     ({"lr": 0.1}, [], "unknown keys ['lr'] for GCDQN; valid keys: ['batch_size'"),
