@@ -100,16 +100,16 @@ def test_the_quarters_specs_name_the_filter_they_ran_with():
     pass it to train); the paper's set-up, as its authors ran it, has none (issue 30)."""
     for name in ("quarters_6x6_cpu", "quarters_6x6_b4_long_cpu", "tuning_quarters", "tuning_quarters_4x4"):
         for trial in load_spec(CONFIG_DIR / "sweeps" / f"{name}.yml", out="out").trials:
-            assert trial.task_id.endswith("-filtered") and "--quarter-filter" in trial.argv, name
+            assert trial.task_id.endswith("-filtered") and trial.options.quarter_filter, name
     unfiltered = load_spec(CONFIG_DIR / "sweeps" / "quarters_6x6_unfiltered_cpu.yml", out="out").trials
-    assert all("--quarter-filter" not in trial.argv for trial in unfiltered)
+    assert not any(trial.options.quarter_filter for trial in unfiltered)
     default = {(t.algo_label, t.task_id) for t in unfiltered if t.variant == "default"}
     assert default == {(agent, f"quarters-g6-b{boxes}") for agent in ("gcdqn_td", "clearning_td", "crl")
                        for boxes in range(1, 5)}
     assert len(unfiltered) == 5 * (3 * 4 + 1)  # 5 seeds of each, and of the encoding ablation
     raw = [t for t in unfiltered if t.variant == "raw"]
     assert {t.task_id for t in raw} == {"quarters-g6-b4"}
-    assert raw[0].argv[raw[0].argv.index("--params") + 1] == "policy_kwargs.encoding=raw"
+    assert raw[0].options.params == ("policy_kwargs.encoding=raw",)
 
 
 def test_expansion_is_the_product_of_the_axes(conf, tmp_path):
