@@ -4,10 +4,10 @@
 # DQN-TD, CRL and C-learning TD (the paper's three), with their tuned settings, 5 seeds, on 4x4 (where
 # every agent learns at a CPU budget), and DQN-TD on the paper's 5x5.
 # Budget: the first group is a DQN-TD probe of the hardest setting (4x4, 4 boxes, none on target,
-# 2 seeds; records in docs/results/box_count_few_to_many_cpu/). It converged by the protocol's rule
-# well inside 1.6M env steps: train success 0.02 at 160k, 0.66-0.74 at 320k, 0.95-0.97 at 480k and
-# 0.975-1.0 at every evaluation from 640k to 1.6M (final 0.99 / 0.985; test, the same task, 0.995 /
-# 0.995). 1.6M is kept for every agent: CRL and C-learning TD learn slower than DQN-TD, and 1.6M is 2.5x
+# 2 seeds, then seeds 2-4 of the same group; records of all 5 in docs/results/box_count_few_to_many_cpu/).
+# It converged by the protocol's rule well inside 1.6M env steps: train success 0.02-0.05 at 160k,
+# 0.66-0.74 at 320k, 0.945-0.97 at 480k and 0.975-1.0 at every evaluation from 640k to 1.6M (final
+# 0.985-1.0; test, the same task, 0.975-0.995). 1.6M is kept for every agent: CRL and C-learning TD learn slower than DQN-TD, and 1.6M is 2.5x
 # where DQN-TD flattened. A probe seed took 8 min with its evaluations (two at a time, quiet machine).
 # Cost (one thread per trial, two at a time, from the few_to_many_cpu records' progress logs, where a
 # 4x4 seed at 800k steps took CRL ~10 min, C-learning ~5, DQN ~3 on a quiet machine): at 1.6M steps
