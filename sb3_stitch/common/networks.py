@@ -147,8 +147,6 @@ class CategoricalInput(NamedTuple):
         ``12 n_cells + a``).
     counts : Tensor
         ``(B,)`` int64: how many entries of ``rows`` each batch row has.
-    offsets : Tensor
-        ``(B,)`` int64: where each batch row's entries start in ``rows`` (``embedding_bag``'s offsets).
     empty : Tensor or None
         ``(B, n_cells)`` float32, 1 where a cell holds code 0 and was left out of ``rows``; None when
         every cell is in ``rows`` or code 0 has no features (factored), so that empty cells add nothing.
@@ -161,7 +159,6 @@ class CategoricalInput(NamedTuple):
 
     rows: torch.Tensor
     counts: torch.Tensor
-    offsets: torch.Tensor
     empty: torch.Tensor | None
     n_cells: int
     table: torch.Tensor | None
@@ -169,6 +166,11 @@ class CategoricalInput(NamedTuple):
     @property
     def device(self) -> torch.device:
         return self.rows.device
+
+    @property
+    def offsets(self) -> torch.Tensor:
+        """``(B,)``: where each batch row's entries start in ``rows`` (``embedding_bag``'s offsets)."""
+        return torch.cumsum(self.counts, 0) - self.counts
 
     @property
     def n_features(self) -> int:
@@ -208,7 +210,7 @@ def _gather_sum(x: CategoricalInput, weight: torch.Tensor) -> torch.Tensor:
     member = torch.arange(n_members, device=x.rows.device).view(-1, 1)
     out = F.embedding_bag((x.rows + n_rows * member).flatten(), weight.reshape(-1, out_dim),
                           (x.offsets + len(x.rows) * member).flatten(), mode="sum")
-    return out.view(n_members, x.offsets.shape[0], out_dim)
+    return out.view(n_members, len(x.counts), out_dim)
 
 
 class _GatherSum(torch.autograd.Function):
@@ -231,7 +233,7 @@ class _GatherSum(torch.autograd.Function):
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[None, torch.Tensor]:
         x = ctx.input
         n_members, n_rows, out_dim = ctx.weight_shape
-        batch_size = x.offsets.shape[0]
+        batch_size = len(x.counts)
         bags = torch.repeat_interleave(torch.arange(batch_size, device=grad.device), x.counts,
                                        output_size=len(x.rows))
         # Uncoalesced on purpose: coalescing sorts the pairs, which costs more than the product saves.
@@ -338,16 +340,14 @@ class GridEncoding(nn.Module):
             # A selection of the occupied cells has a data-dependent size, for which an accelerator's
             # host would wait: every cell is gathered there.
             counts = torch.full((batch_size,), n_slots, device=slots.device)
-            return CategoricalInput(slots.flatten(), counts, torch.cumsum(counts, 0) - counts, None, n_cells,
-                                    table)
+            return CategoricalInput(slots.flatten(), counts, None, n_cells, table)
         gathered = slots % N_CODES != 0
         gathered[:, n_cells:] = True  # extra blocks are always gathered
         counts = gathered.sum(dim=1)
         empty = None
         if table is None or bool(table[0].any()):  # code 0 has features: empty cells add their row
             empty = (~gathered[:, :n_cells]).to(torch.float32)
-        return CategoricalInput(slots[gathered], counts, torch.cumsum(counts, 0) - counts, empty, n_cells,
-                                table)
+        return CategoricalInput(slots[gathered], counts, empty, n_cells, table)
 
     def extra_repr(self) -> str:
         return f"encoding={self.encoding!r}"
@@ -410,7 +410,7 @@ class EnsembleLinear(nn.Module):
         A :class:`CategoricalInput` names the rows it uses, so it takes the plain forward.
         """
         if isinstance(x, CategoricalInput):
-            return self._forward_categorical(x)
+            return self(x)
         return torch.baddbmm(self.bias, x.expand(self.n_members, *x.shape), self.weight[:, :x.shape[-1]])
 
     def _forward_categorical(self, x: CategoricalInput) -> torch.Tensor:
