@@ -9,10 +9,10 @@
 # filtered runs (task ids quarters-g6-bK-filtered) are the filter ablation beside these.
 # Encoding ablation (variant raw): DQN-TD on 4 boxes with raw cell codes, the authors' input (one-hot
 # came to their repository later), against the one-hot of the tuned config (its default runs here).
-# Order: box count by box count (so a session that stops part-way leaves whole box counts done), DQN-TD
-# first within each, then C-learning TD, then CRL with 1-2 boxes; then the encoding ablation; CRL with
-# 3-4 boxes last, where its filtered runs learned nothing (0.000 train success at 2M steps): it runs
-# if the budget allows.
+# Order: DQN-TD first at every box count, 4 boxes first (its 4-box test success, 0.31 with the filter
+# against the paper's 0%, is the verdict the filter question is about), then the encoding ablation, then
+# C-learning TD box count by box count, then CRL with 1-2 boxes; CRL with 3-4 boxes last, where its
+# filtered runs learned nothing (0.000 train success at 2M steps): it runs if the budget allows.
 # Cost (one thread per trial, two at a time), from the filtered runs' progress logs (the same env steps
 # and updates: the filter changes neither): per seed and box count DQN-TD 9-15 min, C-learning TD 16-21
 # (measured with 1 box), CRL 21-40 with 1-2 boxes and 23-30 with 3-4; 65 trials, about 16-25
@@ -39,9 +39,9 @@ axes:
     default: {}
     raw: {policy_kwargs: {encoding: raw}}
 groups:
-  - {task: [quarters-g6-b1], algo: [gcdqn_td, clearning_td, crl], variant: [default]}
-  - {task: [quarters-g6-b2], algo: [gcdqn_td, clearning_td, crl], variant: [default]}
-  - {task: [quarters-g6-b3], algo: [gcdqn_td, clearning_td], variant: [default]}
-  - {task: [quarters-g6-b4], algo: [gcdqn_td, clearning_td], variant: [default]}
+  - {task: [quarters-g6-b4], algo: [gcdqn_td], variant: [default]}
+  - {task: [quarters-g6-b1, quarters-g6-b2, quarters-g6-b3], algo: [gcdqn_td], variant: [default]}
   - {task: [quarters-g6-b4], algo: [gcdqn_td], variant: [raw]}
+  - {task: [quarters-g6-b1, quarters-g6-b2, quarters-g6-b3, quarters-g6-b4], algo: [clearning_td], variant: [default]}
+  - {task: [quarters-g6-b1, quarters-g6-b2], algo: [crl], variant: [default]}
   - {task: [quarters-g6-b3, quarters-g6-b4], algo: [crl], variant: [default]}
