@@ -83,6 +83,23 @@ def mrn_distance(x: th.Tensor, y: th.Tensor, n_components: int = 8) -> th.Tensor
     return _MRNDistance.apply(x, y, n_components)
 
 
+def mrn_parts(x: th.Tensor, y: th.Tensor, n_components: int = 8) -> tuple[th.Tensor, th.Tensor]:
+    """The symmetric and asymmetric terms of :func:`mrn_distance`, each ``(..., P, R)``, summing to it.
+
+    Each is the mean over components of its term (the Euclidean norm of the symmetric halves, the
+    ReLU of the largest asymmetric difference), so ``symmetric + asymmetric == mrn_distance(x, y)``.
+    Diagnostics use them to measure how much of a learned distance is asymmetric. Autograd goes
+    through the formula, which keeps a ``(..., K, P, R, d / 2K)`` difference tensor: cheap for one row
+    on a side (acting) or for analysis batches, too slow for training losses (:class:`_MRNDistance`).
+    """
+    check_positive_int(n_components=n_components)
+    half = x.shape[-1] // n_components // 2
+    differences = (x.unsqueeze(-2) - y.unsqueeze(-3)).unflatten(-1, (n_components, 2, half))
+    symmetric = th.linalg.vector_norm(differences[..., 0, :], dim=-1)
+    asymmetric = differences[..., 1, :].amax(dim=-1).relu()
+    return symmetric.mean(dim=-1), asymmetric.mean(dim=-1)
+
+
 def _mrn_through_autograd(x: th.Tensor, y: th.Tensor, n_components: int) -> th.Tensor:
     """:func:`mrn_distance` for a single row on one side (acting: each row's actions against its goal).
 
@@ -90,11 +107,8 @@ def _mrn_through_autograd(x: th.Tensor, y: th.Tensor, n_components: int) -> th.T
     be differentiated by autograd at little cost, while :class:`_MRNDistance`'s broadcasts would have
     inner loops one pair long. ``vector_norm``'s gradient at 0 is 0, as ``cdist``'s.
     """
-    half = x.shape[-1] // n_components // 2
-    differences = (x.unsqueeze(-2) - y.unsqueeze(-3)).unflatten(-1, (n_components, 2, half))
-    symmetric = th.linalg.vector_norm(differences[..., 0, :], dim=-1)
-    asymmetric = differences[..., 1, :].amax(dim=-1).relu()
-    return (symmetric + asymmetric).mean(dim=-1)
+    symmetric, asymmetric = mrn_parts(x, y, n_components)
+    return symmetric + asymmetric
 
 
 def _component_columns(t: th.Tensor, lead: th.Size, n_components: int) -> th.Tensor:
