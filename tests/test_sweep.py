@@ -74,7 +74,9 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     probe = experiments.trials[-1]
     assert probe.task_id == "few_to_many-g5-b3-m1" and probe.options.timesteps == 1600000
     tuning = load_spec(CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml", out="out")
-    assert len(tuning.trials) == 5 * 4  # the same number of trials for every agent
+    assert len(tuning.trials) == 6 * 4  # the same number of trials for every agent, CMD's included
+    assert {t.variant for t in tuning.trials if t.algo_label == "cmd"} == {
+        f"lr{lr}_mrn{k}" for lr in ("3e-4", "1e-3") for k in (4, 8)}
     tuning_quarters = load_spec(CONFIG_DIR / "sweeps" / "tuning_quarters.yml", out="out")
     assert (len(tuning_quarters.trials) == 4 * 4
             and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1-filtered"})
