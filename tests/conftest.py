@@ -6,12 +6,16 @@ an order of magnitude, so every test process uses one torch thread.
 """
 
 from collections.abc import Iterator
+from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from stable_baselines3.common.vec_env import VecEnv
 
 torch.set_num_threads(1)
+
+GOLDEN = Path(__file__).resolve().parent / "data" / "box_moving_golden.npz"
 
 # Plain asserts in the shared algorithm helpers should explain their failures as the tests' own do; the
 # hook must be registered before the module is first imported.
@@ -50,3 +54,15 @@ def env() -> VecEnv:
     from algo_fixtures import tiny_task  # here, not at the top, so that the rewrite hook above applies
 
     return tiny_task().make_vec_env("train", n_envs=2, seed=0)
+
+
+@pytest.fixture(scope="session")
+def golden() -> dict[str, np.ndarray]:
+    """The episodes recorded from the paper's environment (``tests/data/README.md``), read once.
+
+    They ship with the tests, so a missing file means a broken checkout: the tests that need it fail.
+    """
+    if not GOLDEN.is_file():
+        pytest.fail(f"golden file {GOLDEN} is missing: it ships with the tests (tests/data/)")
+    with np.load(GOLDEN) as data:
+        return {key: data[key] for key in data.files}

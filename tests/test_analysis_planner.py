@@ -8,7 +8,6 @@ lengths were computed by the paper's implementation (A* checked against BFS).
 from __future__ import annotations
 
 from itertools import combinations
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,8 +22,6 @@ from envs.generators import DefaultGenerator
 from envs.keys import state_keys
 from envs.tasks import make_task
 
-GOLDEN = Path("/work/shared/golden/box_moving_golden.npz")
-needs_golden = pytest.mark.skipif(not GOLDEN.exists(), reason="golden file not available")
 
 
 def grids_of(grid_size: int, boxes: list[list[int]], targets: list[list[int]], agents: list[int],
@@ -103,22 +100,18 @@ def test_lengths_from_observations_match_lengths_from_grids() -> None:
                                   optimal_plans(grids).actions)
 
 
-@needs_golden
 @pytest.mark.parametrize("letter", list("abcdef"))
-def test_golden_optimal_lengths_are_reproduced(letter: str) -> None:
-    with np.load(GOLDEN) as golden:
-        grids, expected = golden[f"{letter}_init_grid"], golden[f"{letter}_optimal_steps"]
+def test_golden_optimal_lengths_are_reproduced(golden: dict[str, np.ndarray], letter: str) -> None:
+    grids, expected = golden[f"{letter}_init_grid"], golden[f"{letter}_optimal_steps"]
     plans = optimal_plans(grids)
     np.testing.assert_array_equal(plans.lengths, expected)
     np.testing.assert_array_equal(replay(grids, plans.actions), expected)
 
 
-@needs_golden
-def test_bfs_reproduces_golden_lengths_on_4x4() -> None:
-    with np.load(GOLDEN) as golden:
-        for letter in "ad":
-            np.testing.assert_array_equal(bfs_lengths(golden[f"{letter}_init_grid"][:20]),
-                                          golden[f"{letter}_optimal_steps"][:20])
+def test_bfs_reproduces_golden_lengths_on_4x4(golden: dict[str, np.ndarray]) -> None:
+    for letter in "ad":
+        np.testing.assert_array_equal(bfs_lengths(golden[f"{letter}_init_grid"][:20]),
+                                      golden[f"{letter}_optimal_steps"][:20])
 
 
 def test_solved_and_carrying_edge_cases() -> None:

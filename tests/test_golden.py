@@ -1,15 +1,14 @@
 """Golden-file test: the env replays trajectories recorded from the paper's original implementation.
 
-``shared/golden/box_moving_golden.npz`` (see its README) holds, for six configurations, start layouts,
-random action sequences with the grid, reward and Quarters-filter flag after every step, and exact
-optimal plans. Any difference in the dynamics, the reward, the goal or the filter shows up here as a
-step that disagrees with the original env.
+``tests/data/box_moving_golden.npz`` (see ``tests/data/README.md``; read by the ``golden`` fixture of
+``conftest.py``) holds, for six configurations, start layouts, random action sequences with the grid,
+reward and Quarters-filter flag after every step, and exact optimal plans. Any difference in the
+dynamics, the reward, the goal or the filter shows up here as a step that disagrees with the original env.
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,17 +18,8 @@ from envs import BoxMovingEnv, BoxMovingVecEnv, EnvConfig
 from envs.codes import remove_targets
 from envs.generators import QUARTER_PAIRS
 
-GOLDEN = Path(__file__).resolve().parents[1].parent / "shared" / "golden" / "box_moving_golden.npz"
 LETTERS = "abcdef"
 N_SINGLE = 8  # episodes per configuration also replayed through the single env
-
-pytestmark = pytest.mark.skipif(not GOLDEN.exists(), reason=f"golden file {GOLDEN} is missing")
-
-
-@pytest.fixture(scope="module")
-def golden() -> dict[str, np.ndarray]:
-    with np.load(GOLDEN) as data:
-        return {key: data[key] for key in data.files}
 
 
 def env_kwargs(original: dict[str, Any]) -> dict[str, Any]:
