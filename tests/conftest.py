@@ -22,6 +22,19 @@ GOLDEN = Path(__file__).resolve().parent / "data" / "box_moving_golden.npz"
 pytest.register_assert_rewrite("algo_fixtures")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def sb3_log_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """SB3's log folder for every ``learn()`` without a logger, inside pytest's temporary directory.
+
+    SB3 otherwise makes a ``SB3-<date>`` folder in the system temp directory for each such call and never
+    removes it; pytest prunes its own. Set in the environment, so CLI subprocesses inherit it too.
+    """
+    folder = tmp_path_factory.mktemp("sb3-logs")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SB3_LOGDIR", str(folder))
+        yield folder
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--device", default="cpu",
                      help="torch device of the tests marked device_sensitive (bench/gpu_check.py: cuda)")

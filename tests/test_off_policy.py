@@ -7,6 +7,7 @@ what save/load and a missing env do to it.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,15 @@ def count_calls(monkeypatch, obj, name: str) -> list:
 
     monkeypatch.setattr(obj, name, wrapper)
     return results
+
+
+def test_learn_without_a_logger_writes_into_pytests_temporary_directory(env, tmp_path_factory):
+    """The conftest's log folder holds SB3's default logger: no ``SB3-<date>`` folder in the system temp."""
+    model = GCDQN("MultiInputPolicy", env, **BRIEF_TRAINING)
+    model.learn(10)
+    folder = Path(model.logger.get_dir())
+    assert folder.is_dir() and folder.is_relative_to(tmp_path_factory.getbasetemp())
+    assert not folder.name.startswith("SB3-")
 
 
 @pytest.mark.parametrize("value", ["fresh", "env", "", None])
