@@ -19,16 +19,13 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
+from analysis.playback import TrainedRun
 from analysis.records import DEFAULT_EPISODES, DEFAULT_SEED
-from analysis.runs import agent_label, complete_run_dirs, load_model, read_analysis_config
+from analysis.runs import complete_run_dirs
 from analysis.stats import DEFAULT_REPS, interval_cells, summarize
 from envs import SPLITS
-from envs.tasks import task_from_id
 from envs.validation import check_positive_int
 from sb3_stitch.argtypes import positive_int
-from sb3_stitch.common.evaluation import check_splits, split_seed
-from sb3_stitch.common.rollouts import rollout
-from sb3_stitch.runs import DEFAULT_VARIANT
 
 DEFAULT_LENGTHS = (100, 200, 400)
 KEYS = ("algo", "task", "variant", "episode_length")
@@ -40,10 +37,9 @@ def success_by_episode_length(paths: str | Path | Iterable[str | Path],
                               seed: int = DEFAULT_SEED) -> pd.DataFrame:
     """Sampled-policy success of every complete run under ``paths`` at each episode length.
 
-    Each split plays ``n_episodes`` episodes seeded by its :func:`split_seed` of ``seed``: with the
-    defaults these are the record's episodes (:func:`analysis.records.measure_run`), so the rows at the
-    task's own length repeat the record's success. Only the splits the run evaluated during training
-    are played (a tuning run never sees the test split); incomplete runs are listed on stderr.
+    The episodes are :meth:`analysis.playback.TrainedRun.roll_out`'s at each length: with the defaults the
+    record's episodes (:func:`analysis.records.measure_run`), so the rows at the task's own length repeat
+    the record's success, on the splits the run evaluated; incomplete runs are listed on stderr.
 
     Returns
     -------
@@ -57,16 +53,11 @@ def success_by_episode_length(paths: str | Path | Iterable[str | Path],
         check_positive_int(episode_length=length)
     rows = []
     for run_dir in tqdm(complete_run_dirs(paths, "left out"), desc="episode lengths", unit="run"):
-        config = read_analysis_config(run_dir)
-        task, model = task_from_id(config["task_id"]), load_model(run_dir)
-        run = {"algo": agent_label(config), "task": config["task_id"],
-               "variant": config.get("variant") or DEFAULT_VARIANT, "seed": config["seed"]}
-        splits = check_splits(config.get("eval", {}).get("splits", SPLITS))
+        run = TrainedRun.load(run_dir)
+        identity = run.key.columns()
         for length in lengths:
-            longer = task.with_episode_length(length)
-            for split in splits:
-                episodes = rollout(model, longer.config(split), n_episodes, split_seed(seed, split))
-                rows.append({**run, "episode_length": length, "split": split,
+            for split, episodes in run.roll_out(n_episodes, seed, episode_length=length).items():
+                rows.append({**identity, "episode_length": length, "split": split,
                              "success": float(episodes.success.mean())})
     return pd.DataFrame(rows, columns=list(COLUMNS))
 

@@ -25,6 +25,7 @@ import argparse
 import json
 import shutil
 import sys
+from functools import partial
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,12 +37,8 @@ from tqdm import tqdm
 from analysis.measures import (EXAMPLE_FIELDS, OffSupport, closed_vs_open, coverage, episode_table,
                                example_episodes, failures_looping, left_while_solving, off_support)
 from analysis.planner import optimal_lengths
-from analysis.runs import (agent_label, complete_run_dirs, find_run_dirs, incomplete_runs, load_model,
-                           read_analysis_config)
-from envs import SPLITS
-from envs.config import EnvConfig
-from envs.tasks import task_from_id
-from sb3_stitch.common.evaluation import check_splits, split_seed
+from analysis.playback import TrainedRun
+from analysis.runs import RUN_KEYS, complete_run_dirs, find_run_dirs, incomplete_runs, run_key
 from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.layout import CONFIG_FILE, EVALUATIONS_FILE, RUN_STATE_FILE, SUPPORT_FILE
@@ -51,7 +48,6 @@ EPISODES_FILE = "episodes.csv"
 EXAMPLES_FILE = "examples.npz"
 COPIED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, RUN_STATE_FILE)
 DEFAULT_EPISODES = 200  # per split, as the training-time evaluation of the results
-IDENTITY = ("algo", "task", "variant", "seed")  # the run columns of the loaded tables, first
 DEFAULT_SEED = 20_000  # a layout stream that neither training (seed) nor its evaluation (seed + 10,000) uses
 
 
@@ -62,28 +58,25 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
 
     Boltzmann rollouts (the paper's metric) give the per-episode table and the off-support figures;
     greedy rollouts (``deterministic=True``, the same layouts) give greedy success and the share of
-    greedy failures stuck in a loop (:func:`~analysis.measures.failures_looping`).
-    Each split uses its :func:`~sb3_stitch.common.evaluation.split_seed` in both. Only the splits the run
-    evaluated during training (``eval.splits`` of its config) are measured: a tuning run's record never
-    sees the test split.
+    greedy failures stuck in a loop (:func:`~analysis.measures.failures_looping`). Both are
+    :meth:`~analysis.playback.TrainedRun.roll_out`'s: only the splits the run evaluated during training
+    are measured, so a tuning run's record never sees the test split.
     """
-    run_dir = Path(run_dir)
-    config = read_analysis_config(run_dir)
-    task = task_from_id(config["task_id"])
-    splits = check_splits(config.get("eval", {}).get("splits", SPLITS))
-    model = load_model(run_dir)
-    support = SupportIndex.load(run_dir / SUPPORT_FILE)
+    run = TrainedRun.load(run_dir)
+    support = SupportIndex.load(run.run_dir / SUPPORT_FILE)
+    sampled = run.roll_out(n_episodes, seed)
+    greedy = run.roll_out(n_episodes, seed, play=partial(rollout, deterministic=True))
     episodes, per_split, closed, examples = [], {}, None, None
-    for split in splits:
-        per_split[split], table, rollouts, off = _measure_split(model, task.config(split), split, n_episodes,
-                                                                split_seed(seed, split), support)
-        episodes.append(table)
+    for split, rollouts in sampled.items():
+        off = off_support(rollouts, support)
+        per_split[split] = _split_figures(rollouts, greedy[split], off)
+        episodes.append(episode_table(split, rollouts, off, optimal_lengths(rollouts.init_grids)))
         if split == "test":
             closed = closed_vs_open(rollouts.init_grids, support)
             examples = example_episodes(rollouts, off)
-    covered = coverage(support, task.config("train"))
+    covered = coverage(support, run.task.config("train"))
     record = {
-        "run": {key: config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
+        "run": {key: run.config.get(key) for key in ("algo", "task_id", "variant", "seed", "n_timesteps")},
         "episodes_per_split": n_episodes, "seed": seed,
         "support": {"n_states": len(support), "coverage": covered.fraction,
                     "n_reachable": covered.n_reachable},
@@ -94,14 +87,10 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     return _json_ready(record), pd.concat(episodes, ignore_index=True), examples
 
 
-def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, seed: int,
-                   support: SupportIndex) -> tuple[dict[str, float], pd.DataFrame, Rollouts, OffSupport]:
-    """One split's record figures, its episode table, and its Boltzmann rollouts with their off-support
-    statistics (for the test label and examples)."""
-    rollouts = rollout(model, config, n_episodes, seed)
-    off = off_support(rollouts, support)
-    greedy = rollout(model, config, n_episodes, seed, deterministic=True)
-    figures = {
+def _split_figures(rollouts: Rollouts, greedy: Rollouts, off: OffSupport) -> dict[str, float]:
+    """One split's record figures from its Boltzmann rollouts, their off-support statistics and the
+    greedy rollouts of the same layouts."""
+    return {
         "success": float(rollouts.success.mean()),
         "left_support": float((~off.stayed).mean()),
         "off_support_fraction": float(off.off_fraction.mean()),
@@ -109,7 +98,6 @@ def _measure_split(model: Any, config: EnvConfig, split: str, n_episodes: int, s
         "greedy_success": float(greedy.success.mean()),
         "greedy_failures_looping": failures_looping(greedy),
     }
-    return figures, episode_table(split, rollouts, off, optimal_lengths(rollouts.init_grids)), rollouts, off
 
 
 def _json_ready(value: Any) -> Any:
@@ -182,19 +170,18 @@ def _record_dirs(paths: str | Path | Sequence[str | Path]) -> list[Path]:
 def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     """The ``record.json`` figures of every record under ``paths``: one row per (record, split).
 
-    Columns: the run's identity (``algo`` labelled as :func:`analysis.runs.load_runs` labels it, e.g.
-    ``crl[dot]`` for a named variant; ``task``, ``variant``, ``seed``), ``split``, the per-split
+    Columns: the run's identity (:meth:`analysis.runs.RunKey.columns`, as :func:`analysis.runs.load_runs`
+    has it: ``algo`` is the agent shown, e.g. ``crl[dot]`` for a named variant), ``split``, the per-split
     figures, the support's size and coverage, the test set-up's label and closed fraction, and
     ``record_dir``.
     """
     rows = []
     for record_dir in _record_dirs(paths):
         record = json.loads((record_dir / RECORD_FILE).read_text())
-        run, setup = record["run"], record["test_setup"] or {}
+        identity, setup = run_key(record_dir).columns(), record["test_setup"] or {}
         for split, figures in record["splits"].items():
             _check_current(record_dir, figures, ("greedy_success", "greedy_failures_looping"))
-            rows.append({"algo": agent_label(run), "task": run["task_id"], "variant": run["variant"],
-                         "seed": run["seed"], "split": split, **figures,
+            rows.append({**identity, "split": split, **figures,
                          "support_states": record["support"]["n_states"],
                          "support_coverage": record["support"]["coverage"],
                          "test_label": setup.get("label"),
@@ -207,22 +194,20 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
 def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     """The ``episodes.csv`` rows of every record under ``paths``, with the run's identity.
 
-    Columns: ``algo`` (labelled as :func:`load_records` labels it), ``task``, ``variant``, ``seed``, then
-    the episode columns (:func:`analysis.measures.episode_table`), ``left_support`` (the episode visited
-    a state off the training support) and ``left_before_solved``
-    (:func:`~analysis.measures.left_while_solving`).
+    Columns: the run's identity (as :func:`load_records` has it), then the episode columns
+    (:func:`analysis.measures.episode_table`), ``left_support`` (the episode visited a state off the
+    training support) and ``left_before_solved`` (:func:`~analysis.measures.left_while_solving`).
     """
     tables = []
     for record_dir in _record_dirs(paths):
-        run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
         episodes = pd.read_csv(record_dir / EPISODES_FILE)
         _check_current(record_dir, episodes.columns, ("first_off_step", "first_success_step"))
         left_before_solved = left_while_solving(episodes["first_off_step"], episodes["first_success_step"])
-        tables.append(episodes.assign(algo=agent_label(run), task=run["task_id"], variant=run["variant"],
-                                      seed=run["seed"], left_support=episodes["first_off_step"] >= 0,
+        tables.append(episodes.assign(**run_key(record_dir).columns(),
+                                      left_support=episodes["first_off_step"] >= 0,
                                       left_before_solved=left_before_solved))
     table = pd.concat(tables, ignore_index=True)
-    return table[[*IDENTITY, *(column for column in table.columns if column not in IDENTITY)]]
+    return table[[*RUN_KEYS, *(column for column in table.columns if column not in RUN_KEYS)]]
 
 
 def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
@@ -239,13 +224,12 @@ def load_examples(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
             raise FileNotFoundError(f"{record_dir} lacks {EXAMPLES_FILE}: it was exported by an older "
                                     f"version or without the test split; re-export it from its run with "
                                     f"python -m analysis.records")
-        run = json.loads((record_dir / RECORD_FILE).read_text())["run"]
+        identity = run_key(record_dir).columns()
         with np.load(path) as examples:
             fields = {key: examples[key] for key in examples.files}
         for i in range(len(fields["kind"])):
-            rows.append({"algo": agent_label(run), "task": run["task_id"], "variant": run["variant"],
-                         "seed": run["seed"], **{key: value[i] for key, value in fields.items()}})
-    return pd.DataFrame(rows, columns=[*IDENTITY, *EXAMPLE_FIELDS]).astype({"kind": str})
+            rows.append({**identity, **{key: value[i] for key, value in fields.items()}})
+    return pd.DataFrame(rows, columns=[*RUN_KEYS, *EXAMPLE_FIELDS]).astype({"kind": str})
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -26,13 +26,11 @@ from tqdm import tqdm
 from analysis import plots
 from analysis.measures import closed_vs_open, episode_table, off_support
 from analysis.planner import optimal_lengths_from
-from analysis.runs import find_run_dirs, incomplete_runs, load_model, load_runs, read_analysis_config
+from analysis.playback import TrainedRun
+from analysis.runs import find_run_dirs, incomplete_runs, load_runs
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             markdown_table, print_table, save_table, success_overview)
-from envs import SPLITS
-from envs.tasks import task_from_id
 from envs.validation import check_positive_int
-from sb3_stitch.common.evaluation import split_seed
 from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.layout import MODEL_FILE, SUPPORT_FILE
@@ -44,6 +42,7 @@ REPORT_FILE = "report.md"
 FIGURES_DIR = "figures"
 ROLLOUT_SECTIONS = ("closed/open labels", "off-support fraction vs test success", "visitation heatmaps",
                     "critic value vs optimal distance")
+TEST_SECTIONS = tuple(section for section in ROLLOUT_SECTIONS if section != "visitation heatmaps")
 
 
 @dataclass(frozen=True)
@@ -124,13 +123,14 @@ def _evaluation_sections(report: Report, df: pd.DataFrame, reps: int, seed: int,
 
 @dataclass
 class RunRollouts:
-    """What the model-based sections need from one run's rollouts."""
+    """What the model-based sections need from one run's rollouts; the test split's figures are None
+    for a run that did not evaluate it (a tuning run)."""
 
     episodes: pd.DataFrame  # one row per episode: split, episode, success, off_support_fraction
     observations: dict[str, np.ndarray]  # split -> every state visited within its episode, (N, C)
-    values: pd.DataFrame  # optimal_distance, value of sampled test states
-    label: str  # closed / open, from the test start states
-    closed_fraction: float  # test episodes with an optimal solution on the training support
+    values: pd.DataFrame | None  # optimal_distance, value of sampled test states
+    label: str | None  # closed / open, from the test start states
+    closed_fraction: float | None  # test episodes with an optimal solution on the training support
 
 
 def _critic_values(model: Any, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -141,35 +141,36 @@ def _critic_values(model: Any, observations: np.ndarray, goals: np.ndarray) -> n
 
 def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, value_states: int
                  ) -> RunRollouts:
-    """Roll out a run's model on both splits, measure its support and critic values.
+    """Roll out a run's model on the splits it evaluated, measure its support and critic values.
 
-    Each split's rollouts use its :func:`~sb3_stitch.common.evaluation.split_seed` (as the training-time
-    evaluation does); the critic is probed on up to ``value_states`` states drawn from the test rollouts.
+    The episodes are :meth:`analysis.playback.TrainedRun.roll_out`'s (``api.rollout`` plays them); the
+    closed/open label and the critic probe, on up to ``value_states`` states of the test rollouts, are
+    about the test split, and left out for a run that never evaluated it.
     """
-    task = task_from_id(read_analysis_config(run_dir)["task_id"])
-    model = load_model(run_dir)
+    run = TrainedRun.load(run_dir)
     support = api.load_support(run_dir / SUPPORT_FILE)
-    episodes, observations = [], {}
-    for split in SPLITS:
-        # rollout seeds the Boltzmann policy's torch sampling too, as --seed promises.
-        rollouts = api.rollout(model.policy, task.config(split), n_episodes, split_seed(seed, split))
-        episodes.append(episode_table(split, rollouts, api.off_support(rollouts, support)))
-        inside = rollouts.step_mask()
-        observations[split] = rollouts.states[inside]
-    # ``rollouts`` is the test split's now: the closed/open label and the critic probe are about it.
-    goals = np.broadcast_to(rollouts.goals[:, None], rollouts.states.shape)[inside]
+    played = run.roll_out(n_episodes, seed, play=api.rollout)
+    episodes = [episode_table(split, rollouts, api.off_support(rollouts, support))
+                for split, rollouts in played.items()]
+    observations = {split: rollouts.states[rollouts.step_mask()] for split, rollouts in played.items()}
+    if "test" not in played:
+        return RunRollouts(pd.concat(episodes, ignore_index=True), observations, None, None, None)
+    test = played["test"]
+    inside = test.step_mask()
+    goals = np.broadcast_to(test.goals[:, None], test.states.shape)[inside]
     pick = np.random.default_rng(seed).permutation(len(goals))[:value_states]
     states, goals = observations["test"][pick], goals[pick]
     values = pd.DataFrame({"optimal_distance": np.asarray(api.optimal_distances(states, goals), dtype=float),
-                           "value": _critic_values(model, states, goals)})
-    closed = api.closed_vs_open(rollouts.init_grids, support)
+                           "value": _critic_values(run.model, states, goals)})
+    closed = api.closed_vs_open(test.init_grids, support)
     return RunRollouts(pd.concat(episodes, ignore_index=True), observations, values, str(closed.label),
                        float(closed.closed_fraction))
 
 
 @dataclass
 class RolloutTables:
-    """The rollouts of every run with a model, labelled by run (algo, task, critic, seed)."""
+    """The rollouts of every run with a model, labelled by run (algo, task, critic, seed); ``values`` and
+    ``labels`` are empty when no run evaluated the test split."""
 
     episodes: pd.DataFrame  # one row per (run, split, episode)
     values: pd.DataFrame  # one row per probed state, with a ``method`` label for the figures
@@ -188,18 +189,25 @@ def roll_out_runs(df: pd.DataFrame, run_dirs: list[Path], api: RolloutAPI, n_epi
         who = identity.loc[str(run_dir)]
         keys = {"algo": who["algo"], "task": who["task"], "critic": who["critic"], "seed": who["seed"]}
         episodes.append(run.episodes.assign(**keys))
-        values.append(run.values.assign(**keys, method=who["method"]))
-        labels.append({**keys, "label": run.label, "closed_fraction": run.closed_fraction})
+        if run.values is not None:
+            values.append(run.values.assign(**keys, method=who["method"]))
+            labels.append({**keys, "label": run.label, "closed_fraction": run.closed_fraction})
         for split, obs in run.observations.items():
             pooled.setdefault((who["task"], who["method"]), {}).setdefault(split, []).append(obs)
     observations = {group: {split: np.concatenate(obs) for split, obs in splits.items()}
                     for group, splits in sorted(pooled.items())}
-    return RolloutTables(pd.concat(episodes, ignore_index=True), pd.concat(values, ignore_index=True),
+    return RolloutTables(pd.concat(episodes, ignore_index=True),
+                         pd.concat(values, ignore_index=True) if values else pd.DataFrame(),
                          pd.DataFrame(labels), observations)
 
 
 def _model_figures(report: Report, tables: RolloutTables, n_episodes: int, value_states: int) -> None:
-    """The closed/open table and figures 4-6 from the rollout tables."""
+    """The visitation figures and, where some run evaluated the test split, the closed/open table and
+    the off-support and critic figures, from the rollout tables."""
+    if tables.labels.empty:
+        report.skipped.append(f"{', '.join(TEST_SECTIONS)}: no run evaluated the test split (eval.splits)")
+        _visitation_figures(report, tables)
+        return
     labels = tables.labels.groupby(["task", "algo", "critic", "label"]).size().rename("runs").reset_index()
     report.lines += ["## Closed vs open", "",
                      "A run is *closed* when (nearly) every test episode has an optimal solution on the "
@@ -217,12 +225,7 @@ def _model_figures(report: Report, tables: RolloutTables, n_episodes: int, value
         report.lines += [f"### {task}", ""]
         report.figure(plots.plot_off_support_vs_success(group), f"off_support_{task}",
                       f"off-support fraction vs test success, {task}")
-    report.lines += ["## Visitation", "", "Agent visitation and box occupancy of the rollouts, pooled over "
-                     "seeds; both rows share each column's colour scale.", ""]
-    for (task, method), observations in tables.observations.items():
-        report.lines += [f"### {task}, {method}", ""]
-        report.figure(plots.plot_visitation(observations), f"visitation_{task}_{method}",
-                      f"visitation, {task}, {method}")
+    _visitation_figures(report, tables)
     report.lines += ["## Critic value vs optimal distance", "",
                      f"Up to {value_states} test states per run, `max_a Q(s, a, g)` against the planner's "
                      "fewest steps to the goal (`critic_values.csv`).", ""]
@@ -231,6 +234,16 @@ def _model_figures(report: Report, tables: RolloutTables, n_episodes: int, value
         panels = group.drop(columns="algo").rename(columns={"method": "algo"})
         report.figure(plots.plot_value_vs_distance(panels), f"critic_value_{task}",
                       f"critic value vs optimal distance, {task}")
+
+
+def _visitation_figures(report: Report, tables: RolloutTables) -> None:
+    """Per task and method, where the rollouts of each evaluated split went."""
+    report.lines += ["## Visitation", "", "Agent visitation and box occupancy of the rollouts, pooled over "
+                     "seeds; the rows share each column's colour scale.", ""]
+    for (task, method), observations in tables.observations.items():
+        report.lines += [f"### {task}, {method}", ""]
+        report.figure(plots.plot_visitation(observations), f"visitation_{task}_{method}",
+                      f"visitation, {task}, {method}")
 
 
 def _model_sections(report: Report, df: pd.DataFrame, run_dirs: list[Path], n_episodes: int, seed: int,

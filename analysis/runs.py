@@ -9,9 +9,9 @@ rather than a walk over folders. The folder layout is the contract of ``docs/run
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import pandas as pd
 
@@ -23,9 +23,44 @@ RUN_FILES = (CONFIG_FILE, EVALUATIONS_FILE)
 
 # Columns of evaluations.csv, and of the loaded table (the run's identity first, its folder last).
 EVALUATION_COLUMNS = ("timesteps", "split", "metric", "value")
-RUN_KEYS = ("algo", "task", "critic", "seed")
+RUN_KEYS = ("algo", "task", "critic", "variant", "seed")
 COLUMNS = (*RUN_KEYS, *EVALUATION_COLUMNS, "complete", "run_dir")
 CONFIG_KEYS = ("algo", "task_id", "critic", "seed")
+
+
+class RunKey(NamedTuple):
+    """A run's identity, read from its ``config.yml`` by :meth:`of` alone: every table of runs, records
+    and rollouts carries it (:meth:`columns`), so that no code recovers it from a display label."""
+
+    algo: str  # the config's algorithm label, e.g. gcdqn_td
+    task: str
+    critic: str  # critic_table_label: small, big or custom
+    variant: str
+    seed: int
+
+    @classmethod
+    def of(cls, config: Mapping[str, Any]) -> RunKey:
+        """The key of a run's config (a run without a variant is the :data:`DEFAULT_VARIANT`)."""
+        return cls(str(config["algo"]), str(config["task_id"]), critic_table_label(config["critic"]),
+                   str(config.get("variant") or DEFAULT_VARIANT), int(config["seed"]))
+
+    @property
+    def agent(self) -> str:
+        """The agent as tables and figures show it: ``algo``, or ``algo[variant]`` for a named variant.
+
+        For display and grouping only: the parts are this key's fields, never parsed back from it.
+        """
+        return self.algo if self.variant == DEFAULT_VARIANT else f"{self.algo}[{self.variant}]"
+
+    def columns(self) -> dict[str, Any]:
+        """The key as a table's identity columns (:data:`RUN_KEYS`), ``algo`` holding :attr:`agent`: the
+        tables compare agents, and a named variant is an agent of its own."""
+        return {**self._asdict(), "algo": self.agent}
+
+
+def run_key(run_dir: str | Path) -> RunKey:
+    """The :class:`RunKey` of the run (or record) in ``run_dir``."""
+    return RunKey.of(read_analysis_config(run_dir))
 
 
 def run_status(run_dir: str | Path) -> str | None:
@@ -94,13 +129,6 @@ def read_analysis_config(run_dir: str | Path, required: Sequence[str] = CONFIG_K
     return read_run_config(check_run_dir(run_dir), required=tuple(required))
 
 
-def agent_label(config: dict[str, Any]) -> str:
-    """The run's agent in tables: ``algo`` (the config's algorithm label, e.g. ``gcdqn_td``), or
-    ``algo[variant]`` for a named variant."""
-    variant = config.get("variant")
-    return f"{config['algo']}[{variant}]" if variant not in (None, DEFAULT_VARIANT) else str(config["algo"])
-
-
 def read_evaluations(run_dir: str | Path) -> pd.DataFrame:
     """The run's ``evaluations.csv``, checked for the tidy columns and their types (a ValueError naming
     the file, where pandas' own errors name neither file nor row)."""
@@ -124,13 +152,10 @@ def read_evaluations(run_dir: str | Path) -> pd.DataFrame:
 
 
 def load_run_evaluations(run_dir: str | Path) -> pd.DataFrame:
-    """One run's evaluations with its identity (algo, task, critic, seed), completeness and folder."""
-    config = read_analysis_config(run_dir)
+    """One run's evaluations with its identity (:meth:`RunKey.columns`), completeness and folder."""
     table = read_evaluations(run_dir)
-    identity = {"algo": agent_label(config), "task": str(config["task_id"]),
-                "critic": critic_table_label(config["critic"]), "seed": int(config["seed"]),
-                "complete": run_status(run_dir) is None}
-    return table.assign(**identity, run_dir=str(Path(run_dir)))[list(COLUMNS)]
+    return table.assign(**run_key(run_dir).columns(), complete=run_status(run_dir) is None,
+                        run_dir=str(Path(run_dir)))[list(COLUMNS)]
 
 
 def incomplete_runs(run_dirs: Iterable[str | Path]) -> list[tuple[Path, str]]:
@@ -157,8 +182,9 @@ def check_poolable(run_dirs: Sequence[str | Path]) -> None:
     groups: dict[tuple, list[tuple[Path, int, Any]]] = {}
     for run_dir in run_dirs:
         config = read_analysis_config(run_dir)
-        key = (agent_label(config), str(config["task_id"]), critic_table_label(config["critic"]))
-        groups.setdefault(key, []).append((Path(run_dir), int(config["seed"]), config.get("n_timesteps")))
+        key = RunKey.of(config)
+        groups.setdefault((key.agent, key.task, key.critic), []).append(
+            (Path(run_dir), key.seed, config.get("n_timesteps")))
     for (algo, task, critic), members in groups.items():
         group = f"{algo} on {task} ({critic} critic)"
         by_seed: dict[int, list[Path]] = {}
@@ -190,7 +216,8 @@ def load_runs(paths: str | Path | Iterable[str | Path], include_incomplete: bool
     Returns
     -------
     pandas.DataFrame
-        Columns ``algo, task, critic, seed, timesteps, split, metric, value, complete, run_dir``.
+        Columns ``algo, task, critic, variant, seed`` (:meth:`RunKey.columns`), ``timesteps, split,
+        metric, value, complete, run_dir``.
 
     Raises
     ------
@@ -214,7 +241,7 @@ def final_values(df: pd.DataFrame) -> pd.DataFrame:
 
     Final performance is what the paper's bar and scatter plots compare. The last row is taken per
     (run, split, metric), so a metric logged less often than the others still has a final value.
-    A run is its ``run_dir`` where the table has one, else its (algo, task, critic, seed).
+    A run is its ``run_dir`` where the table has one, else its key (:data:`RUN_KEYS`).
     """
     missing = [column for column in (*RUN_KEYS, *EVALUATION_COLUMNS) if column not in df.columns]
     if missing:

@@ -5,6 +5,7 @@ on a stand-in for the rollout/support modules, so these tests depend on neither 
 modules.
 """
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -14,12 +15,13 @@ import yaml
 from matplotlib.collections import PathCollection
 from matplotlib.container import ErrorbarContainer
 
-from analysis import plots, report
+from analysis import playback, plots, report
 from analysis.__main__ import main
 from analysis.experiments import first_failures
 from analysis.runs import (COLUMNS, final_values, find_run_dirs, incomplete_runs, load_model, load_runs,
                            read_analysis_config)
 from analysis.stats import final_summary
+from envs.tasks import task_from_id
 from sb3_stitch.common.run_state import write_run_state
 
 ALGOS = ("crl", "gcdqn_td")
@@ -580,7 +582,7 @@ def test_model_sections_run_when_models_and_supports_exist(runs, tmp_path, monke
         (run_dir / "model.zip").write_bytes(b"")
         (run_dir / "train_support.npz").write_bytes(b"")
     monkeypatch.setattr(report, "rollout_api", fake_api)
-    monkeypatch.setattr(report, "load_model", lambda run_dir: SimpleNamespace(policy=FakePolicy()))
+    monkeypatch.setattr(playback, "load_model", lambda run_dir: SimpleNamespace(policy=FakePolicy()))
     out = tmp_path / "report"
     report.write_report(runs, out, rollout_episodes=3, reps=int(REPS), value_states=10)
     text = (out / "report.md").read_text()
@@ -600,6 +602,33 @@ def test_model_sections_run_when_models_and_supports_exist(runs, tmp_path, monke
     labels = pd.read_csv(out / "stitching_labels.csv")
     assert labels["label"].eq("open").all() and len(labels) == 6
     assert labels["closed_fraction"].eq(0.25).all()
+
+
+def test_the_rollouts_play_only_the_splits_each_run_evaluated(runs, tmp_path, monkeypatch):
+    """A tuning run (``eval.splits: [train]``) is rolled out on train alone, as its record is; with no run
+    on the test split, the sections about it are skipped and said so."""
+    played = []
+
+    def rollout(policy, env_config, n_episodes, seed):
+        played.append(env_config)
+        return base.rollout(policy, env_config, n_episodes, seed)
+
+    base = fake_api()
+    monkeypatch.setattr(report, "rollout_api", lambda: dataclasses.replace(base, rollout=rollout))
+    monkeypatch.setattr(playback, "load_model", lambda run_dir: SimpleNamespace(policy=FakePolicy()))
+    for run_dir in find_run_dirs(runs):
+        (run_dir / "model.zip").write_bytes(b"")
+        (run_dir / "train_support.npz").write_bytes(b"")
+        config = yaml.safe_load((run_dir / "config.yml").read_text())
+        (run_dir / "config.yml").write_text(yaml.safe_dump({**config, "eval": {"splits": ["train"]}}))
+    out = tmp_path / "report"
+    report.write_report(runs, out, rollout_episodes=3, reps=int(REPS), value_states=10)
+    train = task_from_id(TASK).config("train")
+    assert len(played) == 6 and all(config == train for config in played)
+    assert set(pd.read_csv(out / "rollout_episodes.csv")["split"]) == {"train"}
+    text = (out / "report.md").read_text()
+    assert f"- {', '.join(report.TEST_SECTIONS)}: no run evaluated the test split (eval.splits)" in text
+    assert f"](figures/visitation_{TASK}_{ALGOS[0]}.png)" in text and "critic_value_" not in text
 
 
 def test_an_import_error_in_our_own_modules_fails_the_report(runs, tmp_path, monkeypatch):

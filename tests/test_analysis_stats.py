@@ -14,10 +14,10 @@ REPS = 300
 
 
 def tidy(values_by_algo, split="test", metric="success", task="quarters-g4-b1", critic="small"):
-    """A final-values table: one row per (algo, seed)."""
+    """A final-values table: one row per (algo, seed), the identity columns of load_runs first."""
     return pd.DataFrame([
-        {"algo": algo, "task": task, "critic": critic, "seed": seed, "timesteps": 1000, "split": split,
-         "metric": metric, "value": value, "run_dir": f"runs/{algo}/{task}/seed_{seed}"}
+        {"algo": algo, "task": task, "critic": critic, "variant": "default", "seed": seed, "timesteps": 1000,
+         "split": split, "metric": metric, "value": value, "run_dir": f"runs/{algo}/{task}/seed_{seed}"}
         for algo, values in values_by_algo.items() for seed, value in enumerate(values)
     ])
 

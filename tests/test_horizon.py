@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis import horizon, plots, records
+from analysis import horizon, playback, plots, records
 from analysis.planner import optimal_lengths, optimal_plans_from
 from analysis.stats import iqm_ci
 from envs import SPLITS
@@ -54,8 +54,7 @@ def test_rows_at_the_tasks_own_length_repeat_the_records_success(runs_root, tmp_
     stopped = tmp_path / "runs" / "crl" / TASK / "seed_0"  # an interrupted run is left out, and said so
     shutil.copytree(run_dir, stopped)
     write_run_state(stopped, INTERRUPTED, 200, 400)
-    for module in (horizon, records):
-        monkeypatch.setattr(module, "load_model", lambda run_dir: half_optimal_policy)
+    monkeypatch.setattr(playback, "load_model", lambda run_dir: half_optimal_policy)  # records' too
     df = horizon.success_by_episode_length([runs_root, tmp_path / "runs"], lengths=(2, 100))
     assert f"left out: {stopped} is interrupted" in capsys.readouterr().err
     assert list(df.columns) == list(horizon.COLUMNS) and len(df) == 2 * len(SPLITS)
@@ -68,7 +67,7 @@ def test_rows_at_the_tasks_own_length_repeat_the_records_success(runs_root, tmp_
 
 
 def test_an_optimal_policy_succeeds_exactly_where_the_time_limit_allows_its_plan(runs_root, monkeypatch):
-    monkeypatch.setattr(horizon, "load_model", lambda run_dir: optimal_policy)
+    monkeypatch.setattr(playback, "load_model", lambda run_dir: optimal_policy)
     lengths = (2, 4, 8, 12, 100)
     df = horizon.success_by_episode_length(runs_root, lengths=lengths, n_episodes=64)
     task = task_from_id(TASK)

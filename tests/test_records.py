@@ -21,7 +21,7 @@ from analysis.measures import EXAMPLE_KINDS, failures_looping
 from analysis.planner import optimal_lengths
 from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, RECORD_FILE,
                               export_record, export_records, load_episodes, load_examples, load_records, main)
-from analysis.runs import load_model, load_runs
+from analysis.runs import RUN_KEYS, load_model, load_runs
 from envs.tasks import make_task, task_from_id
 from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.evaluation import evaluate_stitching, split_seed
@@ -101,7 +101,7 @@ def test_examples_are_whole_test_episodes_of_the_records_rollouts(runs_root, tmp
     record_dir = export_record(run_dir, tmp_path / "record", n_episodes=EPISODES)
     examples = load_examples(record_dir)
     assert len(examples) >= 1 and set(examples["kind"]) <= set(EXAMPLE_KINDS)
-    assert list(examples.columns[:4]) == ["algo", "task", "variant", "seed"]
+    assert list(examples.columns[:5]) == list(RUN_KEYS)
     # The same Boltzmann rollouts as the test rows of episodes.csv: each example is the first of its kind.
     model, task = load_model(run_dir), task_from_id("few_to_many-g3-b2-m1")
     test = rollout(model, task.config("test"), EPISODES, split_seed(DEFAULT_SEED, "test"))
@@ -148,7 +148,8 @@ def test_export_keeps_paths_and_skips_existing_records(runs_root, tmp_path):
         "gcdqn_td/few_to_many-g3-b2-m1/seed_0", "gcdqn_td/few_to_many-g3-b2-m1/tuning/seed_0"]
     assert export_records(runs_root, out, n_episodes=EPISODES, skip_existing=True) == []
     table = load_records(out)
-    assert sorted(table["variant"].fillna("-").unique()) == ["-", "tuning"]
+    # The run's key, read from its config: a run without a variant is the default one (a tiny critic).
+    assert sorted(table["variant"].unique()) == ["default", "tuning"] and set(table["critic"]) == {"custom"}
     # Agents are labelled as load_runs labels them: a named variant in brackets, none for the default.
     assert sorted(table["algo"].unique()) == sorted(load_runs(out)["algo"].unique()) == [
         "gcdqn_td", "gcdqn_td[tuning]"]
@@ -160,7 +161,7 @@ def test_episodes_read_back_with_the_run_identity(runs_root, tmp_path):
     out = tmp_path / "records"
     export_records(runs_root, out, n_episodes=EPISODES)
     episodes = load_episodes(out)
-    assert list(episodes.columns[:4]) == ["algo", "task", "variant", "seed"]
+    assert list(episodes.columns[:5]) == list(RUN_KEYS)
     assert len(episodes) == 3 * EPISODES  # both splits of the first run, the train split of the tuning run
     tuning = episodes[episodes["algo"] == "gcdqn_td[tuning]"]
     assert set(tuning["split"]) == {"train"} and set(episodes["task"]) == {"few_to_many-g3-b2-m1"}
