@@ -8,30 +8,23 @@
   that splits successes from failures; :func:`first_failures`: the example failure drawn for each;
 - :func:`length_table`: the train/test gap next to the gap left at equal optimal solution lengths
   (whether test tasks fail because they are longer);
-- :func:`choose_settings` and :func:`tuned_section`: each agent's choice over one or more tuning
-  studies, and the config section it stands for, from which the committed ``zoo_configs/cpu/tuned*/``
-  files are written (``docs/write_tuned_configs.py``);
-- :func:`replace_block`: put a generated table between ``<!-- results:NAME -->`` markers of a
-  markdown file, so rebuilding the tables never touches the prose around them.
+- :func:`choose_settings`: each agent's choice over one or more tuning studies, from which the
+  committed ``zoo_configs/cpu/tuned*/`` files are written (``docs/write_tuned_configs.py``; the page's
+  own machinery, which studies and how its blocks are spliced in, is ``docs/results_page.py``).
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from analysis.records import load_episodes, load_records
-from analysis.runs import final_values, find_run_dirs, load_runs
+from analysis.runs import final_values, find_run_dirs, load_runs, run_key
 from analysis.stats import (DEFAULT_REPS, DEFAULT_SEED, format_interval, interval_cells, iqm, iqm_ci,
                             summarize)
-from sb3_stitch.config import CONFIG_DIR
-from sb3_stitch.experiment import resolve_section
-from sb3_stitch.sweep.spec import load_spec
 
 # A training curve counts as converged when its IQM at the end is at most this much above its IQM at
 # the evaluation closest to 80% of the budget (the protocol: "no longer rising over the last 20%").
@@ -57,8 +50,8 @@ def tuning_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     rows = []
     for _, run in success.groupby("run_dir", sort=False):
         run = run.sort_values("timesteps")
-        agent, _, setting = run["algo"].iloc[0].partition("[")  # load_runs labels variants algo[variant]
-        rows.append({"agent": agent, "setting": setting.rstrip("]") or "default",
+        key = run_key(run["run_dir"].iloc[0])
+        rows.append({"agent": key.algo, "setting": key.variant,
                      "final_train_success": run["value"].iloc[-1], "mean_train_success": run["value"].mean(),
                      "timesteps": int(run["timesteps"].iloc[-1])})
     table = pd.DataFrame(rows).sort_values(["agent", "setting"], kind="stable").reset_index(drop=True)
@@ -138,29 +131,6 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
 INFORMATIVE_SUCCESS = 0.1
 
 
-class TunedConfigs(NamedTuple):
-    """A folder of tuned configs (``zoo_configs/cpu/<folder>/``) and where its settings come from."""
-
-    studies: tuple[str, ...]  # zoo_configs/sweeps/<name>.yml with docs/results/<name>/, preferred first
-    timesteps: int  # the experiment's budget, the configs' n_timesteps
-    used_by: str  # the experiments' sweep specs
-
-    def study_paths(self) -> list[tuple[Path, Path]]:
-        """Each study's (spec, committed records), preferred first: what :func:`choose_settings` takes."""
-        return [(CONFIG_DIR / "sweeps" / f"{study}.yml", CONFIG_DIR.parent / "docs" / "results" / study)
-                for study in self.studies]
-
-
-# The committed tuned configs (docs/write_tuned_configs.py writes them, a test checks them).
-TUNED_CONFIGS = {
-    "tuned": TunedConfigs(("tuning_few_to_many",), 800_000,
-                          "zoo_configs/sweeps/few_to_many_cpu.yml and mc_vs_td_few_to_many_5x5_cpu.yml"),
-    "tuned_quarters": TunedConfigs(("tuning_quarters", "tuning_quarters_4x4"), 2_000_000,
-                                   "zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml and, with the "
-                                   "training filter, quarters_6x6_cpu.yml"),
-}
-
-
 def choose_settings(studies: Iterable[tuple[str | Path, str | Path]],
                     informative: float = INFORMATIVE_SUCCESS) -> pd.DataFrame:
     """Per agent, the chosen setting of the first of ``studies`` whose trials tell its settings apart.
@@ -185,22 +155,6 @@ def choose_settings(studies: Iterable[tuple[str | Path, str | Path]],
                 rows.append(trials[trials["chosen"]].assign(spec=str(spec), study=str(records)))
                 break
     return pd.concat(rows, ignore_index=True).drop(columns="chosen")
-
-
-def tuned_section(spec_path: str | Path, agent: str, setting: str) -> tuple[Path, dict[str, Any]]:
-    """The config file a tuning study's trial started from, and the section that trial trained.
-
-    The trial of ``agent`` (a sweep label: ``crl``, ``gcdqn_td``) with variant ``setting`` is expanded
-    from the spec and resolved as every training run is (its conf's section for the task,
-    the target of the label, the variant's overrides), so a tuned config is exactly what its trial
-    trained, ``n_timesteps`` included (the caller sets the experiment's budget).
-    """
-    trials = [trial for trial in load_spec(spec_path).trials
-              if trial.algo_label == agent and trial.variant == setting]
-    if not trials:
-        raise ValueError(f"{spec_path} has no trial of agent {agent!r} with setting {setting!r}")
-    _, conf, _, section = resolve_section(trials[0].options)
-    return conf, section
 
 
 SUPPORT_COLUMNS = {
@@ -375,15 +329,3 @@ def first_failures(examples: pd.DataFrame) -> pd.DataFrame:
     failures = examples[~examples["success"].astype(bool)]
     return (failures.sort_values(["algo", "task", "seed", "episode"]).groupby(["algo", "task"]).head(1)
             .reset_index(drop=True))
-
-
-def replace_block(text: str, name: str, content: str) -> str:
-    """``text`` with the lines between ``<!-- results:name -->`` and ``<!-- /results:name -->`` replaced.
-
-    Raises ValueError when the markers are missing, so a renamed section is noticed, not skipped.
-    """
-    pattern = re.compile(rf"(<!-- results:{re.escape(name)} -->\n).*?(<!-- /results:{re.escape(name)} -->)",
-                         re.DOTALL)
-    if not pattern.search(text):
-        raise ValueError(f"no '<!-- results:{name} -->' ... '<!-- /results:{name} -->' block in the document")
-    return pattern.sub(lambda match: match.group(1) + content.rstrip("\n") + "\n" + match.group(2), text)

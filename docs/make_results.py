@@ -6,7 +6,8 @@ Each experiment's records were exported from its sweep's runs with
 ``python -m analysis.records runs/<sweep> --out docs/results/<sweep>``; this script then
 
 - writes the tables into docs/results.md between ``<!-- results:NAME -->`` markers (the prose around
-  them is left alone), and as CSV next to the records;
+  them is left alone), and as CSV next to the records; :data:`BLOCKS` says, as data
+  (:class:`results_page.Block`), which drawer builds each block from which records;
 - draws the figures into ``docs/results/<sweep>/figures/<block>/`` (PNG + PDF).
 
 An experiment whose records are not there yet is reported and skipped.
@@ -21,14 +22,15 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings,
-                                  experiment_table, first_failures, length_table, replace_block,
-                                  support_table, tuning_table)
+from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, choose_settings, experiment_table,
+                                  first_failures, length_table, support_table, tuning_table)
 from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
 from sb3_stitch.runs import DEFAULT_VARIANT
+
+from results_page import Block, replace_block, study_paths  # beside this script
 
 DOCS = Path(__file__).resolve().parent
 RESULTS = DOCS / "results"
@@ -47,18 +49,6 @@ TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
 QUARTERS_6X6 = "quarters-g6-b?-filtered"  # the records of issue 13, made with the training filter
 EPISODE_LENGTHS = "episode_lengths.csv"  # python -m analysis.horizon (docs/results.md gives the command)
-
-
-def records_of(pattern: str, sweep: str = EXPERIMENTS) -> list[Path]:
-    """The record directories (``<algo>/<task>/<variant>``) of a sweep's records matching ``pattern``."""
-    return sorted((RESULTS / sweep).glob(pattern))
-
-
-def every_study(folder: str) -> list[Path]:
-    """The committed records of every tuning study behind ``zoo_configs/cpu/<folder>/``, or none until all
-    exist."""
-    roots = [records for _, records in TUNED_CONFIGS[folder].study_paths()]
-    return roots if all(root.is_dir() for root in roots) else []
 
 
 def sweep_dir(roots: list[Path]) -> Path:
@@ -96,7 +86,7 @@ def figures(name: str, roots: list[Path], by_box_count: bool = False) -> list[Pa
     return [plots.save_figure(fig, out / figure)[0] for figure, fig in drawn.items()]
 
 
-def tuning_block(roots: list[Path]) -> str:
+def tuning_block(name: str, roots: list[Path]) -> str:
     """The tuning study's table (and ``tuning.csv``)."""
     table = tuning_table(roots)
     table.to_csv(sweep_dir(roots) / "tuning.csv", index=False)
@@ -105,9 +95,10 @@ def tuning_block(roots: list[Path]) -> str:
         "final_train_success": "final train success", "mean_train_success": "mean over evaluations"}))
 
 
-def choice_block(folder: str) -> str:
-    """The settings of ``zoo_configs/cpu/<folder>/``: each agent's choice over its tuning studies."""
-    table = choose_settings(TUNED_CONFIGS[folder].study_paths()).assign(
+def choice_block(name: str, roots: list[Path]) -> str:
+    """The settings of a tuned config folder: each agent's choice over its tuning studies (``roots``, the
+    studies' records, preferred first)."""
+    table = choose_settings(study_paths([root.name for root in roots], RESULTS)).assign(
         study=lambda t: t["study"].map(lambda path: Path(path).name))
     return markdown_table(table[["agent", "setting", "study", "final_train_success"]].rename(
         columns={"final_train_success": "final train success there"}))
@@ -219,55 +210,47 @@ def horizon_block(name: str, roots: list[Path]) -> str:
         "test": "test success", "gap": "gap (train - test)"}))
 
 
+# The drawers of the blocks, by the names the blocks give (Block.draw).
+DRAWERS = {"tuning": tuning_block, "choice": choice_block, "experiment": experiment_block,
+           "curves": curve_block, "support": support_block, "length": length_block, "horizon": horizon_block}
+RECORDS_4X4, RECORDS_5X5 = f"*/{TASK_4X4}/default", f"*/{TASK_5X5}/default"
+RECORDS_EXACT = f"*/{QUARTERS_6X6}/default"
+ENERGY = {"labels": {"crl": "crl (l2, tuned)"}}  # the energy experiments' CRL is the tuned l2 one
+BOTH_SPLITS = {"splits": ("train", "test")}  # a probe's curves on both splits
 BLOCKS = {
-    "tuning": (lambda: [RESULTS / TUNING], tuning_block),
-    "mc_vs_td": (lambda: records_of(f"*/{TASK_4X4}/default"),
-                 lambda roots: experiment_block("mc_vs_td", roots)),
-    "support": (lambda: records_of(f"*/{TASK_4X4}/default"),
-                lambda roots: support_block("support", roots, with_figures=False)),
-    "length": (lambda: records_of(f"*/{TASK_4X4}/default"), lambda roots: length_block("length", roots)),
-    "energy": (lambda: records_of(f"crl/{TASK_4X4}/*"),
-               lambda roots: experiment_block("energy", roots, {"crl": "crl (l2, tuned)"})),
-    "mc_vs_td_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
-                     lambda roots: experiment_block("mc_vs_td_5x5", roots)),
-    "support_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
-                    lambda roots: support_block("support_5x5", roots, with_figures=False)),
-    "length_5x5": (lambda: records_of(f"*/{TASK_5X5}/default", EXPERIMENTS_5X5),
-                   lambda roots: length_block("length_5x5", roots)),
-    "energy_5x5": (lambda: records_of(f"crl/{TASK_5X5}/*", EXPERIMENTS_5X5),
-                   lambda roots: experiment_block("energy_5x5", roots, {"crl": "crl (l2, tuned)"})),
-    "probe_5x5": (lambda: records_of(f"*/{TASK_5X5}/*"), lambda roots: curve_block("probe_5x5", roots)),
-    "tuning_quarters": (lambda: [RESULTS / TUNING_QUARTERS], tuning_block),
-    "tuning_quarters_4x4": (lambda: [RESULTS / TUNING_QUARTERS_4X4], tuning_block),
-    "tuned_quarters": (lambda: every_study("tuned_quarters"), lambda roots: choice_block("tuned_quarters")),
-    "probe_quarters": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
-                       lambda roots: curve_block("probe_quarters", roots, splits=("train", "test"))),
-    "exact": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
-              lambda roots: experiment_block("exact", roots, by_box_count=True)),
-    "probe_quarters_support": (lambda: records_of(f"*/{QUARTERS_6X6}", PROBE_QUARTERS),
-                               lambda roots: support_block("probe_quarters_support", roots)),
-    "exact_support": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
-                      lambda roots: support_block("exact_support", roots)),
-    "exact_length": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT),
-                     lambda roots: length_block("exact_length", roots)),
-    "exact_horizon": (lambda: [RESULTS / EXACT / EPISODE_LENGTHS],
-                      lambda roots: horizon_block("exact_horizon", roots)),
-    "exact_long": (lambda: records_of(f"*/{QUARTERS_6X6}/default", EXACT_LONG),
-                   lambda roots: curve_block("exact_long", roots, splits=("train", "test"))),
-    "exact_long_horizon": (lambda: [RESULTS / EXACT_LONG / EPISODE_LENGTHS],
-                           lambda roots: horizon_block("exact_long_horizon", roots)),
+    "tuning": Block("tuning", TUNING),
+    "mc_vs_td": Block("experiment", EXPERIMENTS, RECORDS_4X4),
+    "support": Block("support", EXPERIMENTS, RECORDS_4X4, options={"with_figures": False}),
+    "length": Block("length", EXPERIMENTS, RECORDS_4X4),
+    "energy": Block("experiment", EXPERIMENTS, f"crl/{TASK_4X4}/*", options=ENERGY),
+    "mc_vs_td_5x5": Block("experiment", EXPERIMENTS_5X5, RECORDS_5X5),
+    "support_5x5": Block("support", EXPERIMENTS_5X5, RECORDS_5X5, options={"with_figures": False}),
+    "length_5x5": Block("length", EXPERIMENTS_5X5, RECORDS_5X5),
+    "energy_5x5": Block("experiment", EXPERIMENTS_5X5, f"crl/{TASK_5X5}/*", options=ENERGY),
+    "probe_5x5": Block("curves", EXPERIMENTS, f"*/{TASK_5X5}/*"),
+    "tuning_quarters": Block("tuning", TUNING_QUARTERS),
+    "tuning_quarters_4x4": Block("tuning", TUNING_QUARTERS_4X4),
+    "tuned_quarters": Block("choice", tuned="tuned_quarters"),
+    "probe_quarters": Block("curves", PROBE_QUARTERS, f"*/{QUARTERS_6X6}", options=BOTH_SPLITS),
+    "exact": Block("experiment", EXACT, RECORDS_EXACT, options={"by_box_count": True}),
+    "probe_quarters_support": Block("support", PROBE_QUARTERS, f"*/{QUARTERS_6X6}"),
+    "exact_support": Block("support", EXACT, RECORDS_EXACT),
+    "exact_length": Block("length", EXACT, RECORDS_EXACT),
+    "exact_horizon": Block("horizon", EXACT, EPISODE_LENGTHS),
+    "exact_long": Block("curves", EXACT_LONG, RECORDS_EXACT, options=BOTH_SPLITS),
+    "exact_long_horizon": Block("horizon", EXACT_LONG, EPISODE_LENGTHS),
 }
 
 
 def main() -> int:
     text = DOCUMENT.read_text()
-    for block, (find, build) in BLOCKS.items():
-        roots = [root for root in find() if root.exists()]  # record folders, or a table (exact_horizon)
+    for name, block in BLOCKS.items():
+        roots = block.roots(RESULTS)  # record folders, or a table (the horizon blocks)
         if not roots:
-            print(f"skipped {block}: no records yet", file=sys.stderr)
+            print(f"skipped {name}: no records yet", file=sys.stderr)
             continue
-        text = replace_block(text, block, build(roots))
-        print(f"rebuilt {block} from {len(roots)} record folder(s) or table(s)")
+        text = replace_block(text, name, DRAWERS[block.draw](name, roots, **block.options))
+        print(f"rebuilt {name} from {len(roots)} record folder(s) or table(s)")
     DOCUMENT.write_text(text)
     return 0
 

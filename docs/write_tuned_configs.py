@@ -5,11 +5,11 @@ Run (from the repository root), once the studies' records are committed:
     python docs/write_tuned_configs.py tuned             # zoo_configs/cpu/tuned/, from tuning_few_to_many
     python docs/write_tuned_configs.py tuned_quarters    # from tuning_quarters, then its 4x4 proxy
 
-``analysis.experiments.TUNED_CONFIGS`` says, per folder, which studies choose its settings (most
+``TUNED_CONFIGS`` of ``docs/results_page.py`` says, per folder, which studies choose its settings (most
 preferred first), the experiment's budget and the sweeps that use it. An agent keeps the choice of the
 first study where one of its trials clears chance level (:func:`analysis.experiments.choose_settings`);
-``zoo_configs/cpu/<folder>/<agent>.yml`` is :func:`analysis.experiments.tuned_section` of that choice
-with ``n_timesteps`` set to the budget. tests/test_experiments.py checks the committed files.
+``zoo_configs/cpu/<folder>/<agent>.yml`` is :func:`results_page.tuned_section` of that choice with
+``n_timesteps`` set to the budget. tests/test_experiments.py checks the committed files.
 """
 
 from __future__ import annotations
@@ -21,8 +21,10 @@ from pathlib import Path
 
 import yaml
 
-from analysis.experiments import TUNED_CONFIGS, choose_settings, tuned_section
+from analysis.experiments import choose_settings
 from sb3_stitch.config import CONFIG_DIR, DEFAULT_SECTION
+
+from results_page import TUNED_CONFIGS, tuned_section  # beside this script
 
 ROOT = CONFIG_DIR.parent
 

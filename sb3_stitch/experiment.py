@@ -180,7 +180,7 @@ def resolve_section(options: TrainOptions) -> tuple[Task, Path, str, dict[str, A
 
     Options (``n_envs``, ``timesteps``, ``target``, ``params``, ``critic``, ``precision``) are applied to
     the file's section; ConfigError / ValueError name what is wrong. The section is what a tuned config
-    committed from this run must hold (``analysis.experiments.tuned_section``).
+    committed from this run must hold (``tuned_section`` of ``docs/results_page.py``).
     """
     check_options(options)
     task = make_task(options.task, grid_size=options.grid_size, n_boxes=options.n_boxes,

@@ -1,5 +1,5 @@
-"""The tables of docs/results.md (``analysis.experiments``): the tuning choice, the experiment table
-computed from records, and the marker blocks that rebuilding rewrites."""
+"""The tables of docs/results.md (``analysis.experiments``): the tuning choice and the experiment table
+computed from records (the page's own machinery is tests/test_results_page.py's)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,8 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
-from analysis.experiments import (SUPPORT_COLUMNS, TUNED_CONFIGS, choose_settings, converged,
-                                  experiment_table, length_matched, replace_block, support_table,
-                                  tuned_section, tuning_table)
+from analysis.experiments import (SUPPORT_COLUMNS, choose_settings, converged, experiment_table,
+                                  length_matched, support_table, tuning_table)
 from analysis.records import export_records, load_episodes, load_records
 from analysis.runs import load_runs
 from analysis.stats import iqm, markdown_table
@@ -86,24 +85,6 @@ def test_convergence_compares_the_end_with_80_percent_of_the_budget(tmp_path):
     assert table.loc["rising", "train_at_80"] == pytest.approx(0.8)  # the evaluation at 800 of 1,000 steps
 
 
-@pytest.mark.parametrize("folder", sorted(TUNED_CONFIGS))
-def test_the_tuned_configs_are_what_the_chosen_trials_of_the_committed_studies_trained(folder):
-    from sb3_stitch.config import CONFIG_DIR, load_config_file
-
-    tuned = TUNED_CONFIGS[folder]
-    studies = tuned.study_paths()
-    assert [records.name for _, records in studies] == list(tuned.studies)
-    for _, records in studies:  # equal effort: 4 trials for every agent in every study
-        assert tuning_table(records).groupby("agent")["setting"].count().eq(4).all()
-    chosen = choose_settings(studies)
-    assert (sorted(path.stem for path in (CONFIG_DIR / "cpu" / folder).glob("*.yml"))
-            == sorted(chosen["agent"]))
-    for row in chosen.itertuples():
-        committed = load_config_file(CONFIG_DIR / "cpu" / folder / f"{row.agent}.yml")["default"]
-        _, trained = tuned_section(row.spec, row.agent, row.setting)
-        assert {**trained, "n_timesteps": tuned.timesteps} == committed, row.agent
-
-
 def test_an_agent_keeps_the_choice_of_the_first_study_that_tells_its_settings_apart(tmp_path):
     spec = tmp_path / "spec.yml"
     spec.write_text("axes: {variant: {a: {}, b: {}}}\n")
@@ -124,21 +105,6 @@ def test_an_agent_keeps_the_choice_of_the_first_study_that_tells_its_settings_ap
     fake_record(tmp_path / "other", "crl", "a", {"train": [0.5]})
     with pytest.raises(ValueError, match="the same agents"):
         choose_settings([(spec, own), (spec, tmp_path / "other")])
-
-
-def test_a_tuned_section_is_what_the_trial_trained_with_its_overrides_and_target():
-    from sb3_stitch.config import CONFIG_DIR
-
-    spec = CONFIG_DIR / "sweeps" / "tuning_few_to_many.yml"
-    conf, section = tuned_section(spec, "clearning_mc", "lr1e-3_templr3e-4")
-    assert conf == CONFIG_DIR / "compare" / "clearning.yml"
-    assert section["target"] == "mc" and section["learning_rate"] == 0.001
-    assert section["policy_kwargs"]["temperature_lr"] == 0.0003  # a nested override, key by key
-    assert section["policy_kwargs"]["encoding"] == "onehot"  # the rest of policy_kwargs kept
-    assert section["n_timesteps"] == 300_000  # the study's budget until the caller sets the experiment's
-    for agent, setting in (("crl", "lr1e-2_dot"), ("crl_td", "lr1e-3_l2"), ("crl", "lr1e-3_tau0.05")):
-        with pytest.raises(ValueError, match="has no trial of agent"):
-            tuned_section(spec, agent, setting)
 
 
 @pytest.fixture(scope="module")
@@ -279,17 +245,6 @@ def test_markdown_tables_format_numbers_flags_and_missing_values():
     table = pd.DataFrame({"agent": ["a", "b"], "x": [0.12345, np.nan], "ok": [True, False]})
     assert markdown_table(table).splitlines() == ["| agent | x | ok |", "|---|---|---|",
                                                   "| a | 0.123 | yes |", "| b | n/a | no |"]
-
-
-def test_blocks_are_replaced_between_their_markers_only():
-    text = ("intro\n<!-- results:a -->\nold\n<!-- /results:a -->\nmiddle\n"
-            "<!-- results:b -->\n<!-- /results:b -->\n")
-    updated = replace_block(replace_block(text, "a", "new table\n"), "b", "other")
-    assert updated == ("intro\n<!-- results:a -->\nnew table\n<!-- /results:a -->\nmiddle\n"
-                       "<!-- results:b -->\nother\n<!-- /results:b -->\n")
-    assert replace_block(updated, "a", "new table") == updated  # rebuilding twice changes nothing
-    with pytest.raises(ValueError, match="no '<!-- results:c -->'"):
-        replace_block(text, "c", "x")
 
 
 def cells(split: str, *lengths: tuple[int, int, int]) -> pd.DataFrame:
