@@ -18,8 +18,8 @@ from matplotlib.container import ErrorbarContainer
 from analysis import playback, plots, report
 from analysis.__main__ import main
 from analysis.experiments import first_failures
-from analysis.runs import (COLUMNS, final_values, find_run_dirs, incomplete_runs, load_model, load_runs,
-                           read_analysis_config)
+from analysis.runs import (COLUMNS, RUN_KEYS, RunKey, final_values, find_run_dirs, incomplete_runs,
+                           load_model, load_runs, read_analysis_config, run_key)
 from analysis.stats import final_summary
 from envs.tasks import task_from_id
 from sb3_stitch.common.run_state import write_run_state
@@ -159,6 +159,18 @@ def test_bad_config_and_evaluations_are_named(tmp_path):
     pd.DataFrame({"timesteps": [1], "value": [0.5]}).to_csv(run_dir / "evaluations.csv", index=False)
     with pytest.raises(ValueError, match="split"):
         load_runs(run_dir)
+
+
+def test_a_runs_key_comes_from_its_config_and_its_agent_label_from_the_key(tmp_path):
+    run_dir = write_run(tmp_path, "crl", 3, critic="big")
+    key = run_key(run_dir)
+    assert key == RunKey("crl", TASK, "big", "default", 3) and key.agent == "crl"
+    named = RunKey.of({"algo": "crl", "task_id": TASK, "critic": {"hidden_sizes": [8]}, "variant": "dot",
+                       "seed": 0})
+    assert named.critic == "custom" and named.agent == "crl[dot]"
+    assert named.columns() == {"algo": "crl[dot]", "task": TASK, "critic": "custom", "variant": "dot",
+                               "seed": 0}
+    assert load_runs(run_dir)[list(RUN_KEYS)].drop_duplicates().to_dict("records") == [key.columns()]
 
 
 def test_load_model_resolves_algo_class_and_names_a_missing_model(tmp_path):
