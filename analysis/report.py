@@ -260,8 +260,9 @@ def _model_sections(report: Report, df: pd.DataFrame, run_dirs: list[Path], n_ep
                               f"{MODEL_FILE} or {SUPPORT_FILE}")
     tables = roll_out_runs(df, ready, api, n_episodes, seed, value_states)
     report.table(tables.episodes, "rollout_episodes")
-    report.table(tables.values, "critic_values")
-    report.table(tables.labels, "stitching_labels")
+    if not tables.labels.empty:  # both are about the test split
+        report.table(tables.values, "critic_values")
+        report.table(tables.labels, "stitching_labels")
     _model_figures(report, tables, n_episodes, value_states)
 
 

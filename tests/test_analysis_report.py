@@ -641,6 +641,7 @@ def test_the_rollouts_play_only_the_splits_each_run_evaluated(runs, tmp_path, mo
     text = (out / "report.md").read_text()
     assert f"- {', '.join(report.TEST_SECTIONS)}: no run evaluated the test split (eval.splits)" in text
     assert f"](figures/visitation_{TASK}_{ALGOS[0]}.png)" in text and "critic_value_" not in text
+    assert not (out / "critic_values.csv").exists() and not (out / "stitching_labels.csv").exists()
 
 
 def test_an_import_error_in_our_own_modules_fails_the_report(runs, tmp_path, monkeypatch):
