@@ -29,14 +29,12 @@ from scipy.stats import mannwhitneyu, spearmanr
 from tqdm import tqdm
 
 from analysis.planner import optimal_lengths_from
-from analysis.runs import find_run_dirs, load_model, read_analysis_config
+from analysis.playback import TrainedRun
+from analysis.runs import find_run_dirs
 from envs.codes import IS_CARRYING
 from envs.keys import decode_keys
-from envs.tasks import task_from_id
 from envs.validation import check_positive_int
-from sb3_stitch.common.evaluation import split_seed
 from sb3_stitch.common.quasimetrics import mrn_parts
-from sb3_stitch.common.rollouts import rollout
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.crl.policies import ContrastivePolicy
 from sb3_stitch.layout import SUPPORT_FILE
@@ -183,17 +181,17 @@ def measure_run(run_dir: str | Path, n_pairs: int = 2000, n_episodes: int = 200,
     """The asymmetry figures of one run directory.
 
     :func:`asymmetry_summary` on ``n_pairs`` pairs of its training support and :func:`failure_association`
-    on ``n_episodes`` test-split rollouts, seeded as the training-time evaluation seeds that split.
+    on ``n_episodes`` test-split rollouts (:class:`analysis.playback.TrainedRun`'s, as the records play
+    them); a run that never evaluated the test split gets the pairs' figures only.
     """
-    run_dir = Path(run_dir)
-    config = read_analysis_config(run_dir)
-    task = task_from_id(config["task_id"])
-    model = load_model(run_dir)
-    support = SupportIndex.load(run_dir / SUPPORT_FILE)
-    summary = asymmetry_summary(pair_distances(model, *sample_support_pairs(support, n_pairs, seed)))
-    rollouts = rollout(model.policy, task.config("test"), n_episodes, split_seed(seed, "test"))
-    failures = failure_association(model, rollouts.states[:, 0], rollouts.goals, rollouts.success)
-    return {"run": run_dir.name, "algo": config.get("algo"), "task": config["task_id"], **summary, **failures}
+    run = TrainedRun.load(run_dir)
+    support = SupportIndex.load(run.run_dir / SUPPORT_FILE)
+    summary = asymmetry_summary(pair_distances(run.model, *sample_support_pairs(support, n_pairs, seed)))
+    row = {**run.key._asdict(), **summary}
+    if "test" in run.splits:
+        test = run.roll_out(n_episodes, seed)["test"]
+        row.update(failure_association(run.model, test.states[:, 0], test.goals, test.success))
+    return row
 
 
 def main(argv: list[str] | None = None) -> int:
