@@ -28,6 +28,7 @@ from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
+from envs.tasks import FILTERED_SUFFIX
 from sb3_stitch.runs import DEFAULT_VARIANT
 
 from results_page import Block, replace_block, study_paths  # beside this script
@@ -44,6 +45,7 @@ TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarter
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
                                        # (docs/results.md gives the commands)
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
+EXACT_UNFILTERED = "quarters_6x6_unfiltered_cpu"  # zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml: no filter
 EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_long_cpu.yml: DQN-TD, 6M steps
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
@@ -210,11 +212,25 @@ def horizon_block(name: str, roots: list[Path]) -> str:
         "test": "test success", "gap": "gap (train - test)"}))
 
 
+def filter_block(name: str, roots: list[Path]) -> str:
+    """:func:`experiment_block` of unfiltered Quarters records beside the filtered records of the same agent
+    and box count (task id ``...-filtered``): the training filter's ablation, row by row."""
+    def agent_task(root: Path) -> tuple[str, str]:
+        algo, task = root.relative_to(RESULTS).parts[1:3]
+        return algo, task.removesuffix(f"-{FILTERED_SUFFIX}")
+
+    own = sweep_dir(roots)
+    unfiltered = {agent_task(root) for root in roots if root.is_relative_to(own)}
+    return experiment_block(name, [root for root in roots if agent_task(root) in unfiltered])
+
+
 # The drawers of the blocks, by the names the blocks give (Block.draw).
 DRAWERS = {"tuning": tuning_block, "choice": choice_block, "experiment": experiment_block,
-           "curves": curve_block, "support": support_block, "length": length_block, "horizon": horizon_block}
+           "filter": filter_block, "curves": curve_block, "support": support_block, "length": length_block,
+           "horizon": horizon_block}
 RECORDS_4X4, RECORDS_5X5 = f"*/{TASK_4X4}/default", f"*/{TASK_5X5}/default"
 RECORDS_EXACT = f"*/{QUARTERS_6X6}/default"
+RECORDS_UNFILTERED = "*/quarters-g6-b?/default"
 ENERGY = {"labels": {"crl": "crl (l2, tuned)"}}  # the energy experiments' CRL is the tuned l2 one
 BOTH_SPLITS = {"splits": ("train", "test")}  # a probe's curves on both splits
 BLOCKS = {
@@ -232,6 +248,9 @@ BLOCKS = {
     "tuning_quarters_4x4": Block("tuning", TUNING_QUARTERS_4X4),
     "tuned_quarters": Block("choice", tuned="tuned_quarters"),
     "probe_quarters": Block("curves", PROBE_QUARTERS, f"*/{QUARTERS_6X6}", options=BOTH_SPLITS),
+    "exact_unfiltered": Block("experiment", EXACT_UNFILTERED, RECORDS_UNFILTERED,
+                              options={"by_box_count": True}),
+    "filter_ablation": Block("filter", EXACT_UNFILTERED, RECORDS_UNFILTERED, beside=((EXACT, RECORDS_EXACT),)),
     "exact": Block("experiment", EXACT, RECORDS_EXACT, options={"by_box_count": True}),
     "probe_quarters_support": Block("support", PROBE_QUARTERS, f"*/{QUARTERS_6X6}"),
     "exact_support": Block("support", EXACT, RECORDS_EXACT),

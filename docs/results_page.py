@@ -78,6 +78,9 @@ class Block:
     glob ``records`` (record folders, or a table such as ``episode_lengths.csv``), or the sweep's folder
     itself when ``records`` is None; or, with ``tuned`` instead of a sweep, the record folders of every
     tuning study of ``zoo_configs/cpu/<tuned>/`` (:data:`TUNED_CONFIGS`), and none until all exist.
+    ``beside`` adds other sweeps' records, ``(sweep, records)`` pairs, after the sweep's own (an
+    ablation beside the runs it varies); the block's tables and figures stay in ``sweep``'s folder, and
+    it is drawn once ``sweep`` has records.
     """
 
     draw: str  # the drawer's name (docs/make_results.py's DRAWERS), called (name, roots, **options)
@@ -85,9 +88,11 @@ class Block:
     records: str | None = None
     tuned: str | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
+    beside: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
-        if (self.sweep is None) == (self.tuned is None) or (self.tuned is not None and self.records):
+        if (self.sweep is None) == (self.tuned is None) or (self.tuned is not None and (self.records or
+                                                                                         self.beside)):
             raise ValueError(f"a block reads one sweep's records or one tuned folder's studies, got {self}")
 
     def roots(self, results: Path) -> list[Path]:
@@ -95,8 +100,14 @@ class Block:
         if self.tuned is not None:
             roots = [records for _, records in study_paths(TUNED_CONFIGS[self.tuned].studies, results)]
             return roots if all(root.is_dir() for root in roots) else []
-        folder = results / self.sweep
-        found = [folder] if self.records is None else sorted(folder.glob(self.records))
+        own = self._found(results, self.sweep, self.records)
+        return [*own, *(root for sweep, records in self.beside for root in self._found(results, sweep, records))
+                ] if own else []
+
+    @staticmethod
+    def _found(results: Path, sweep: str, records: str | None) -> list[Path]:
+        folder = results / sweep
+        found = [folder] if records is None else sorted(folder.glob(records))
         return [root for root in found if root.exists()]
 
 

@@ -67,6 +67,12 @@ def test_a_block_reads_its_sweeps_records_or_every_study_of_a_tuned_folder(tmp_p
     assert Block("choice", tuned="tuned_quarters").roots(tmp_path) == []  # not until every study is there
     (tmp_path / second).mkdir()
     assert Block("choice", tuned="tuned_quarters").roots(tmp_path) == [tmp_path / first, tmp_path / second]
-    for bad in ({}, {"sweep": "sweep", "tuned": "tuned"}, {"tuned": "tuned", "records": "*"}):
+    (tmp_path / "other/crl/task-filtered/default").mkdir(parents=True)
+    ablation = Block("experiment", "sweep", "crl/task/default", beside=(("other", "crl/*/default"),))
+    assert ablation.roots(tmp_path) == [tmp_path / "sweep/crl/task/default",
+                                        tmp_path / "other/crl/task-filtered/default"]
+    assert Block("experiment", "missing", "*", beside=(("other", "*/*/*"),)).roots(tmp_path) == []
+    for bad in ({}, {"sweep": "sweep", "tuned": "tuned"}, {"tuned": "tuned", "records": "*"},
+                {"tuned": "tuned", "beside": (("other", "*"),)}):
         with pytest.raises(ValueError, match="one sweep's records or one tuned folder's studies"):
             Block("tuning", **bad)
