@@ -7,11 +7,14 @@ from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer
 from sb3_stitch.common.evaluation import StitchingEvalCallback, evaluate_stitching
 from sb3_stitch.crl import CRL
 from sb3_stitch.dqn import GCDQN
+from sb3_stitch.gcbc import GCBC
 from sb3_stitch.errors import CheckpointError, ConfigError, SpecError, TaskError, TrainingDivergedError
+from sb3_stitch.qrdqn import GCQRDQN
 
 __version__ = "0.1.0"
 
-ALGORITHMS = {"gcdqn": GCDQN, "clearning": CLearning, "crl": CRL, "cmd": CMD}
+ALGORITHMS = {"gcdqn": GCDQN, "clearning": CLearning, "crl": CRL, "cmd": CMD, "gcqrdqn": GCQRDQN,
+              "gcbc": GCBC}
 
 __all__ = [
     "ALGORITHMS",
@@ -20,7 +23,9 @@ __all__ = [
     "CRL",
     "CheckpointError",
     "ConfigError",
+    "GCBC",
     "GCDQN",
+    "GCQRDQN",
     "GoalRelabelingReplayBuffer",
     "SpecError",
     "StitchingEvalCallback",

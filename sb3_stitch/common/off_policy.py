@@ -101,6 +101,8 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
 
     default_goal_mixture: ClassVar[dict[str, float]] = {"future": 0.5, "random": 0.5}
     uses_target_network: ClassVar[bool] = True
+    # False for a policy whose logits are already its action distribution (GCBC): alpha stays fixed.
+    learns_temperature: ClassVar[bool] = True
     policy: GoalConditionedPolicy
     replay_buffer: GoalRelabelingReplayBuffer
 
@@ -242,29 +244,32 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             scheduled.append(self.policy.temperature_optimizer)
         self._update_learning_rate(scheduled)
         sums: dict[str, th.Tensor] = {}
-        optimizers = (self.policy.optimizer, self.policy.temperature_optimizer)
+        optimizers = [self.policy.optimizer, *([self.policy.temperature_optimizer] if self.learns_temperature
+                                               else [])]
         for _ in range(gradient_steps):
             batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             # One bf16 cast of each weight serves the loss and the temperature's logits (weights change
             # only at the optimizer step, outside the scope).
             with self.policy.shared_weight_casts():
                 loss, logs, random_goal_logits = self.critic_loss(batch)
-                temperature_loss = self.policy.temperature.loss(
-                    self._temperature_logits(batch, random_goal_logits))
+                total_loss = loss
+                if self.learns_temperature:
+                    logs["temperature_loss"] = self.policy.temperature.loss(
+                        self._temperature_logits(batch, random_goal_logits))
+                    total_loss = loss + logs["temperature_loss"]
             # The temperature loss reads detached logits and the critic loss ignores log_alpha, so one
             # backward pass fills the two disjoint parameter sets.
             for optimizer in optimizers:
                 optimizer.zero_grad(set_to_none=True)
-            (loss + temperature_loss).backward()
+            total_loss.backward()
             for optimizer in optimizers:
                 optimizer.step()
             if self.uses_target_network:
                 with th.no_grad():
                     th._foreach_lerp_(self._target_params, self._online_params, self.tau)
-            logs["loss"] = loss.detach()
-            logs["temperature_loss"] = temperature_loss.detach()
+            logs = {**logs, "loss": loss}
             for key, value in logs.items():
-                sums[key] = sums.get(key, 0.0) + value
+                sums[key] = sums.get(key, 0.0) + value.detach()
         # The phase's means are read once for the log anyway: checking them costs no extra device sync.
         means = {key: float(value) / max(gradient_steps, 1) for key, value in sums.items()}
         self._check_finite_losses(means, gradient_steps)

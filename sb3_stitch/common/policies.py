@@ -249,23 +249,32 @@ class ActionValuePolicy(GoalConditionedPolicy):
         self.target_critic = bool(target_critic)  # read by _build_critic, which the base __init__ calls
         super().__init__(*args, **kwargs)
 
+    @property
+    def critic_out_dim(self) -> int:
+        """Outputs of one critic member: one per action (GC-QR-DQN: one per quantile and action)."""
+        return self.n_actions
+
     def _build_critic(self) -> None:
-        self.critic = self.make_network(2 * self.grid_features, self.n_actions)
+        self.critic = self.make_network(2 * self.grid_features, self.critic_out_dim)
         self.critic_target = None
         if self.target_critic:
-            self.critic_target = self.make_network(2 * self.grid_features, self.n_actions)
+            self.critic_target = self.make_network(2 * self.grid_features, self.critic_out_dim)
             self.critic_target.load_state_dict(self.critic.state_dict())
             self.critic_target.requires_grad_(False)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "target_critic": self.target_critic}
 
-    def action_values(self, observation: th.Tensor, goal: th.Tensor, target: bool = False) -> th.Tensor:
-        """Per-member outputs (n_critics, B, n_actions) of the online or the target critic."""
+    def critic_outputs(self, observation: th.Tensor, goal: th.Tensor, target: bool = False) -> th.Tensor:
+        """Per-member outputs (n_critics, B, critic_out_dim) of the online or the target critic."""
         if target and self.critic_target is None:
             raise RuntimeError("this policy was built without a target critic (target_critic=False)")
         network = self.critic_target if target else self.critic
         return network(self.network_input(observation, goal))
+
+    def action_values(self, observation: th.Tensor, goal: th.Tensor, target: bool = False) -> th.Tensor:
+        """Per-member action values (n_critics, B, n_actions) of the online or the target critic."""
+        return self.critic_outputs(observation, goal, target)
 
     def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
         return self.action_values(observation, goal).mean(dim=0)
