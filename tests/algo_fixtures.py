@@ -1,4 +1,4 @@
-"""Set-up shared by the tests of the goal-conditioned algorithms (GCDQN, C-learning, CRL, CMD).
+"""Set-up shared by the tests of the goal-conditioned algorithms (GCDQN, C-learning, CRL, CMD, GC-QR-DQN, GCBC).
 
 The algorithms sit on one base class, so their tests build the same tiny batches and models, make
 the same save/load checks and run the same learning smoke test; keeping those here leaves each test file
@@ -115,11 +115,13 @@ def numpy_contrastive_loss(logits: np.ndarray, loss: str, penalty: float) -> flo
 def assert_round_trip(model: Algorithm, env: VecEnv, path: Path) -> Algorithm:
     """Save ``model``, load it back on ``env``, check what every algorithm must keep, return the copy.
 
-    The learned temperature and the greedy actions must survive; the caller checks its own settings.
+    The temperature (learned, so moved from 1, unless the algorithm fixes it) and the greedy actions must
+    survive; the caller checks its own settings.
     """
     model.save(path)
     loaded = type(model).load(path, env=env)
-    assert loaded.policy.temperature.alpha.item() == model.policy.temperature.alpha.item() != 1.0
+    alpha = model.policy.temperature.alpha.item()
+    assert loaded.policy.temperature.alpha.item() == alpha and (alpha != 1.0) == model.learns_temperature
     obs = {key: np.stack([space.sample() for _ in range(8)]) for key, space in env.observation_space.items()}
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
                                   model.predict(obs, deterministic=True)[0])
@@ -127,18 +129,19 @@ def assert_round_trip(model: Algorithm, env: VecEnv, path: Path) -> Algorithm:
 
 
 def assert_learns_tiny_task(algorithm: type[GoalConditionedAlgorithm], total_timesteps: int, *,
-                            policy_kwargs: dict[str, Any] | None = None, **kwargs: Any) -> None:
-    """Train on :func:`tiny_task` with :data:`SMOKE_KWARGS` and require 30% train success.
+                            policy_kwargs: dict[str, Any] | None = None, threshold: float = 0.3,
+                            **kwargs: Any) -> None:
+    """Train on :func:`tiny_task` with :data:`SMOKE_KWARGS` and require ``threshold`` train success.
 
     A uniform policy ends about 5% of these episodes solved. ``policy_kwargs`` are added to the
-    one-hot encoding, ``kwargs`` (the algorithm's own settings) to the rest.
+    one-hot encoding, ``kwargs`` (the algorithm's own settings) override the rest.
     """
     task = tiny_task()
     smoke = {**SMOKE_KWARGS, "policy_kwargs": {**SMOKE_KWARGS["policy_kwargs"], **(policy_kwargs or {})}}
-    model = algorithm("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), **kwargs, **smoke)
+    model = algorithm("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), **{**smoke, **kwargs})
     model.learn(total_timesteps)
     success = evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success
-    assert success >= 0.3, success
+    assert success >= threshold, success
 
 
 # A run config small enough for end-to-end CLI and rl-zoo tests (seconds, not minutes).
