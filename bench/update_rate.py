@@ -13,7 +13,9 @@ rollout fills the buffer, then ``train()`` runs on one fixed batch (no sampling)
 this process, so a neighbour taking the core does not lower it; the median of the repeats is printed.
 
     python bench/update_rate.py ALGO [--target td|mc] [--critic small|big] [--precision fp32|bf16]
-                                [--temperature-batch-size N] [--repeats 5]
+                                [--temperature-batch-size N] [--n-quantiles N] [--repeats 5]
+
+``--n-quantiles`` sets GC-QR-DQN's quantiles per action (its policy's default otherwise).
 """
 
 from __future__ import annotations
@@ -36,18 +38,20 @@ def main() -> None:
     parser.add_argument("--critic", choices=["small", "big"], default="small")
     parser.add_argument("--precision", choices=["fp32", "bf16"], default="fp32")
     parser.add_argument("--temperature-batch-size", type=int, default=None)
+    parser.add_argument("--n-quantiles", type=int, default=None)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     th.set_num_threads(1)
     kwargs = {} if args.target is None else {"target": args.target}
     if args.temperature_batch_size is not None:
         kwargs["temperature_batch_size"] = args.temperature_batch_size
+    policy_kwargs = {"encoding": "onehot", "net_arch": args.critic, "precision": args.precision}
+    if args.n_quantiles is not None:
+        policy_kwargs["n_quantiles"] = args.n_quantiles
     task = envs.make_task("few_to_many", grid_size=5, n_boxes=3, n_on_target=1)
     model = ALGORITHMS[args.algo]("MultiInputPolicy", task.make_vec_env("train", n_envs=64, seed=0),
                                   buffer_size=64_000, learning_starts=0, train_freq=100, gradient_steps=2,
-                                  batch_size=256, seed=0, policy_kwargs={
-                                      "encoding": "onehot", "net_arch": args.critic,
-                                      "precision": args.precision}, **kwargs)
+                                  batch_size=256, seed=0, policy_kwargs=policy_kwargs, **kwargs)
     model.learn(6400)
     batch = model.replay_buffer.sample(256, env=None)
     model.replay_buffer.sample = lambda *a, **k: batch
@@ -58,7 +62,10 @@ def main() -> None:
         start = time.process_time()
         model.train(n_updates, 256)
         rates.append(n_updates / (time.process_time() - start))
-    print(f"{args.algo} {args.target or ''} {args.critic} {args.precision}: "
+    quantiles = None if args.n_quantiles is None else f"{args.n_quantiles} quantiles"
+    parts = (args.algo, args.target, quantiles, args.critic, args.precision)
+    label = " ".join(part for part in parts if part)
+    print(f"{label}: "
           f"{np.median(rates):.2f} updates per CPU second")
 
 

@@ -1,4 +1,5 @@
-"""Set-up shared by the tests of the goal-conditioned algorithms (GCDQN, C-learning, CRL, CMD, GC-QR-DQN, GCBC).
+"""Set-up shared by the tests of the goal-conditioned algorithms (GCDQN, C-learning, CRL, CMD, GC-QR-DQN,
+GCBC).
 
 The algorithms sit on one base class, so their tests build the same tiny batches and models, make
 the same save/load checks and run the same learning smoke test; keeping those here leaves each test file
@@ -138,7 +139,8 @@ def assert_learns_tiny_task(algorithm: type[GoalConditionedAlgorithm], total_tim
     """
     task = tiny_task()
     smoke = {**SMOKE_KWARGS, "policy_kwargs": {**SMOKE_KWARGS["policy_kwargs"], **(policy_kwargs or {})}}
-    model = algorithm("MultiInputPolicy", task.make_vec_env("train", n_envs=16, seed=0), **{**smoke, **kwargs})
+    env = task.make_vec_env("train", n_envs=16, seed=0)
+    model = algorithm("MultiInputPolicy", env, **{**smoke, **kwargs})
     model.learn(total_timesteps)
     success = evaluate_stitching(model, task, n_episodes=100, seed=0)["train"].success
     assert success >= threshold, success

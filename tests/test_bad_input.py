@@ -122,7 +122,7 @@ def test_net_arch_takes_sb3s_list_of_hidden_sizes():
         GCDQN("MultiInputPolicy", env, policy_kwargs={"net_arch": [32, 0]}, buffer_size=100)
 
 
-@pytest.mark.parametrize("name", ["GCDQN", "CLearning", "CRL", "CMD"])
+@pytest.mark.parametrize("name", ["GCDQN", "CLearning", "CRL", "CMD", "GCQRDQN", "GCBC"])
 def test_help_shows_every_constructor_parameter(name):
     """Every parameter, forwarded ones included, is in the signature help() and IDEs read."""
     import inspect

@@ -229,7 +229,8 @@ def test_analyze_and_play_forward_to_their_packages(capsys):
 
 
 BAD_ARGS = [
-    (["--algo", "dqn"], "invalid choice: 'dqn' (choose from 'clearning', 'cmd', 'crl', 'gcdqn')"),
+    (["--algo", "dqn"],
+     "invalid choice: 'dqn' (choose from 'clearning', 'cmd', 'crl', 'gcbc', 'gcdqn', 'gcqrdqn')"),
     (["--task", "corners"],
      "invalid choice: 'corners' (choose from 'no_stitching', 'quarters', 'few_to_many')"),
     (["--grid-size", "0"], "argument --grid-size: must be a positive integer, got 0"),

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 import envs
-from sb3_stitch import CRL, GCDQN, CLearning
+from sb3_stitch import CRL, GCBC, GCDQN, GCQRDQN, CLearning
 from sb3_stitch.common.networks import (
     CategoricalInput,
     EnsembleLinear,
@@ -108,8 +108,11 @@ def _models(algo, encoding: str, precision: str = "fp32", device: str = "cpu"):
     for gather_input in (False, True):
         env = task.make_vec_env("train", 2, seed=0)
         kwargs = {"target": "td"} if algo in (GCDQN, CLearning) else {}
+        # (QR-DQN's 200 quantiles would make the 100 updates of learn(300) last minutes on a CPU.)
+        quantiles = {"n_quantiles": 8} if algo is GCQRDQN else {}
         models.append(algo("MultiInputPolicy", env, seed=0, learning_starts=0, device=device, policy_kwargs={
-            "encoding": encoding, "gather_input": gather_input, "precision": precision}, **kwargs))
+            "encoding": encoding, "gather_input": gather_input, "precision": precision, **quantiles},
+            **kwargs))
     models[1].policy.load_state_dict(models[0].policy.state_dict())
     return env, models
 
@@ -138,7 +141,7 @@ def test_bf16_gathered_values_are_within_bf16_rounding_of_the_dense_ones(algo):
     np.testing.assert_allclose(gathered.policy.predict_values(obs), values, rtol=0, atol=0.05)
 
 
-@pytest.mark.parametrize("algo", [GCDQN, CLearning, CRL])
+@pytest.mark.parametrize("algo", [GCDQN, CLearning, CRL, GCQRDQN, GCBC])
 def test_training_losses_and_gradients_match_the_dense_path(algo, device):
     """One relabeled batch through each algorithm's own loss: the same loss and critic gradients.
 

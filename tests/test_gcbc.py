@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from algo_fixtures import BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip, grid_batch
+from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_task, assert_round_trip,
+                           grid_batch)
 
 from sb3_stitch import GCBC, ConfigError
 
@@ -57,7 +58,8 @@ def test_training_fits_the_actions_and_leaves_the_temperature_at_init_alpha(env)
 
 def test_predict_samples_the_cloned_policy_or_takes_its_argmax(env):
     model = linear_model(env, n_critics=1)
-    obs = {key: np.repeat(space.sample()[None], 20_000, axis=0) for key, space in env.observation_space.items()}
+    obs = {key: np.repeat(space.sample()[None], 20_000, axis=0)
+           for key, space in env.observation_space.items()}
     logits = numpy_logits(model, obs["observation"][:1], obs["desired_goal"][:1])[0, 0]
     probs = np.exp(logits - logits.max()) / np.exp(logits - logits.max()).sum()
     assert probs.max() > 0.3  # far from uniform, so a sampler ignoring the logits fails

@@ -99,7 +99,8 @@ def test_save_load_round_trip(env, tmp_path):
     loaded = assert_round_trip(model, env, tmp_path / "gcqrdqn")
     assert loaded.policy.n_quantiles == 7 and loaded.goal_mixture == {"future": 0.5, "random": 0.5}
     for network in ("critic", "critic_target"):
-        for a, b in zip(getattr(loaded.policy, network).parameters(), getattr(model.policy, network).parameters()):
+        pairs = zip(getattr(loaded.policy, network).parameters(), getattr(model.policy, network).parameters())
+        for a, b in pairs:
             torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 

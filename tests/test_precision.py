@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from algo_fixtures import BRIEF_TRAINING, SMALL, assert_learns_tiny_task, assert_round_trip, grid_batch
-from sb3_stitch import CLearning, CMD, CRL, GCDQN
+from sb3_stitch import CMD, CRL, GCBC, GCDQN, GCQRDQN, CLearning
 from sb3_stitch.common import networks
 from sb3_stitch.common.networks import (cpu_has_native_bf16, make_ensemble_network, native_bf16,
                                         shared_weight_casts)
@@ -32,6 +32,8 @@ ALGORITHMS: dict[str, tuple[type, dict[str, Any]]] = {
     "clearning-td": (CLearning, {"target": "td"}),
     "crl": (CRL, {}),
     "cmd": (CMD, {}),
+    "gcqrdqn": (GCQRDQN, {}),
+    "gcbc": (GCBC, {}),
 }
 # The MLP of the paper and a narrow residual net: both critic bodies, cheap enough for a unit test.
 CRITICS = {"small": "small", "residual": {"arch": "residual", "width": 64, "n_blocks": 1}}
@@ -145,7 +147,7 @@ def test_shared_weight_casts_do_nothing_in_fp32():
 
 
 @needs_bf16
-@pytest.mark.parametrize("algorithm", [GCDQN, CRL])
+@pytest.mark.parametrize("algorithm", [GCDQN, CRL, GCQRDQN, GCBC])
 def test_save_load_keeps_precision(env, tmp_path: Path, algorithm):
     model = algorithm("MultiInputPolicy", env, **BRIEF_TRAINING, policy_kwargs={"precision": "bf16"})
     model.learn(100)

@@ -209,7 +209,9 @@ def check_paper_values(path: Path, section: dict) -> None:
         assert section["n_timesteps"] == (25_600 if "big" in folder else 400_000)
         # The CPU tuning of the files' header (the paper's values learn nothing in this budget).
         assert section["learning_rate"] == 1e-3 and section.get("tau", 0.05) == 0.05
-        assert (policy_kwargs["encoding"], policy_kwargs["temperature_lr"]) == ("onehot", 0.003)
+        # (GCBC's temperature is fixed: it refuses a temperature learning rate.)
+        temperature_lr = 0.003 if ALGORITHMS[path.stem].learns_temperature else None
+        assert (policy_kwargs["encoding"], policy_kwargs.get("temperature_lr")) == ("onehot", temperature_lr)
     else:
         assert n_envs == 1024 and section["n_timesteps"] == 500_000_000 and section["learning_rate"] == 3e-4
         assert section["buffer_size"] == 10_000 * n_envs and section["learning_starts"] == 1000 * n_envs

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch.nn.functional as F
 
@@ -33,6 +33,10 @@ class GCBC(GoalConditionedAlgorithm):
     uses_target_network: ClassVar[bool] = False
     learns_temperature: ClassVar[bool] = False
     policy: GCBCPolicy
+
+    def __init__(self, policy: str | type[GCBCPolicy], env, **kwargs: Any) -> None:
+        # Takes the base's parameters by keyword only, as the other algorithms do (see explicit_signature).
+        super().__init__(policy, env, **kwargs)
 
     def critic_loss(self, batch: GoalReplaySamples) -> CriticLoss:
         logits = self.policy.member_logits(batch.observations["observation"],

@@ -26,8 +26,8 @@ class GCBCPolicy(GoalConditionedPolicy):
 
     def __init__(self, *args: Any, n_critics: int = 1, **kwargs: Any) -> None:
         if kwargs.get("temperature_lr") is not None:
-            raise ConfigError(f"temperature_lr must be None for GCBC, whose temperature is fixed at init_alpha"
-                              f" (its logits are trained to be the action distribution), got "
+            raise ConfigError(f"temperature_lr must be None for GCBC, whose temperature is fixed at "
+                              f"init_alpha (its logits are trained to be the action distribution), got "
                               f"{kwargs['temperature_lr']!r}")
         super().__init__(*args, n_critics=n_critics, **kwargs)
         self.temperature.requires_grad_(False)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch as th
 from sb3_contrib.common.utils import quantile_huber_loss
@@ -39,6 +39,10 @@ class GCQRDQN(GoalConditionedAlgorithm):
     policy_aliases: ClassVar[dict[str, type[GCQRDQNPolicy]]] = {"MultiInputPolicy": MultiInputPolicy}
     default_goal_mixture: ClassVar[dict[str, float]] = {"future": 0.5, "random": 0.5}
     policy: GCQRDQNPolicy
+
+    def __init__(self, policy: str | type[GCQRDQNPolicy], env, **kwargs: Any) -> None:
+        # Takes the base's parameters by keyword only, as the other algorithms do (see explicit_signature).
+        super().__init__(policy, env, **kwargs)
 
     def target_quantiles(self, batch: GoalReplaySamples) -> th.Tensor:
         """Target quantiles (B, n_quantiles) of the batch, without gradient."""
