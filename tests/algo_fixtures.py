@@ -131,13 +131,13 @@ def assert_round_trip(model: Algorithm, env: VecEnv, path: Path) -> Algorithm:
 
 def assert_learns_tiny_task(algorithm: type[GoalConditionedAlgorithm], total_timesteps: int, *,
                             policy_kwargs: dict[str, Any] | None = None, threshold: float = 0.3,
-                            **kwargs: Any) -> None:
-    """Train on :func:`tiny_task` with :data:`SMOKE_KWARGS` and require ``threshold`` train success.
+                            task: Task | None = None, **kwargs: Any) -> None:
+    """Train on ``task`` (default :func:`tiny_task`) with :data:`SMOKE_KWARGS`; require ``threshold`` success.
 
-    A uniform policy ends about 5% of these episodes solved. ``policy_kwargs`` are added to the
-    one-hot encoding, ``kwargs`` (the algorithm's own settings) override the rest.
+    A uniform policy ends about 5% of the tiny task's episodes solved (2% on 4x4). ``policy_kwargs`` are
+    added to the one-hot encoding, ``kwargs`` (the algorithm's own settings) override the rest.
     """
-    task = tiny_task()
+    task = tiny_task() if task is None else task
     smoke = {**SMOKE_KWARGS, "policy_kwargs": {**SMOKE_KWARGS["policy_kwargs"], **(policy_kwargs or {})}}
     env = task.make_vec_env("train", n_envs=16, seed=0)
     model = algorithm("MultiInputPolicy", env, **{**smoke, **kwargs})

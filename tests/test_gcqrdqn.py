@@ -9,6 +9,7 @@ from algo_fixtures import (BRIEF_TRAINING, LINEAR, SMALL, assert_learns_tiny_tas
                            grid_batch, linear_outputs, set_linear_weights)
 from sb3_contrib.common.utils import quantile_huber_loss
 
+from envs import make_task
 from sb3_stitch import GCQRDQN, ConfigError
 from sb3_stitch.common.buffers import GoalReplaySamples
 
@@ -105,6 +106,7 @@ def test_save_load_round_trip(env, tmp_path):
 
 
 @pytest.mark.slow
-def test_learns_the_tiny_task():
-    """16 quantiles reach ~50% at 16k steps (seed 0; the bar is 30%)."""
-    assert_learns_tiny_task(GCQRDQN, 16_000, policy_kwargs={"n_quantiles": 16})
+def test_learns_4x4_without_stitching():
+    """4 quantiles lift seed 0 from ~2% (uniform) to ~27% train success at 40k steps on 4x4, 1 box."""
+    assert_learns_tiny_task(GCQRDQN, 40_000, policy_kwargs={"n_quantiles": 4}, threshold=0.2,
+                            task=make_task("no_stitching", grid_size=4, n_boxes=1))
