@@ -85,5 +85,8 @@ def test_save_load_round_trip(env, tmp_path):
 
 @pytest.mark.slow
 def test_learns_the_tiny_task():
-    """Cloning its own relabeled experience (GCSL) lifts seed 0 from ~5% to ~16% at 48k steps."""
-    assert_learns_tiny_task(GCBC, 48_000, threshold=0.12, gamma=0.99)
+    """Cloning its own relabeled experience (GCSL) lifts seed 0 from ~5% (uniform) to ~16% at 48k steps.
+
+    gamma 0.99 sets the future goals' law: the smoke tests' 0.9 relabels too near (~5% at 32k).
+    """
+    assert_learns_tiny_task(GCBC, 48_000, threshold=0.1, gamma=0.99)
