@@ -252,22 +252,20 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             # only at the optimizer step, outside the scope).
             with self.policy.shared_weight_casts():
                 loss, logs, random_goal_logits = self.critic_loss(batch)
-                total_loss = loss
+                logs = {**logs, "loss": loss}
                 if self.learns_temperature:
                     logs["temperature_loss"] = self.policy.temperature.loss(
                         self._temperature_logits(batch, random_goal_logits))
-                    total_loss = loss + logs["temperature_loss"]
             # The temperature loss reads detached logits and the critic loss ignores log_alpha, so one
             # backward pass fills the two disjoint parameter sets.
             for optimizer in optimizers:
                 optimizer.zero_grad(set_to_none=True)
-            total_loss.backward()
+            (loss + logs["temperature_loss"] if self.learns_temperature else loss).backward()
             for optimizer in optimizers:
                 optimizer.step()
             if self.uses_target_network:
                 with th.no_grad():
                     th._foreach_lerp_(self._target_params, self._online_params, self.tau)
-            logs = {**logs, "loss": loss}
             for key, value in logs.items():
                 sums[key] = sums.get(key, 0.0) + value.detach()
         # The phase's means are read once for the log anyway: checking them costs no extra device sync.
