@@ -39,7 +39,7 @@ RESUME_CONFIG = {
 ROLLOUT = 40  # train_freq x n_envs env steps
 TASK_ARGS = ["--task", "no_stitching", "--grid-size", "3", "--n-boxes", "1", "--seed", "1",
              "--eval-freq", "200", "--eval-episodes", "4", "--checkpoint-freq", "120"]
-ALGOS = {"gcdqn": "gcdqn_td", "crl": "crl"}
+ALGOS = {"gcdqn": "gcdqn_td", "crl": "crl", "gcqrdqn": "gcqrdqn", "gcbc": "gcbc"}
 
 
 def train_argv(algo: str, conf: Path, root: Path) -> list[str]:
