@@ -26,9 +26,9 @@ class GCQRDQN(GoalConditionedAlgorithm):
     and members. The agent acts, like the others, by Boltzmann over the ensemble-mean Q with the
     learned temperature.
 
-    There is no Monte-Carlo target: a relabeled return is one sample of Z, so quantile regression on it
-    would only learn the return's spread over the data's own futures; the distributional question is
-    the TD one.
+    There is no Monte-Carlo target: quantiles regressed on relabeled returns would describe the returns
+    of the data's own behaviour, whose mean GCDQN-MC already learns for the TD-vs-MC question; this
+    agent's point is the distributional TD target.
 
     Parameters
     ----------
