@@ -45,7 +45,7 @@ TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarter
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
                                        # (docs/results.md gives the commands)
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
-EXACT_UNFILTERED = "quarters_6x6_unfiltered_cpu"  # zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml: no filter
+EXACT_UNFILTERED = "quarters_6x6_unfiltered_cpu"  # zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml
 EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_long_cpu.yml: DQN-TD, 6M steps
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
@@ -250,7 +250,8 @@ BLOCKS = {
     "probe_quarters": Block("curves", PROBE_QUARTERS, f"*/{QUARTERS_6X6}", options=BOTH_SPLITS),
     "exact_unfiltered": Block("experiment", EXACT_UNFILTERED, RECORDS_UNFILTERED,
                               options={"by_box_count": True}),
-    "filter_ablation": Block("filter", EXACT_UNFILTERED, RECORDS_UNFILTERED, beside=((EXACT, RECORDS_EXACT),)),
+    "filter_ablation": Block("filter", EXACT_UNFILTERED, RECORDS_UNFILTERED,
+                             beside=((EXACT, RECORDS_EXACT),)),
     "exact": Block("experiment", EXACT, RECORDS_EXACT, options={"by_box_count": True}),
     "probe_quarters_support": Block("support", PROBE_QUARTERS, f"*/{QUARTERS_6X6}"),
     "exact_support": Block("support", EXACT, RECORDS_EXACT),

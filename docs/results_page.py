@@ -101,8 +101,10 @@ class Block:
             roots = [records for _, records in study_paths(TUNED_CONFIGS[self.tuned].studies, results)]
             return roots if all(root.is_dir() for root in roots) else []
         own = self._found(results, self.sweep, self.records)
-        return [*own, *(root for sweep, records in self.beside for root in self._found(results, sweep, records))
-                ] if own else []
+        if not own:
+            return []
+        beside = [root for sweep, records in self.beside for root in self._found(results, sweep, records)]
+        return [*own, *beside]
 
     @staticmethod
     def _found(results: Path, sweep: str, records: str | None) -> list[Path]:
