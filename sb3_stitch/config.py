@@ -78,6 +78,26 @@ def recorded_config_path(text: str | Path) -> Path:
     return path if path.is_absolute() else CONFIG_DIR / path
 
 
+def find_config_file(path: str | Path) -> Path:
+    """The config file a ``--conf`` option or a sweep spec's ``conf:`` names, as an absolute path.
+
+    One rule for both, so that a spec runs from any directory as its trials would from the shell: an
+    absolute path is itself; a relative one is read from the current directory when it is there, else
+    from the config folder (:data:`CONFIG_DIR`), where a leading ``zoo_configs/`` names that folder
+    (``zoo_configs/cpu/gcdqn.yml`` and ``cpu/gcdqn.yml`` are the same shipped file). A file in neither
+    place is a ConfigError naming both.
+    """
+    path = Path(path).expanduser()
+    if path.is_absolute() or path.exists():
+        return path.absolute()
+    parts = path.parts[1:] if path.parts and path.parts[0] == CONFIG_DIR.name else path.parts
+    shipped = CONFIG_DIR.joinpath(*parts)
+    if shipped.exists():
+        return shipped
+    raise ConfigError(f"config file {path} does not exist: looked in the current directory "
+                      f"({Path.cwd()}) and in the config folder ({CONFIG_DIR})")
+
+
 def read_yaml(path: Path) -> Any:
     """A YAML file's content; a syntax error is a ValueError naming the file and the line."""
     try:

@@ -40,11 +40,11 @@ from sb3_stitch.common.networks import PRECISIONS
 from sb3_stitch.common.off_policy import TARGETS, check_device
 from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_logger import RunLogState
-from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING, read_run_state,
+from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING, RunState, read_run_state,
                                          write_run_state)
 from sb3_stitch.common.tracker import SupportTracker
 from sb3_stitch.config import (
-    SCALES, apply_overrides, check_section, config_path, constructor_parameters,
+    SCALES, apply_overrides, check_section, config_path, constructor_parameters, find_config_file,
     load_config_file, model_kwargs, parse_params, portable_config_path, recorded_config_path, select_section,
 )
 from sb3_stitch.errors import CheckpointError, ConfigError, TrainingDivergedError
@@ -187,8 +187,8 @@ def resolve_section(options: TrainOptions) -> tuple[Task, Path, str, dict[str, A
                      n_on_target=options.n_on_target,
                      quarter_filter=options.quarter_filter)
     algo_class = ALGORITHMS[options.algo]
-    conf = options.conf if options.conf is not None else config_path(options.algo, options.scale,
-                                                                     options.critic)
+    conf = (find_config_file(options.conf) if options.conf is not None
+            else config_path(options.algo, options.scale, options.critic))
     name, section = select_section(load_config_file(conf), env_id(task, "train"), conf)
     if options.n_envs is not None:
         if "buffer_size" in section:
@@ -318,11 +318,27 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
     }
 
 
+# What to do with a run whose loss became non-finite: ``--resume`` takes no config change (only the
+# RESUME_OPTIONS), so it would repeat the diverging updates exactly; the run has to start again.
+DIVERGED_HINT = ("--resume cannot change the config stored in the run, which diverged, so train again "
+                 "with a changed config (e.g. --params learning_rate=...) and --overwrite, or into another "
+                 "--run-dir")
+
+
+def diverged(state: RunState | None) -> bool:
+    """Whether ``state`` is a run stopped by a non-finite loss (not resumable with its own config)."""
+    return (state is not None and state.state == FAILED
+            and (state.error or "").startswith(TrainingDivergedError.__name__))
+
+
 def prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
     """An empty ``run_dir``: a directory holding a run is replaced only with ``overwrite``."""
     if run_dir.exists() and any(run_dir.iterdir()):
         if not overwrite:
             state = read_run_state(run_dir)
+            if diverged(state):
+                raise ConfigError(f"run directory {run_dir} holds a run that is {state.describe()}; "
+                                  f"{DIVERGED_HINT}")
             if state is not None and not state.is_complete:
                 raise ConfigError(f"run directory {run_dir} holds a run that is {state.describe()}; "
                                   f"continue it with `sb3-stitch train --resume {run_dir}`, or pass "
@@ -432,6 +448,8 @@ class Experiment:
         state = read_run_state(run_dir)
         if state is not None and state.state == RUNNING:
             raise ConfigError(f"run {run_dir} is {state.describe()}: it cannot be resumed while it runs")
+        if diverged(state):
+            raise ConfigError(f"run {run_dir} is {state.describe()}. {DIVERGED_HINT}")
         device = resolve_device(options.device, notify)
         request = request_from_config(config)
         try:

@@ -192,6 +192,19 @@ def test_a_diverging_run_fails_naming_its_last_finite_checkpoint(tmp_path, capsy
     state = read_run_state(run_dir)
     assert state.state == "failed" and "TrainingDivergedError" in state.error
     assert not (run_dir / "model.zip").exists()  # the NaN weights are never saved as the run's model
+    # The hint says what --resume accepts: no config change, so the run starts again with --overwrite.
+    hint = ("--resume cannot change the config stored in the run, which diverged, so train again with a "
+            "changed config (e.g. --params learning_rate=...) and --overwrite, or into another --run-dir")
+    assert hint in err
+    assert main(["train", "--resume", str(run_dir), "--params", "learning_rate=1e-4"]) == 2
+    assert "--params would change the experiment" in capsys.readouterr().err
+    assert main(["train", "--resume", str(run_dir)]) == 2  # it would repeat the diverging updates
+    err = capsys.readouterr().err
+    assert f"run {run_dir} is failed at 400 / 800 env steps" in err and hint in err
+    assert main(argv) == 2  # the same command again: the same hint, not "continue it with --resume"
+    assert hint in capsys.readouterr().err
+    assert main([*argv, "--params", "learning_rate=1e-4", "--overwrite"]) == 0
+    assert read_run_state(run_dir).state == "complete"
 
 
 @pytest.mark.parametrize("changes, argv, message", [
@@ -270,6 +283,25 @@ def test_sweep_names_are_single_path_parts(changes, message, tmp_path, capsys):
     assert re.search(message, capsys.readouterr().err)
 
 
+def test_a_spec_conf_resolves_as_train_conf_does_from_any_directory(tmp_path, monkeypatch, capsys):
+    from sb3_stitch.config import CONFIG_DIR
+    from sb3_stitch.experiment import TrainOptions, resolve
+    from sb3_stitch.sweep.spec import expand
+
+    monkeypatch.chdir(tmp_path)  # no zoo_configs/ here: both read the config folder
+    for conf in ("zoo_configs/cpu/gcdqn.yml", "cpu/gcdqn.yml"):
+        assert resolve(TrainOptions(conf=Path(conf))).conf == CONFIG_DIR / "cpu" / "gcdqn.yml"
+        axes = {"algo": ["gcdqn_td"], "conf": [conf], "task": ["quarters-g4-b1"]}
+        sweep = expand({"name": "s", "axes": axes}, out=tmp_path / "out")
+        assert sweep.trials[0].options.conf == (CONFIG_DIR / "cpu" / "gcdqn.yml").resolve()
+    Path("mine.yml").write_text(Path(tiny_conf(tmp_path)).read_text())  # the current directory first
+    assert resolve(TrainOptions(conf=Path("mine.yml"))).conf == tmp_path / "mine.yml"
+    assert main(["sweep", write_spec(tmp_path, axes={"algo": ["gcdqn_td"], "conf": ["nope/{algo}.yml"],
+                                                     "task": ["quarters-g4-b1"]}), "--dry-run"]) == 2
+    assert (f".conf: config file nope/gcdqn.yml does not exist: looked in the current directory "
+            f"({tmp_path}) and in the config folder ({CONFIG_DIR})") in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------------ output paths (issue 28)
 def test_sweep_dry_run_refuses_an_out_that_is_a_file(tmp_path, capsys):
     (tmp_path / "FILE").write_text("")
@@ -335,11 +367,31 @@ def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
      "-i/--trained-agent garbage.zip must be an existing .zip model file"),
     (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "no_such_logs"],
      r"-f/--folder no_such_logs is not a directory"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0",
+      "--env-kwargs", "grid_size:5"],
+     r"--env-kwargs grid_size: BoxMoving-quarters-g4-b1-train-v0 is a task id, which sets grid_size=4; pick "
+     r"the task's own id \(sb3-stitch tasks\) or BoxMoving-v0 with --env-kwargs"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-v0", "--env-kwargs", "grid_size:5", "n_boxes:30"],
+     r"--env-kwargs grid_size:5 n_boxes:30: n_boxes must be in \[1, 25\], got 30"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-v0", "--env-kwargs", "gridsize:5"],
+     r"unknown env kwargs \['gridsize'\]"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-v0", "--env-kwargs", "grid_size"],
+     r"--env-kwargs takes key:value pairs, got 'grid_size'"),
+    (["train", "--algo", "dqn", "--env", "BoxMoving-quarters-g4-b1-train-v0"],
+     r"--algo dqn: rl-zoo's own dqn has no config for box-moving envs \(its default MlpPolicy cannot read "
+     r"their dict observations\)"),
+    (["train", "--algo", "gcdqn", "--env", "NoSuchEnv-v0"], r"--env 'NoSuchEnv-v0' is not a registered"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-i", "{tmp}/garbage.zip"],
+     r"-i/--trained-agent .*garbage.zip is not a saved SB3 model \(a zip archive holding 'data'"),
+    (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "{tmp}"],
+     r"-f/--folder .* holds no gcdqn run on BoxMoving-quarters-g4-b1-train-v0 \(rl-zoo looks for "
+     r".*/gcdqn/BoxMoving-quarters-g4-b1-train-v0_<id>/\)"),
 ])
-def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, capsys):
+def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, tmp_path, capsys):
     import sb3_stitch.zoo.__main__ as zoo_main
 
-    assert zoo_main.main(argv) == 2
+    (tmp_path / "garbage.zip").write_text("not a zip archive")
+    assert zoo_main.main([arg.format(tmp=tmp_path) for arg in argv]) == 2
     assert re.search(message, capsys.readouterr().err)
 
 

@@ -27,8 +27,8 @@ from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_state import COMPLETE, FAILED
 from sb3_stitch.config import SCALES
 from sb3_stitch.errors import ConfigError
-from sb3_stitch.experiment import (CHECKPOINT_INTERVAL_S, N_EVALUATIONS, Experiment, Outcome, TrainOptions,
-                                   algorithms_with)
+from sb3_stitch.experiment import (CHECKPOINT_INTERVAL_S, DIVERGED_HINT, N_EVALUATIONS, Experiment, Outcome,
+                                   TrainOptions, algorithms_with)
 from sb3_stitch.signals import StopOnSignals
 
 DEFAULTS = TrainOptions()
@@ -57,7 +57,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="which shipped configs --conf defaults to: cpu (minutes) or full (the paper's)")
     parser.add_argument("--conf", type=Path, default=DEFAULTS.conf,
                         help="rl-zoo style YAML config; its section is the task's train env id, else "
-                             "'default'; "
+                             "'default'; a relative path is read from the current directory, else from "
+                             "the config folder zoo_configs/; "
                              "None means zoo_configs/[cpu/][big/]<algo>.yml per --scale and --critic")
     parser.add_argument("--seed", type=non_negative_int, default=DEFAULTS.seed,
                         help="seed of the model and of the training envs")
@@ -166,8 +167,7 @@ def _report(experiment: Experiment, outcome: Outcome, signals: StopOnSignals, sa
         say(f"Run directory: {run_dir}")
         return 0
     if outcome.state == FAILED:
-        return report_error("train", f"{outcome.error}. Train again with a changed config (e.g. --params "
-                                     f"learning_rate=...) and --overwrite, or into another --run-dir")
+        return report_error("train", f"{outcome.error}. {DIVERGED_HINT}")
     say(f"Stopped by {signals.name} at {outcome.num_timesteps:,} of {outcome.n_timesteps:,} env steps. "
         f"Resume with: sb3-stitch train --resume {run_dir}")
     return signals.exit_status

@@ -35,7 +35,7 @@ from typing import Any
 
 from envs import make_task, task_from_id
 from sb3_stitch import ALGORITHMS
-from sb3_stitch.config import read_yaml
+from sb3_stitch.config import find_config_file, read_yaml
 from sb3_stitch.errors import ConfigError, SpecError
 from sb3_stitch.experiment import TrainOptions, algorithms_with, resolve
 from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, check_path_part
@@ -228,10 +228,14 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base: Mapping[
     conf = None
     if "conf" in combo:
         try:
-            conf = Path(str(combo["conf"]).format(algo=algo, label=label)).resolve()
+            conf_text = str(combo["conf"]).format(algo=algo, label=label)
         except (KeyError, IndexError, ValueError) as error:
             raise SpecError(f"{where}.conf: {combo['conf']!r} is not a valid template ({error!r}); "
                             f"it may use {{algo}} (e.g. gcdqn) and {{label}} (e.g. gcdqn_td)") from None
+        try:  # as `train --conf` finds it: from the current directory, else the config folder
+            conf = find_config_file(conf_text).resolve()
+        except ConfigError as error:
+            raise SpecError(f"{where}.conf: {error}") from None
     axes = {key: combo[key] for key in ("critic", "timesteps") if key in combo}
     try:
         options = TrainOptions(algo=algo, task=task.regime, **task_options, target=target, conf=conf,

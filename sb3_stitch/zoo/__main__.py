@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -55,6 +56,7 @@ def _peek(args: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("-i", "--trained-agent", default="")
     parser.add_argument("-f", "--folder", default=None)
     parser.add_argument("--gym-packages", nargs="+", default=[])
+    parser.add_argument("--env-kwargs", nargs="+", default=[])
     try:
         return parser.parse_known_args(args)[0]
     except SystemExit:  # a malformed value (-n abc): rl-zoo's own parser reports it with its usage
@@ -77,23 +79,63 @@ def _check_arguments(command: str, peek: argparse.Namespace) -> None:
     if command == "train" and peek.trained_agent and not (
             peek.trained_agent.endswith(".zip") and Path(peek.trained_agent).is_file()):
         raise ConfigError(f"-i/--trained-agent {peek.trained_agent} must be an existing .zip model file")
-    if command == "enjoy" and peek.folder is not None and not Path(peek.folder).is_dir():
-        raise ConfigError(f"-f/--folder {peek.folder} is not a directory (rl-zoo's log folder, "
-                          f"holding <algo>/<env>_<id>/)")
+    if command == "train" and peek.trained_agent and not _is_sb3_zip(Path(peek.trained_agent)):
+        raise ConfigError(f"-i/--trained-agent {peek.trained_agent} is not a saved SB3 model (a zip "
+                          f"archive holding 'data', as model.save writes)")
+    if command == "enjoy" and peek.folder is not None:
+        folder = Path(peek.folder)
+        if not folder.is_dir():
+            raise ConfigError(f"-f/--folder {peek.folder} is not a directory (rl-zoo's log folder, "
+                              f"holding <algo>/<env>_<id>/)")
+        runs = folder / str(peek.algo)
+        if peek.env and not (runs.is_dir() and any(runs.glob(f"{peek.env}_*"))):
+            raise ConfigError(f"-f/--folder {peek.folder} holds no {peek.algo} run on {peek.env} "
+                              f"(rl-zoo looks for {runs / (peek.env + '_<id>')}/)")
 
 
-def _hyperparams(items: Sequence[str]) -> dict:
-    """``-params key:value ...`` as rl-zoo reads them (each value evaluated as Python, as rl-zoo does)."""
+def _is_sb3_zip(path: Path) -> bool:
+    """Whether ``path`` is a zip archive with SB3's ``data`` entry (what ``model.save`` writes)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return "data" in archive.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
+def _hyperparams(items: Sequence[str], option: str = "-params") -> dict:
+    """``-params key:value ...`` (or ``--env-kwargs``) as rl-zoo reads them (each value evaluated as
+    Python, as rl-zoo's StoreDict does)."""
     params = {}
     for item in items:
         key, sep, value = item.partition(":")
         if not sep:
-            raise ConfigError(f"-params takes key:value pairs, got {item!r}")
+            raise ConfigError(f"{option} takes key:value pairs, got {item!r}")
         try:
             params[key] = eval(value, {})  # rl-zoo's StoreDict evaluates the same string
         except Exception as error:  # noqa: BLE001 - any Python error in the user's value
-            raise ConfigError(f"-params {item!r}: the value is not a Python expression ({error})") from None
+            raise ConfigError(f"{option} {item!r}: the value is not a Python expression ({error})") from None
     return params
+
+
+def _check_box_moving(command: str, peek: argparse.Namespace) -> None:
+    """Refuse what a box-moving id cannot take: ``--env-kwargs`` that change a task id's own settings or
+    that the env refuses, and rl-zoo's own algorithms without a config (their default ``MlpPolicy``
+    cannot read the dict observations, and rl-zoo ships no section for these ids)."""
+    env_kwargs = _hyperparams(peek.env_kwargs, "--env-kwargs")
+    task_kwargs = gym.envs.registry[peek.env].kwargs
+    fixed = sorted(set(env_kwargs) & set(task_kwargs))
+    if fixed:
+        raise ConfigError(f"--env-kwargs {', '.join(fixed)}: {peek.env} is a task id, which sets "
+                          f"{', '.join(f'{key}={task_kwargs[key]!r}' for key in fixed)}; "
+                          f"pick the task's own id (sb3-stitch tasks) or BoxMoving-v0 with --env-kwargs")
+    try:
+        gym.make(peek.env, **env_kwargs).close()
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"--env-kwargs {' '.join(peek.env_kwargs)}: {error}") from None
+    if command == "train" and peek.algo and peek.algo not in ALGORITHMS and peek.conf_file is None:
+        raise ConfigError(f"--algo {peek.algo}: rl-zoo's own {peek.algo} has no config for box-moving envs "
+                          f"(its default MlpPolicy cannot read their dict observations); use one of "
+                          f"{sorted(ALGORITHMS)}, or give -conf with policy: MultiInputPolicy")
 
 
 def _check_config(algo: str, env_id: str, path: str, params: Sequence[str] = (),
@@ -122,6 +164,7 @@ def prepare(command: str, args: Sequence[str]) -> list[str]:
     _check_arguments(command, peek)
     box_moving = is_box_moving(peek.env)
     if box_moving:
+        _check_box_moving(command, peek)
         # A class attribute read through instances: staticmethod keeps the factory unbound.
         ExperimentManager.default_vec_env_cls = staticmethod(make_box_moving_vec_env)
     if command == "train" and peek.algo in ALGORITHMS:
