@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -336,6 +337,28 @@ def test_analyze_refuses_an_out_that_is_a_file(tmp_path, capsys):
     assert f"--out {tmp_path / 'FILE'} is a file, not a directory" in capsys.readouterr().err
 
 
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
+                    reason="root writes into read-only directories, so there is nothing to refuse")
+@pytest.mark.parametrize("argv, option", [
+    (["train", "--conf", "{conf}", "--run-dir", "{ro}/runs"], "--run-dir {ro}/runs"),
+    (["record", "{tmp}/no_run", "--out", "{ro}/episode.gif"], "--out {ro}/episode.gif: folder {ro}"),
+    (["analyze", "{tmp}", "--out", "{ro}/report"], "--out {ro}/report"),
+    (["sweep", "{spec}", "--dry-run", "--out", "{ro}/sweep"], "--out {ro}/sweep"),
+])
+def test_an_output_folder_without_write_permission_is_refused_before_any_work(argv, option, tmp_path, capsys):
+    read_only = tmp_path / "read_only"
+    read_only.mkdir()
+    read_only.chmod(0o555)
+    values = {"conf": tiny_conf(tmp_path), "spec": write_spec(tmp_path), "tmp": tmp_path, "ro": read_only}
+    try:
+        assert main([arg.format(**values) for arg in argv]) == 2
+    finally:
+        read_only.chmod(0o755)
+    assert (f"{option.format(**values)} cannot be written: no write permission in {read_only}"
+            in capsys.readouterr().err)
+    assert list(read_only.iterdir()) == []
+
+
 # -------------------------------------------------------------------------------- bounds (issue 28)
 @pytest.mark.parametrize("argv, message", [
     (["eval", "RUN", "--seed", "-1"], "--seed: must be a non-negative integer, got -1"),
@@ -349,8 +372,6 @@ def test_analyze_refuses_an_out_that_is_a_file(tmp_path, capsys):
                                                        "benchmark's horizon"),
 ])
 def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
-    import os
-
     with pytest.raises(SystemExit):
         main(argv)
     assert message.format(cpus=os.cpu_count()) in capsys.readouterr().err
@@ -500,15 +521,28 @@ def test_evaluate_stitching_names_a_task_that_is_no_task_or_another_grid(model):
         evaluate_stitching(model, make_task("quarters", grid_size=6), n_episodes=2)
 
 
+FLAT_MESSAGE = (r"grid must be a 2-D \(N, N\) array of cell codes, got shape \(16,\); reshape a flat "
+                r"observation with .reshape\(4, 4\)")
+
+
 @pytest.mark.parametrize("draw", ["grid_to_text", "grid_to_rgb"])
 def test_drawing_a_flat_observation_says_how_to_reshape_it(draw):
     import envs
 
     flat = BoxMovingVecEnv(1, grid_size=4, seed=0).reset()["observation"][0]
-    with pytest.raises(ValueError, match=r"grid must be a 2-D \(N, N\) array of cell codes, got shape "
-                                         r"\(16,\); reshape a flat observation with .reshape\(4, 4\)"):
+    with pytest.raises(ValueError, match=FLAT_MESSAGE):
         getattr(envs, draw)(flat)
     assert getattr(envs, draw)(flat.reshape(4, 4)) is not None
+
+
+def test_save_gif_of_flat_observations_says_how_to_reshape_them_and_writes_nothing(tmp_path):
+    from envs import save_gif
+
+    flat = BoxMovingVecEnv(1, grid_size=4, seed=0).reset()["observation"][0]
+    with pytest.raises(ValueError, match=FLAT_MESSAGE):
+        save_gif([flat, flat], tmp_path / "episode.gif")
+    assert not (tmp_path / "episode.gif").exists()
+    assert save_gif([flat.reshape(4, 4)] * 2, tmp_path / "episode.gif").stat().st_size > 0
 
 
 # ----------------------------------------------------------------- a CLI that scripts (issue 28)
