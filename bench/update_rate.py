@@ -13,7 +13,11 @@ rollout fills the buffer, then ``train()`` runs on one fixed batch (no sampling)
 this process, so a neighbour taking the core does not lower it; the median of the repeats is printed.
 
     python bench/update_rate.py ALGO [--target td|mc] [--critic small|big] [--precision fp32|bf16]
-                                [--temperature-batch-size N] [--repeats 5]
+                                [--temperature-batch-size N] [--repeats 5] [--finite-check]
+
+``--finite-check`` prices the divergence stop (``_check_finite_losses``: one finiteness test of the
+phase's mean losses, which the log reads anyway): repeats with the check and with it replaced by a no-op
+take turns, and the check's own CPU time per call is timed on its own.
 """
 
 from __future__ import annotations
@@ -37,6 +41,8 @@ def main() -> None:
     parser.add_argument("--precision", choices=["fp32", "bf16"], default="fp32")
     parser.add_argument("--temperature-batch-size", type=int, default=None)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--finite-check", action="store_true",
+                        help="also time train() without the per-phase finiteness check, turn about")
     args = parser.parse_args()
     th.set_num_threads(1)
     kwargs = {} if args.target is None else {"target": args.target}
@@ -55,11 +61,42 @@ def main() -> None:
     model.train(n_updates, 256)  # warm-up
     rates = []
     for _ in range(args.repeats):
-        start = time.process_time()
-        model.train(n_updates, 256)
-        rates.append(n_updates / (time.process_time() - start))
+        rates.append(update_rate(model, n_updates))
     print(f"{args.algo} {args.target or ''} {args.critic} {args.precision}: "
           f"{np.median(rates):.2f} updates per CPU second")
+    if args.finite_check:
+        finite_check_cost(model, n_updates, args.repeats)
+
+
+def update_rate(model, n_updates: int) -> float:
+    """Fixed-batch updates per CPU second of one ``train()`` call."""
+    start = time.process_time()
+    model.train(n_updates, 256)
+    return n_updates / (time.process_time() - start)
+
+
+def finite_check_cost(model, n_updates: int, repeats: int) -> None:
+    """Print the update rate with and without ``_check_finite_losses`` (taking turns, so that a load
+    change hits both) and the check's own CPU time per call."""
+    check = model._check_finite_losses
+    with_check, without_check = [], []
+    for _ in range(repeats):
+        with_check.append(update_rate(model, n_updates))
+        model._check_finite_losses = lambda means, gradient_steps: None
+        without_check.append(update_rate(model, n_updates))
+        del model._check_finite_losses  # back to the class's method
+    means = {"loss": 0.5, "temperature_loss": 0.1, "q_mean": 1.0}
+    calls = 100_000
+    start = time.process_time()
+    for _ in range(calls):
+        check(means, n_updates)
+    per_call = (time.process_time() - start) / calls
+    phase = n_updates / float(np.median(with_check))
+    rate_with, rate_without = np.median(with_check), np.median(without_check)
+    print(f"finiteness check: {rate_with:.2f} updates per CPU second with it, {rate_without:.2f} without "
+          f"(ratio {rate_with / rate_without:.3f}); "
+          f"{per_call * 1e6:.2f} us per call, once per train() of {n_updates} updates "
+          f"({per_call / phase:.1e} of its time)")
 
 
 if __name__ == "__main__":
