@@ -12,6 +12,7 @@ from pathlib import Path
 
 from analysis.report import DEFAULT_EPISODES, DEFAULT_VALUE_STATES, write_report
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED
+from sb3_stitch.argtypes import path_arg, positive_int, seed_int
 from sb3_stitch.paths import output_dir
 
 
@@ -19,14 +20,15 @@ def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     """Add the analyze arguments to ``parser`` (use ``ArgumentDefaultsHelpFormatter`` to show defaults)."""
     parser.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
                         help="run directories (holding config.yml and evaluations.csv) or roots holding them")
-    parser.add_argument("--out", default="report", help="output folder for the tables, figures and report.md")
-    parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
+    parser.add_argument("--out", type=path_arg, default="report",
+                        help="output folder for the tables, figures and report.md")
+    parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES,
                         help="rollout episodes per split and run for the model-based sections")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
+    parser.add_argument("--seed", type=seed_int, default=DEFAULT_SEED,
                         help="seed of the bootstrap and the rollouts")
-    parser.add_argument("--reps", type=int, default=DEFAULT_REPS,
+    parser.add_argument("--reps", type=positive_int, default=DEFAULT_REPS,
                         help="bootstrap replications per confidence interval")
-    parser.add_argument("--value-states", type=int, default=DEFAULT_VALUE_STATES,
+    parser.add_argument("--value-states", type=positive_int, default=DEFAULT_VALUE_STATES,
                         help="test states per run on which critic values are compared with optimal distances")
     parser.add_argument("--include-incomplete", action="store_true",
                         help="also analyse interrupted, failed and running runs, as agents "

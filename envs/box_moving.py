@@ -19,6 +19,7 @@ from envs.codes import CODE_OF, N_ACTIONS, Action
 from envs.config import EnvConfig, compute_reward, goal_key
 from envs.core import check_actions, move_table
 from envs.render import LEGEND, grid_to_rgb, grid_to_text
+from envs.validation import check_seed
 
 # Observation code of the agent's cell, indexed [box on the cell][carrying] (targets are hidden).
 AGENT_CODES = CODE_OF[:, 0, 1, :].astype(np.uint8).tolist()
@@ -55,6 +56,7 @@ class BoxMovingEnv(gym.Env):
         self._started = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_seed(seed)
         super().reset(seed=seed)
         if seed is not None:
             self.core.seed(seed)

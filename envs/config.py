@@ -118,6 +118,11 @@ def check_goals(achieved_goal: Any, desired_goal: Any, n_cells: int | None = Non
     if achieved.shape[-1] != desired.shape[-1]:
         raise ValueError(f"achieved_goal and desired_goal must have the same number of cells, got shapes "
                          f"{achieved.shape} and {desired.shape}")
+    try:  # leading (batch) axes broadcast, as HER's relabeling of one goal against many does
+        np.broadcast_shapes(achieved.shape[:-1], desired.shape[:-1])
+    except ValueError:
+        raise ValueError(f"achieved_goal and desired_goal must have the same (or broadcastable) batch shape, "
+                         f"got shapes {achieved.shape} and {desired.shape}") from None
     return achieved, desired
 
 

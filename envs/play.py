@@ -15,6 +15,7 @@ from envs.box_moving import BoxMovingEnv
 from envs.codes import Action
 from envs.render import grid_to_text
 from envs.tasks import REGIMES, SPLITS, make_task, task_from_id
+from envs.validation import check_seed
 
 KEYS = {"w": Action.UP, "s": Action.DOWN, "a": Action.LEFT, "d": Action.RIGHT,
         "p": Action.PICK_UP, "o": Action.PUT_DOWN}
@@ -91,6 +92,16 @@ def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return make_task(args.task, **sizes).env_kwargs(args.split)
 
 
+def _seed(text: str) -> int:
+    """``--seed``: a non-negative integer, as the env takes it."""
+    try:
+        value = int(text)
+        check_seed(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    return value
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="box-moving-play", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -106,7 +117,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help=f"a regime ({', '.join(REGIMES)}, with --grid-size/--n-boxes) or a task id "
                              f"such as quarters-g4-b1; overrides --generator")
     parser.add_argument("--split", choices=SPLITS, default="train", help="which split's layouts to play")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the layouts (None: a fresh one)")
+    parser.add_argument("--seed", type=_seed, default=None, help="seed of the layouts (None: a fresh one)")
     return parser.parse_args(argv)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.codes import HAS_AGENT, HAS_BOX, HAS_TARGET, IS_CARRYING
+from envs.codes import HAS_AGENT, HAS_BOX, HAS_TARGET, IS_CARRYING, N_CODES
 
 # One character per factor combination: box (#), target (o), box on target (*), agent uppercase.
 _TEXT = {
@@ -16,6 +16,11 @@ _TEXT = {
 }
 LEGEND = (". empty  # box  o target  * box on target  |  agent: A  B on box  T on target  "
           "X on box on target  (lowercase: carrying a box)")
+
+# GIF frame delays are whole hundredths of a second, and viewers slow delays under 0.02 s down to 0.1 s:
+# a higher rate would play slower than asked, not faster.
+MAX_FPS = 50
+FPS_REASON = "GIF delays are whole hundredths of a second and viewers slow those under 0.02 s to 0.1 s"
 
 _BACKGROUND = np.array([235, 235, 235], dtype=np.uint8)
 _GRID_LINE = np.array([160, 160, 160], dtype=np.uint8)
@@ -35,6 +40,13 @@ def check_grid(grid: np.ndarray) -> np.ndarray:
         flat = array.ndim == 1 and side * side == array.size
         hint = f"; reshape a flat observation with .reshape({side}, {side})" if flat else ""
         raise ValueError(f"grid must be a 2-D (N, N) array of cell codes, got shape {array.shape}{hint}")
+    if array.shape[0] != array.shape[1]:
+        raise ValueError(f"grid must be a square (N, N) array of cell codes, got shape {array.shape}")
+    if not np.issubdtype(array.dtype, np.integer):
+        raise TypeError(f"grid must hold integer cell codes, got dtype {array.dtype}")
+    if array.size and (array.min() < 0 or array.max() >= N_CODES):
+        raise ValueError(f"grid must hold cell codes 0..{N_CODES - 1}, got values "
+                         f"{array.min()}..{array.max()}")
     return array.astype(np.intp)
 
 
@@ -57,6 +69,9 @@ def grid_to_rgb(grid: np.ndarray, cell_pixels: int = 32) -> np.ndarray:
     Targets fill the cell in yellow, a box is a brown square inside, the agent a red disc; a carried
     box is drawn as a small brown square on the agent.
     """
+    if isinstance(cell_pixels, bool) or not isinstance(cell_pixels, (int, np.integer)) or cell_pixels < 2:
+        raise ValueError(f"cell_pixels must be an integer >= 2 (a cell's side in pixels; at 1 it is all grid "
+                         f"line), got {cell_pixels!r}")
     grid = check_grid(grid)
     n = grid.shape[0]
     p = cell_pixels
@@ -88,8 +103,11 @@ def save_gif(grids: Sequence[np.ndarray], path: str | Path, fps: int = 4, cell_p
 
     if len(grids) == 0:
         raise ValueError("grids must hold at least one frame")
-    if fps <= 0:
-        raise ValueError(f"fps must be positive, got {fps}")
+    if not 0 < fps <= MAX_FPS:
+        raise ValueError(f"fps must be in (0, {MAX_FPS}] ({FPS_REASON}), got {fps}")
+    shapes = sorted({np.shape(grid) for grid in grids})
+    if len(shapes) > 1:
+        raise ValueError(f"grids must all have one shape (one episode's frames), got shapes {shapes}")
     frames = [Image.fromarray(grid_to_rgb(g, cell_pixels)) for g in grids]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

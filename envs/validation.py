@@ -24,3 +24,13 @@ def check_positive_int(**values: object) -> None:
     for name, value in values.items():
         if isinstance(value, bool) or not isinstance(value, Integral) or value < 1:
             raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+def check_seed(seed: object, name: str = "seed") -> None:
+    """Raise ValueError unless ``seed`` is None or a non-negative integer (what numpy's generators take).
+
+    The command lines add an upper bound of 2**32 - 1 (:func:`sb3_stitch.argtypes.seed_int`), where SB3
+    seeds numpy's legacy generator with the training seed.
+    """
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, Integral) or seed < 0):
+        raise ValueError(f"{name} must be None or a non-negative integer, got {seed!r}")

@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, Vec
 
 from envs.config import EnvConfig, compute_reward, goal_key
 from envs.render import grid_to_rgb, grid_to_text
-from envs.validation import check_positive_int
+from envs.validation import check_positive_int, check_seed
 
 
 class StepInfos(Sequence):
@@ -158,6 +158,7 @@ class BoxMovingVecEnv(VecEnv):
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:
         """Seed the layout stream; takes effect at the next ``reset()`` (SB3 semantics)."""
+        check_seed(seed)
         self._pending_seed = seed
         return [seed] * self.num_envs
 

@@ -7,7 +7,9 @@ without importing the CLI, which stands on top of everything else.
 from __future__ import annotations
 
 import argparse
+import math
 import os
+from pathlib import Path
 from collections.abc import Callable
 
 
@@ -18,7 +20,7 @@ def _bounded(text: str, cast: Callable[[str], float], low: float, strict: bool, 
         value = cast(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be {kind}, got {text!r}") from None
-    if value < low or (strict and value == low):
+    if not math.isfinite(value) or value < low or (strict and value == low):
         raise argparse.ArgumentTypeError(f"must be {kind}, got {value}")
     return value
 
@@ -62,3 +64,22 @@ def at_most(high: int, reason: str) -> Callable[[str], int]:
 CPUS = os.cpu_count() or 1
 THREADS_REASON = "this machine's CPUs; more torch threads than CPUs only contend for them"
 num_threads = at_most(CPUS, THREADS_REASON)
+
+
+SEED_MAX = 2 ** 32 - 1  # numpy's and SB3's seeding take 32-bit seeds
+
+
+def seed_int(text: str) -> int:
+    """A seed: an integer in [0, 2**32 - 1], one rule for every command."""
+    value = non_negative_int(text)
+    if value > SEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be at most 2**32 - 1 = {SEED_MAX:,} (numpy and SB3 take "
+                                         f"32-bit seeds), got {value:,}")
+    return value
+
+
+def path_arg(text: str) -> Path:
+    """A non-empty path: an empty value (an unset shell variable) would mean the current directory."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must be a path, got an empty string")
+    return Path(text)

@@ -210,6 +210,9 @@ def check_finite(section: Mapping[str, Any]) -> None:
 def check_values(section: Mapping[str, Any]) -> None:
     """Range checks of the keys whose bad values SB3 would only notice during training (or never)."""
     check_finite(section)
+    if not isinstance(section.get("monitor_kwargs", {}), (Mapping, str)):  # rl-zoo passes it on as **kwargs
+        raise ConfigError(f"monitor_kwargs must be a mapping, e.g. {{info_keywords: [is_success]}} (or a "
+                          f"string rl-zoo evaluates to one), got {section['monitor_kwargs']!r}")
     for key in ("n_envs", "n_timesteps", "batch_size"):
         if key in section:
             _number(key, section[key], 0, integer=True)
@@ -309,11 +312,23 @@ def check_section(algo_class: type, section: Mapping[str, Any], where: str = "co
             raise ConfigError(f"{owned} are set by the launcher (command-line options), not by configs")
         if unknown:
             raise ConfigError(f"unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
+        _check_number_types(algo_class, section)
         check_values(section)
         check_feasible(algo_class, section)
         _check_policy_kwargs(algo_class, section)
     except ConfigError as error:
         raise ConfigError(f"{where}: {error}") from None
+
+
+def _check_number_types(algo_class: type, section: Mapping[str, Any]) -> None:
+    """Refuse a non-number for a constructor argument whose default is a number (``gamma: [1]``, ``tau:
+    fast``), which would otherwise end in a TypeError inside the constructor or in the first update."""
+    parameters = constructor_parameters(algo_class)
+    for key, value in section.items():
+        default = parameters[key].default if key in parameters else None
+        if isinstance(default, numbers.Real) and not isinstance(default, bool) and (
+                isinstance(value, bool) or not isinstance(value, numbers.Real)):
+            raise ConfigError(f"{key} must be a number (its default is {default!r}), got {value!r}")
 
 
 def model_kwargs(section: Mapping[str, Any]) -> dict[str, Any]:
@@ -328,6 +343,7 @@ def parse_params(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
     ``{"learning_rate": 0.0003, "policy_kwargs": {"energy": "l2"}}``.
     """
     params: dict[str, Any] = {}
+    given: dict[str, str] = {}
     for text in texts:
         key, sep, value = text.partition("=")
         if not sep or not key or any(not part for part in key.split(".")):
@@ -342,6 +358,9 @@ def parse_params(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
                 parsed = float(parsed)
             except ValueError:
                 pass
+        if key in given:
+            raise ConfigError(f"--params gives {key} twice ({given[key]!r} and {text!r}); give it once")
+        given[key] = text
         *parents, leaf = key.split(".")
         node = params
         for part in parents:

@@ -253,12 +253,14 @@ def resolve_device(device: str, notify: Notify = _silent) -> str:
         notify("--device auto: no CUDA GPU on this machine, training on the CPU")
         return "cpu"
     try:
+        th.device(device)
+    except RuntimeError:  # torch's own message lists every device type it knows, cpu and cuda lost in it
+        raise ConfigError(f"--device {device} is not a torch device: use auto, cpu, cuda or cuda:N") from None
+    try:
         check_device(device)
     except ValueError:
         raise ConfigError(f"--device {device}: CUDA is not available on this machine (use --device cpu, or "
                           f"auto to take a GPU only where there is one)") from None
-    except RuntimeError as error:  # torch's own parse error of a device string
-        raise ConfigError(f"--device {device}: {error}") from None
     return device
 
 

@@ -408,9 +408,10 @@ def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
      r"-f/--folder .* holds no gcdqn run on BoxMoving-quarters-g4-b1-train-v0 \(rl-zoo looks for "
      r".*/gcdqn/BoxMoving-quarters-g4-b1-train-v0_<id>/\)"),
 ])
-def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, tmp_path, capsys):
+def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, tmp_path, monkeypatch, capsys):
     import sb3_stitch.zoo.__main__ as zoo_main
 
+    monkeypatch.chdir(tmp_path)  # relative paths (garbage.zip, no_such_logs) name nothing but these
     (tmp_path / "garbage.zip").write_text("not a zip archive")
     assert zoo_main.main([arg.format(tmp=tmp_path) for arg in argv]) == 2
     assert re.search(message, capsys.readouterr().err)
@@ -616,3 +617,119 @@ def test_the_checkpoint_rounding_notice_is_only_for_a_value_the_user_gave(tmp_pa
     assert "--checkpoint-freq" not in capsys.readouterr().out  # derived from --eval-freq 300: silent
     assert main([*argv, "--run-dir", str(tmp_path / "b"), "--checkpoint-freq", "300"]) == 0
     assert "--checkpoint-freq 300 is rounded up to 400 env steps" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------- the fresh pass (issue 28)
+# 190 inputs not in the issue's list, across train options, --params, --resume, config files, eval /
+# record, analyze, runs / tasks, sweep specs and options, play, tasks, env arguments and use,
+# compute_reward, rendering, constructors, the replay buffer, predict, load, evaluate and learn (and 7
+# odd but valid controls: a 100x100 grid, a .txt YAML config, an .GIF name, a scalar sweep axis, ...).
+# 25 of the 183 wrong ones ended in a traceback, an error that did not name the option, or silently
+# went on; each is a row below.
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--seed", str(2 ** 40)],
+     "argument --seed: must be at most 2**32 - 1 = 4,294,967,295 (numpy and SB3 take 32-bit seeds), got "
+     "1,099,511,627,776"),
+    (["train", "--run-dir", ""], "argument --run-dir: must be a path, got an empty string"),
+    (["eval", "RUN", "--seed", str(2 ** 32)], "argument --seed: must be at most 2**32 - 1"),
+    (["record", "RUN", "--fps", "1000"],
+     "argument --fps: must be at most 50 (GIF delays are whole hundredths of a second"),
+    (["analyze", "RUN", "--reps", "0"], "argument --reps: must be a positive integer, got 0"),
+    (["analyze", "RUN", "--episodes", "-5"], "argument --episodes: must be a positive integer, got -5"),
+    (["analyze", "RUN", "--value-states", "-1"],
+     "argument --value-states: must be a positive integer, got -1"),
+    (["analyze", "RUN", "--seed", "-1"], "argument --seed: must be a non-negative integer, got -1"),
+    (["analyze", "RUN", "--out", ""], "argument --out: must be a path, got an empty string"),
+    (["sweep", "SPEC", "--cpus-per-trial", "nan"],
+     "argument --cpus-per-trial: must be a number > 0, got nan"),
+    (["runs", ""], "argument ROOT: must be a path, got an empty string"),
+])
+def test_the_fresh_pass_options_name_the_option(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("changes, argv, message", [
+    ({}, ["--params", "gamma=[1]"], "[default]: gamma must be a number (its default is 0.99), got [1]"),
+    ({}, ["--params", "batch_size=true"], "batch_size must be a number (its default is 256), got True"),
+    ({}, ["--params", "learning_rate=1e-3", "learning_rate=1e-4"],
+     "--params gives learning_rate twice ('learning_rate=1e-3' and 'learning_rate=1e-4'); give it once"),
+    ({"monitor_kwargs": 5}, [],
+     "monitor_kwargs must be a mapping, e.g. {info_keywords: [is_success]} (or a string rl-zoo evaluates to "
+     "one), got 5"),
+    ({}, ["--device", "tpu"], "--device tpu is not a torch device: use auto, cpu, cuda or cuda:N"),
+])
+def test_the_fresh_pass_configs_are_refused_before_training(changes, argv, message, tmp_path, capsys):
+    assert main(["train", "--conf", tiny_conf(tmp_path, **changes), "--run-dir", str(tmp_path / "runs"),
+                 *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_eval_names_a_device_that_is_no_torch_device(finished_run, capsys):
+    assert main(["eval", str(finished_run), "--device", "tpu"]) == 2
+    assert "--device tpu is not a torch device: use auto, cpu, cuda or cuda:N" in capsys.readouterr().err
+
+
+def test_play_refuses_a_negative_seed(capsys):
+    from envs.play import main as play_main
+
+    with pytest.raises(SystemExit):
+        play_main(["--seed", "-1"])
+    assert "argument --seed: must be a non-negative integer, got '-1'" in capsys.readouterr().err
+
+
+def _vec3() -> BoxMovingVecEnv:
+    return BoxMovingVecEnv(2, grid_size=3, n_boxes=1, seed=0)
+
+
+@pytest.mark.parametrize("call, error, message", [
+    (lambda: envs_module().BoxMovingEnv(grid_size=4).reset(seed=-1), ValueError,
+     "seed must be None or a non-negative integer, got -1"),
+    (lambda: _vec3().seed(1.5), ValueError, "seed must be None or a non-negative integer, got 1.5"),
+    (lambda: _vec3().compute_reward(np.zeros((2, 9), np.uint8), np.zeros((3, 9), np.uint8), None), ValueError,
+     r"achieved_goal and desired_goal must have the same \(or broadcastable\) batch shape, got shapes "
+     r"\(2, 9\) and \(3, 9\)"),
+    (lambda: envs_module().grid_to_text(np.full((4, 4), 99)), ValueError,
+     r"grid must hold cell codes 0..11, got values 99..99"),
+    (lambda: envs_module().grid_to_text(np.zeros((4, 5), np.int8)), ValueError,
+     r"grid must be a square \(N, N\) array of cell codes, got shape \(4, 5\)"),
+    (lambda: envs_module().grid_to_rgb(np.zeros((4, 4), np.int8), cell_pixels=0), ValueError,
+     r"cell_pixels must be an integer >= 2 \(a cell's side in pixels"),
+    (lambda: envs_module().save_gif([np.zeros((4, 4), np.int8), np.zeros((5, 5), np.int8)], "x.gif"),
+     ValueError,
+     r"grids must all have one shape \(one episode's frames\), got shapes \[\(4, 4\), \(5, 5\)\]"),
+    (lambda: envs_module().save_gif([np.zeros((4, 4), np.int8)], "x.gif", fps=60), ValueError,
+     r"fps must be in \(0, 50\]"),
+    (lambda: GCDQN("MlpPolicy", _vec3()), ValueError,
+     r"policy must be one of \['MultiInputPolicy'\] \(goal-conditioned dict observations\) or a policy "
+     r"class, got 'MlpPolicy'"),
+    (lambda: GCDQN("MultiInputPolicy", _vec3(), batch_size=0), ValueError,
+     "batch_size must be an integer > 0"),
+    (lambda: GCDQN("MultiInputPolicy", _vec3(), train_freq=0), ValueError,
+     "train_freq must be an integer > 0"),
+    (lambda: GCDQN("MultiInputPolicy", _vec3(), gamma=[1]), ValueError, r"gamma must be a number, got \[1\]"),
+    (lambda: replay_buffer(n_envs=0), ValueError, "n_envs must be a positive integer, got 0"),
+    (lambda: GCDQN.load("no_such_model.zip"), FileNotFoundError,
+     r"GCDQN.load: no model file no_such_model.zip \(nor no_such_model.zip.zip\)"),
+])
+def test_the_fresh_pass_api_errors_name_the_argument(call, error, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(error, match=message):
+        call()
+    assert not (tmp_path / "x.gif").exists()
+
+
+def envs_module():
+    import envs
+
+    return envs
+
+
+def replay_buffer(**kwargs):
+    from sb3_stitch import GoalRelabelingReplayBuffer
+
+    vec = _vec3()
+    return GoalRelabelingReplayBuffer(100, vec.observation_space, vec.action_space,
+                                      compute_reward=vec.compute_reward, **kwargs)

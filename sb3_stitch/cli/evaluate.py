@@ -18,12 +18,14 @@ from rich.console import Console
 from envs import SPLITS, save_gif
 from envs.codes import HAS_AGENT, HAS_BOX, IS_CARRYING, decode, encode
 from envs.config import EnvConfig
+from envs.render import FPS_REASON, MAX_FPS
 from sb3_stitch import runs
-from sb3_stitch.argtypes import at_most, non_negative_int, positive_int
+from sb3_stitch.argtypes import at_most, path_arg, positive_int, seed_int
 from sb3_stitch.cli.options import report_error, show_progress
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.evaluation import evaluate_stitching, evaluation_rows
 from sb3_stitch.common.rollouts import rollout
+from sb3_stitch.experiment import resolve_device
 from sb3_stitch.paths import output_file
 
 BOTH = "both"
@@ -31,15 +33,16 @@ BOTH = "both"
 # episodes' states are kept), and tells nothing more.
 EPISODES = at_most(100_000, "the success rate's standard error is below 0.002 there; more only costs time")
 EPISODE_LENGTH = at_most(10_000, "100x the benchmark's horizon; a policy not done by then is stuck")
+FPS = at_most(MAX_FPS, FPS_REASON)
 RUN_DIR_HELP = "a run directory (holding config.yml and model.zip, or the checkpoint of an interrupted run)"
 
 
 def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help=RUN_DIR_HELP)
+    parser.add_argument("run_dir", type=path_arg, metavar="RUN_DIR", help=RUN_DIR_HELP)
     parser.add_argument("--split", choices=(*SPLITS, BOTH), default=BOTH,
                         help="split(s) to evaluate; both also reports the generalization gap")
     parser.add_argument("--episodes", type=EPISODES, default=500, help="episodes per split")
-    parser.add_argument("--seed", type=non_negative_int, default=0,
+    parser.add_argument("--seed", type=seed_int, default=0,
                         help="seed of the episodes (test split: seed + 1)")
     parser.add_argument("--deterministic", action="store_true",
                         help="greedy actions instead of sampling the Boltzmann policy (the paper samples)")
@@ -57,13 +60,13 @@ def add_eval_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
 
 
 def add_record_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help=RUN_DIR_HELP)
+    parser.add_argument("run_dir", type=path_arg, metavar="RUN_DIR", help=RUN_DIR_HELP)
     parser.add_argument("--split", choices=SPLITS, default="test", help="split the episode is drawn from")
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("--out", type=path_arg, default=None,
                         help="GIF path; None means RUN_DIR/episode_<split>.gif")
-    parser.add_argument("--seed", type=non_negative_int, default=0,
+    parser.add_argument("--seed", type=seed_int, default=0,
                         help="seed of the episode layout and of the actions")
-    parser.add_argument("--fps", type=positive_int, default=4, help="frames per second")
+    parser.add_argument("--fps", type=FPS, default=4, help="frames per second")
     parser.add_argument("--full-episode", action="store_true",
                         help="play to the horizon instead of stopping at the first success")
     parser.add_argument("--deterministic", action="store_true",
@@ -103,7 +106,7 @@ def run_eval(args: argparse.Namespace, console: Console | None = None) -> int:
     # With --json / --csv stdout holds the data alone; notes (an interrupted run's model) go to stderr.
     console = console or Console(stderr=args.json or args.csv)
     try:
-        config, task, model = runs.load_run(args.run_dir, args.device)
+        config, task, model = runs.load_run(args.run_dir, resolve_device(args.device))
     except (FileNotFoundError, ValueError) as error:
         return report_error("eval", error)
     announce_source(model, console)
@@ -147,7 +150,7 @@ def run_record(args: argparse.Namespace, console: Console | None = None) -> int:
     out = args.out if args.out is not None else Path(args.run_dir) / f"episode_{args.split}.gif"
     try:
         output_file(out, "--out", ".gif")
-        config, task, model = runs.load_run(args.run_dir, args.device)
+        config, task, model = runs.load_run(args.run_dir, resolve_device(args.device))
     except (FileNotFoundError, ValueError) as error:
         return report_error("record", error)
     announce_source(model, console)

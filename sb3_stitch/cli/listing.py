@@ -17,6 +17,7 @@ from rich.table import Table
 
 from envs import PAPER_TASKS, SPLITS, env_id
 from sb3_stitch import runs
+from sb3_stitch.argtypes import path_arg
 from sb3_stitch.cli.options import report_error
 from sb3_stitch.layout import CONFIG_FILE
 
@@ -27,7 +28,8 @@ def add_tasks_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
 
 
 def add_runs_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("root", type=Path, metavar="ROOT", help="a run directory or a folder holding runs")
+    parser.add_argument("root", type=path_arg, metavar="ROOT",
+                        help="a run directory or a folder holding runs")
     parser.add_argument("--json", action="store_true", help="print a JSON list instead of the table")
     return parser
 

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from sb3_stitch.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
+from sb3_stitch.argtypes import non_negative_float, non_negative_int, path_arg, positive_float, positive_int
 from sb3_stitch.cli.options import report_error
 from sb3_stitch.paths import output_dir
 
@@ -25,8 +25,9 @@ if TYPE_CHECKING:
 
 
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("spec", type=Path, metavar="SPEC.yml", help="sweep spec (see zoo_configs/sweeps/)")
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("spec", type=path_arg, metavar="SPEC.yml",
+                        help="sweep spec (see zoo_configs/sweeps/)")
+    parser.add_argument("--out", type=path_arg, default=None,
                         help="root of the trials' run directories; None means runs/<spec name>")
     parser.add_argument("--address", default=None,
                         help="Ray cluster address HOST:PORT; None means RAY_ADDRESS, else a local Ray with "

@@ -18,7 +18,7 @@ from rich.console import Console
 from envs import REGIMES, SPLITS
 from sb3_stitch import ALGORITHMS
 from sb3_stitch import runs
-from sb3_stitch.argtypes import non_negative_int, num_threads, positive_int
+from sb3_stitch.argtypes import non_negative_int, num_threads, path_arg, positive_int, seed_int
 from sb3_stitch.cli.options import report_error, show_progress
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.networks import PRECISIONS
@@ -55,12 +55,12 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                              "None keeps the config's")
     parser.add_argument("--scale", choices=sorted(SCALES), default=DEFAULTS.scale,
                         help="which shipped configs --conf defaults to: cpu (minutes) or full (the paper's)")
-    parser.add_argument("--conf", type=Path, default=DEFAULTS.conf,
+    parser.add_argument("--conf", type=path_arg, default=DEFAULTS.conf,
                         help="rl-zoo style YAML config; its section is the task's train env id, else "
                              "'default'; a relative path is read from the current directory, else from "
                              "the config folder zoo_configs/; "
                              "None means zoo_configs/[cpu/][big/]<algo>.yml per --scale and --critic")
-    parser.add_argument("--seed", type=non_negative_int, default=DEFAULTS.seed,
+    parser.add_argument("--seed", type=seed_int, default=DEFAULTS.seed,
                         help="seed of the model and of the training envs")
     parser.add_argument("--timesteps", type=positive_int, default=DEFAULTS.timesteps,
                         help="env steps, all envs together, rounded up to whole rollouts (with a notice); "
@@ -68,7 +68,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--n-envs", type=positive_int, default=DEFAULTS.n_envs,
                         help="parallel envs, keeping the replay capacity per env; None keeps the config's "
                              "n_envs")
-    parser.add_argument("--run-dir", type=Path, default=DEFAULTS.run_dir,
+    parser.add_argument("--run-dir", type=path_arg, default=DEFAULTS.run_dir,
                         help="root of the run directories <run-dir>/<algo>/<task-id>/seed_<seed>/")
     parser.add_argument("--eval-freq", type=positive_int, default=DEFAULTS.eval_freq,
                         help=f"env steps (all envs together) between stitching evaluations; "
@@ -82,7 +82,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help=f"env steps (all envs together, rounded up to whole rollouts) between "
                              f"checkpoints; None means at every evaluation and at least every "
                              f"{CHECKPOINT_INTERVAL_S // 60} minutes; 0 disables them")
-    parser.add_argument("--resume", type=Path, default=DEFAULTS.resume, metavar="RUN_DIR",
+    parser.add_argument("--resume", type=path_arg, default=DEFAULTS.resume, metavar="RUN_DIR",
                         help="continue an interrupted run (or extend a finished one with --timesteps) from "
                              "its checkpoint, with the config stored in the run")
     parser.add_argument("--track-pairs", action="store_true",

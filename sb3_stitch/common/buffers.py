@@ -248,7 +248,8 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
         check_goal_spaces(observation_space, action_space)
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage must be False: this buffer stores each state only once")
-        if n_envs < 1 or buffer_size // n_envs < 2:
+        check_positive_int(n_envs=n_envs, buffer_size=buffer_size)
+        if buffer_size // n_envs < 2:
             raise ValueError(f"buffer_size must give at least 2 slots per env (buffer_size >= 2 * n_envs), "
                              f"got buffer_size={buffer_size}, n_envs={n_envs}")
         if not 0.0 < gamma <= 1.0:

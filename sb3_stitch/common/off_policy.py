@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import numbers
 import os
 import zipfile
 from abc import abstractmethod
@@ -29,7 +30,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_stitch.common.buffers import GOAL_SOURCES, GoalRelabelingReplayBuffer, GoalReplaySamples
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.spaces import check_goal_observation, check_goal_spaces
-from sb3_stitch.config import check_finite, constructor_parameters
+from sb3_stitch.config import check_finite, check_values, constructor_parameters
 from sb3_stitch.errors import ConfigError, TrainingDivergedError
 
 TEMPERATURE_GOALS = ("random", "fresh_random", "batch")
@@ -128,6 +129,19 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        if isinstance(policy, str) and policy not in self.policy_aliases:
+            raise ConfigError(f"policy must be one of {sorted(self.policy_aliases)} (goal-conditioned dict "
+                              f"observations) or a policy class, got {policy!r}")
+        for name, value in (("tau", tau), ("gamma", gamma)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ConfigError(f"{name} must be a number, got {value!r}")
+        # The CLI's range checks of the same keys (a batch of 0, a train_freq of 0), so the API refuses
+        # them before SB3 builds anything rather than at the first rollout or update.
+        counts = {"batch_size": batch_size, "buffer_size": buffer_size, "learning_starts": learning_starts,
+                  "gradient_steps": gradient_steps}
+        if not isinstance(train_freq, TrainFreq):  # SB3's own (n, unit) pair is already checked
+            counts["train_freq"] = train_freq
+        check_values(counts)
         if temperature_goals not in TEMPERATURE_GOALS:
             raise ValueError(f"temperature_goals must be one of {TEMPERATURE_GOALS}, "
                              f"got {temperature_goals!r}")
@@ -393,6 +407,9 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         ``state_dict`` error that names neither class. Only another sb3-stitch algorithm's policy is
         refused: a custom policy class may live anywhere.
         """
+        if isinstance(path, (str, os.PathLike)) and not (Path(path).is_file()
+                                                          or Path(f"{os.fspath(path)}.zip").is_file()):
+            raise FileNotFoundError(f"{cls.__name__}.load: no model file {path} (nor {path}.zip)")
         saved = saved_policy_module(path) or ""
         expected = cls.policy_aliases["MultiInputPolicy"].__module__
         if saved.startswith("sb3_stitch.") and saved != expected:
