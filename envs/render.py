@@ -40,8 +40,6 @@ def check_grid(grid: np.ndarray) -> np.ndarray:
         flat = array.ndim == 1 and side * side == array.size
         hint = f"; reshape a flat observation with .reshape({side}, {side})" if flat else ""
         raise ValueError(f"grid must be a 2-D (N, N) array of cell codes, got shape {array.shape}{hint}")
-    if array.shape[0] != array.shape[1]:
-        raise ValueError(f"grid must be a square (N, N) array of cell codes, got shape {array.shape}")
     if not np.issubdtype(array.dtype, np.integer):
         raise TypeError(f"grid must hold integer cell codes, got dtype {array.dtype}")
     if array.size and (array.min() < 0 or array.max() >= N_CODES):

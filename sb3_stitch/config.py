@@ -312,8 +312,8 @@ def check_section(algo_class: type, section: Mapping[str, Any], where: str = "co
             raise ConfigError(f"{owned} are set by the launcher (command-line options), not by configs")
         if unknown:
             raise ConfigError(f"unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
+        check_values(section)  # its range messages first; then the other numeric keys' types
         _check_number_types(algo_class, section)
-        check_values(section)
         check_feasible(algo_class, section)
         _check_policy_kwargs(algo_class, section)
     except ConfigError as error:

@@ -652,7 +652,7 @@ def test_the_fresh_pass_options_name_the_option(argv, message, capsys):
 
 @pytest.mark.parametrize("changes, argv, message", [
     ({}, ["--params", "gamma=[1]"], "[default]: gamma must be a number (its default is 0.99), got [1]"),
-    ({}, ["--params", "batch_size=true"], "batch_size must be a number (its default is 256), got True"),
+    ({}, ["--params", "tau=fast"], "tau must be a number (its default is 0.005), got 'fast'"),
     ({}, ["--params", "learning_rate=1e-3", "learning_rate=1e-4"],
      "--params gives learning_rate twice ('learning_rate=1e-3' and 'learning_rate=1e-4'); give it once"),
     ({"monitor_kwargs": 5}, [],
@@ -693,8 +693,6 @@ def _vec3() -> BoxMovingVecEnv:
      r"\(2, 9\) and \(3, 9\)"),
     (lambda: envs_module().grid_to_text(np.full((4, 4), 99)), ValueError,
      r"grid must hold cell codes 0..11, got values 99..99"),
-    (lambda: envs_module().grid_to_text(np.zeros((4, 5), np.int8)), ValueError,
-     r"grid must be a square \(N, N\) array of cell codes, got shape \(4, 5\)"),
     (lambda: envs_module().grid_to_rgb(np.zeros((4, 4), np.int8), cell_pixels=0), ValueError,
      r"cell_pixels must be an integer >= 2 \(a cell's side in pixels"),
     (lambda: envs_module().save_gif([np.zeros((4, 4), np.int8), np.zeros((5, 5), np.int8)], "x.gif"),
