@@ -402,8 +402,8 @@ def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
      r"--algo dqn: rl-zoo's own dqn has no config for box-moving envs \(its default MlpPolicy cannot read "
      r"their dict observations\)"),
     (["train", "--algo", "gcdqn", "--env", "NoSuchEnv-v0"], r"--env 'NoSuchEnv-v0' is not a registered"),
-    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-i", "{tmp}/garbage.zip"],
-     r"-i/--trained-agent .*garbage.zip is not a saved SB3 model \(a zip archive holding 'data'"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-i", "{tmp}/not_a_model.zip"],
+     r"-i/--trained-agent .*not_a_model.zip is not a saved SB3 model \(a zip archive holding 'data'"),
     (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "{tmp}"],
      r"-f/--folder .* holds no gcdqn run on BoxMoving-quarters-g4-b1-train-v0 \(rl-zoo looks for "
      r".*/gcdqn/BoxMoving-quarters-g4-b1-train-v0_<id>/\)"),
@@ -411,8 +411,8 @@ def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
 def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, tmp_path, monkeypatch, capsys):
     import sb3_stitch.zoo.__main__ as zoo_main
 
-    monkeypatch.chdir(tmp_path)  # relative paths (garbage.zip, no_such_logs) name nothing but these
-    (tmp_path / "garbage.zip").write_text("not a zip archive")
+    monkeypatch.chdir(tmp_path)  # relative paths (garbage.zip, no_such_logs) name nothing here
+    (tmp_path / "not_a_model.zip").write_text("not a zip archive")
     assert zoo_main.main([arg.format(tmp=tmp_path) for arg in argv]) == 2
     assert re.search(message, capsys.readouterr().err)
 
