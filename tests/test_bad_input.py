@@ -402,11 +402,15 @@ def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
      r"--algo dqn: rl-zoo's own dqn has no config for box-moving envs \(its default MlpPolicy cannot read "
      r"their dict observations\)"),
     (["train", "--algo", "gcdqn", "--env", "NoSuchEnv-v0"], r"--env 'NoSuchEnv-v0' is not a registered"),
-    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-i", "{tmp}/not_a_model.zip"],
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0",
+      "-i", "{tmp}/not_a_model.zip"],
      r"-i/--trained-agent .*not_a_model.zip is not a saved SB3 model \(a zip archive holding 'data'"),
     (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "{tmp}"],
      r"-f/--folder .* holds no gcdqn run on BoxMoving-quarters-g4-b1-train-v0 \(rl-zoo looks for "
-     r".*/gcdqn/BoxMoving-quarters-g4-b1-train-v0_<id>/\)"),
+     r".*/gcdqn/\)"),
+    (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "{tmp}",
+      "--exp-id", "3"],
+     r"\(rl-zoo looks for .*/gcdqn/BoxMoving-quarters-g4-b1-train-v0_3/\)"),
 ])
 def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, tmp_path, monkeypatch, capsys):
     import sb3_stitch.zoo.__main__ as zoo_main

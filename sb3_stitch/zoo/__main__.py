@@ -33,6 +33,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import gymnasium as gym
+import rl_zoo3.utils
 from rl_zoo3.exp_manager import ExperimentManager
 
 from sb3_stitch import ALGORITHMS
@@ -55,6 +56,7 @@ def _peek(args: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("-n", "--n-timesteps", type=int, default=None)
     parser.add_argument("-i", "--trained-agent", default="")
     parser.add_argument("-f", "--folder", default=None)
+    parser.add_argument("--exp-id", type=int, default=0)
     parser.add_argument("--gym-packages", nargs="+", default=[])
     parser.add_argument("--env-kwargs", nargs="+", default=[])
     try:
@@ -87,10 +89,18 @@ def _check_arguments(command: str, peek: argparse.Namespace) -> None:
         if not folder.is_dir():
             raise ConfigError(f"-f/--folder {peek.folder} is not a directory (rl-zoo's log folder, "
                               f"holding <algo>/<env>_<id>/)")
-        runs = folder / str(peek.algo)
-        if peek.env and not (runs.is_dir() and any(runs.glob(f"{peek.env}_*"))):
+        log_path = _zoo_log_path(folder, peek.algo, peek.env, peek.exp_id) if peek.algo and peek.env else None
+        if log_path is not None and not log_path.is_dir():
             raise ConfigError(f"-f/--folder {peek.folder} holds no {peek.algo} run on {peek.env} "
-                              f"(rl-zoo looks for {runs / (peek.env + '_<id>')}/)")
+                              f"(rl-zoo looks for {log_path}/)")
+
+
+def _zoo_log_path(folder: Path, algo: str, env: str, exp_id: int) -> Path:
+    """The run folder rl-zoo's ``enjoy`` loads from (``rl_zoo3.utils.get_model_path``'s rule): exp id 0
+    is the latest ``<env>_<id>``, a positive one that one, else the algorithm's folder itself."""
+    if exp_id == 0:
+        exp_id = rl_zoo3.utils.get_latest_run_id(str(folder / algo), env)
+    return folder / algo / f"{env}_{exp_id}" if exp_id > 0 else folder / algo
 
 
 def _is_sb3_zip(path: Path) -> bool:
