@@ -624,12 +624,12 @@ def test_the_checkpoint_rounding_notice_is_only_for_a_value_the_user_gave(tmp_pa
 
 
 # ----------------------------------------------------------------------- the fresh pass (issue 28)
-# 190 inputs not in the issue's list, across train options, --params, --resume, config files, eval /
-# record, analyze, runs / tasks, sweep specs and options, play, tasks, env arguments and use,
-# compute_reward, rendering, constructors, the replay buffer, predict, load, evaluate and learn (and 7
-# odd but valid controls: a 100x100 grid, a .txt YAML config, an .GIF name, a scalar sweep axis, ...).
-# 25 of the 183 wrong ones ended in a traceback, an error that did not name the option, or silently
-# went on; each is a row below.
+# 190 inputs not in the issue's list: train options 28, --params 25, --resume 5, config files 10, eval /
+# record 13, analyze 7, runs / tasks 4, sweep specs 18 and options 6, play 8, tasks 7, env arguments 9
+# and use 9, compute_reward 3, rendering 5, constructors 14, the replay buffer 5, predict 5, load 5,
+# evaluate 2, learn 2. 8 are odd but valid controls (a 100x100 grid, a .txt YAML config, an .GIF name, a
+# scalar sweep axis, a rectangular grid drawn, ...). Of the 182 wrong ones, 24 ended in a traceback, an
+# error that did not name the option, or went on silently; each is a row below.
 @pytest.mark.parametrize("argv, message", [
     (["train", "--seed", str(2 ** 40)],
      "argument --seed: must be at most 2**32 - 1 = 4,294,967,295 (numpy and SB3 take 32-bit seeds), got "
