@@ -78,6 +78,26 @@ def recorded_config_path(text: str | Path) -> Path:
     return path if path.is_absolute() else CONFIG_DIR / path
 
 
+def find_config_file(path: str | Path) -> Path:
+    """The config file a ``--conf`` option or a sweep spec's ``conf:`` names, as an absolute path.
+
+    One rule for both, so that a spec runs from any directory as its trials would from the shell: an
+    absolute path is itself; a relative one is read from the current directory when it is there, else
+    from the config folder (:data:`CONFIG_DIR`), where a leading ``zoo_configs/`` names that folder
+    (``zoo_configs/cpu/gcdqn.yml`` and ``cpu/gcdqn.yml`` are the same shipped file). A file in neither
+    place is a ConfigError naming both.
+    """
+    path = Path(path).expanduser()
+    if path.is_absolute() or path.exists():
+        return path.absolute()
+    parts = path.parts[1:] if path.parts and path.parts[0] == CONFIG_DIR.name else path.parts
+    shipped = CONFIG_DIR.joinpath(*parts)
+    if shipped.exists():
+        return shipped
+    raise ConfigError(f"config file {path} does not exist: looked in the current directory "
+                      f"({Path.cwd()}) and in the config folder ({CONFIG_DIR})")
+
+
 def read_yaml(path: Path) -> Any:
     """A YAML file's content; a syntax error is a ValueError naming the file and the line."""
     try:
@@ -190,6 +210,9 @@ def check_finite(section: Mapping[str, Any]) -> None:
 def check_values(section: Mapping[str, Any]) -> None:
     """Range checks of the keys whose bad values SB3 would only notice during training (or never)."""
     check_finite(section)
+    if not isinstance(section.get("monitor_kwargs", {}), (Mapping, str)):  # rl-zoo passes it on as **kwargs
+        raise ConfigError(f"monitor_kwargs must be a mapping, e.g. {{info_keywords: [is_success]}} (or a "
+                          f"string rl-zoo evaluates to one), got {section['monitor_kwargs']!r}")
     for key in ("n_envs", "n_timesteps", "batch_size"):
         if key in section:
             _number(key, section[key], 0, integer=True)
@@ -289,11 +312,23 @@ def check_section(algo_class: type, section: Mapping[str, Any], where: str = "co
             raise ConfigError(f"{owned} are set by the launcher (command-line options), not by configs")
         if unknown:
             raise ConfigError(f"unknown keys {unknown} for {algo_class.__name__}; valid keys: {valid}")
-        check_values(section)
+        check_values(section)  # its range messages first; then the other numeric keys' types
+        _check_number_types(algo_class, section)
         check_feasible(algo_class, section)
         _check_policy_kwargs(algo_class, section)
     except ConfigError as error:
         raise ConfigError(f"{where}: {error}") from None
+
+
+def _check_number_types(algo_class: type, section: Mapping[str, Any]) -> None:
+    """Refuse a non-number for a constructor argument whose default is a number (``gamma: [1]``, ``tau:
+    fast``), which would otherwise end in a TypeError inside the constructor or in the first update."""
+    parameters = constructor_parameters(algo_class)
+    for key, value in section.items():
+        default = parameters[key].default if key in parameters else None
+        if isinstance(default, numbers.Real) and not isinstance(default, bool) and (
+                isinstance(value, bool) or not isinstance(value, numbers.Real)):
+            raise ConfigError(f"{key} must be a number (its default is {default!r}), got {value!r}")
 
 
 def model_kwargs(section: Mapping[str, Any]) -> dict[str, Any]:
@@ -308,6 +343,7 @@ def parse_params(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
     ``{"learning_rate": 0.0003, "policy_kwargs": {"energy": "l2"}}``.
     """
     params: dict[str, Any] = {}
+    given: dict[str, str] = {}
     for text in texts:
         key, sep, value = text.partition("=")
         if not sep or not key or any(not part for part in key.split(".")):
@@ -322,6 +358,9 @@ def parse_params(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
                 parsed = float(parsed)
             except ValueError:
                 pass
+        if key in given:
+            raise ConfigError(f"--params gives {key} twice ({given[key]!r} and {text!r}); give it once")
+        given[key] = text
         *parents, leaf = key.split(".")
         node = params
         for part in parents:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -192,6 +193,19 @@ def test_a_diverging_run_fails_naming_its_last_finite_checkpoint(tmp_path, capsy
     state = read_run_state(run_dir)
     assert state.state == "failed" and "TrainingDivergedError" in state.error
     assert not (run_dir / "model.zip").exists()  # the NaN weights are never saved as the run's model
+    # The hint says what --resume accepts: no config change, so the run starts again with --overwrite.
+    hint = ("--resume cannot change the config stored in the run, which diverged, so train again with a "
+            "changed config (e.g. --params learning_rate=...) and --overwrite, or into another --run-dir")
+    assert hint in err
+    assert main(["train", "--resume", str(run_dir), "--params", "learning_rate=1e-4"]) == 2
+    assert "--params would change the experiment" in capsys.readouterr().err
+    assert main(["train", "--resume", str(run_dir)]) == 2  # it would repeat the diverging updates
+    err = capsys.readouterr().err
+    assert f"run {run_dir} is failed at 400 / 800 env steps" in err and hint in err
+    assert main(argv) == 2  # the same command again: the same hint, not "continue it with --resume"
+    assert hint in capsys.readouterr().err
+    assert main([*argv, "--params", "learning_rate=1e-4", "--overwrite"]) == 0
+    assert read_run_state(run_dir).state == "complete"
 
 
 @pytest.mark.parametrize("changes, argv, message", [
@@ -270,6 +284,25 @@ def test_sweep_names_are_single_path_parts(changes, message, tmp_path, capsys):
     assert re.search(message, capsys.readouterr().err)
 
 
+def test_a_spec_conf_resolves_as_train_conf_does_from_any_directory(tmp_path, monkeypatch, capsys):
+    from sb3_stitch.config import CONFIG_DIR
+    from sb3_stitch.experiment import TrainOptions, resolve
+    from sb3_stitch.sweep.spec import expand
+
+    monkeypatch.chdir(tmp_path)  # no zoo_configs/ here: both read the config folder
+    for conf in ("zoo_configs/cpu/gcdqn.yml", "cpu/gcdqn.yml"):
+        assert resolve(TrainOptions(conf=Path(conf))).conf == CONFIG_DIR / "cpu" / "gcdqn.yml"
+        axes = {"algo": ["gcdqn_td"], "conf": [conf], "task": ["quarters-g4-b1"]}
+        sweep = expand({"name": "s", "axes": axes}, out=tmp_path / "out")
+        assert sweep.trials[0].options.conf == (CONFIG_DIR / "cpu" / "gcdqn.yml").resolve()
+    Path("mine.yml").write_text(Path(tiny_conf(tmp_path)).read_text())  # the current directory first
+    assert resolve(TrainOptions(conf=Path("mine.yml"))).conf == tmp_path / "mine.yml"
+    assert main(["sweep", write_spec(tmp_path, axes={"algo": ["gcdqn_td"], "conf": ["nope/{algo}.yml"],
+                                                     "task": ["quarters-g4-b1"]}), "--dry-run"]) == 2
+    assert (f".conf: config file nope/gcdqn.yml does not exist: looked in the current directory "
+            f"({tmp_path}) and in the config folder ({CONFIG_DIR})") in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------------ output paths (issue 28)
 def test_sweep_dry_run_refuses_an_out_that_is_a_file(tmp_path, capsys):
     (tmp_path / "FILE").write_text("")
@@ -304,6 +337,28 @@ def test_analyze_refuses_an_out_that_is_a_file(tmp_path, capsys):
     assert f"--out {tmp_path / 'FILE'} is a file, not a directory" in capsys.readouterr().err
 
 
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
+                    reason="root writes into read-only directories, so there is nothing to refuse")
+@pytest.mark.parametrize("argv, option", [
+    (["train", "--conf", "{conf}", "--run-dir", "{ro}/runs"], "--run-dir {ro}/runs"),
+    (["record", "{tmp}/no_run", "--out", "{ro}/episode.gif"], "--out {ro}/episode.gif: folder {ro}"),
+    (["analyze", "{tmp}", "--out", "{ro}/report"], "--out {ro}/report"),
+    (["sweep", "{spec}", "--dry-run", "--out", "{ro}/sweep"], "--out {ro}/sweep"),
+])
+def test_an_output_folder_without_write_permission_is_refused_before_any_work(argv, option, tmp_path, capsys):
+    read_only = tmp_path / "read_only"
+    read_only.mkdir()
+    read_only.chmod(0o555)
+    values = {"conf": tiny_conf(tmp_path), "spec": write_spec(tmp_path), "tmp": tmp_path, "ro": read_only}
+    try:
+        assert main([arg.format(**values) for arg in argv]) == 2
+    finally:
+        read_only.chmod(0o755)
+    assert (f"{option.format(**values)} cannot be written: no write permission in {read_only}"
+            in capsys.readouterr().err)
+    assert list(read_only.iterdir()) == []
+
+
 # -------------------------------------------------------------------------------- bounds (issue 28)
 @pytest.mark.parametrize("argv, message", [
     (["eval", "RUN", "--seed", "-1"], "--seed: must be a non-negative integer, got -1"),
@@ -317,8 +372,6 @@ def test_analyze_refuses_an_out_that_is_a_file(tmp_path, capsys):
                                                        "benchmark's horizon"),
 ])
 def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
-    import os
-
     with pytest.raises(SystemExit):
         main(argv)
     assert message.format(cpus=os.cpu_count()) in capsys.readouterr().err
@@ -335,11 +388,36 @@ def test_every_command_bounds_its_counts_with_the_reason(argv, message, capsys):
      "-i/--trained-agent garbage.zip must be an existing .zip model file"),
     (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "no_such_logs"],
      r"-f/--folder no_such_logs is not a directory"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0",
+      "--env-kwargs", "grid_size:5"],
+     r"--env-kwargs grid_size: BoxMoving-quarters-g4-b1-train-v0 is a task id, which sets grid_size=4; pick "
+     r"the task's own id \(sb3-stitch tasks\) or BoxMoving-v0 with --env-kwargs"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-v0", "--env-kwargs", "grid_size:5", "n_boxes:30"],
+     r"--env-kwargs grid_size:5 n_boxes:30: n_boxes must be in \[1, 25\], got 30"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-v0", "--env-kwargs", "gridsize:5"],
+     r"unknown env kwargs \['gridsize'\]"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-v0", "--env-kwargs", "grid_size"],
+     r"--env-kwargs takes key:value pairs, got 'grid_size'"),
+    (["train", "--algo", "dqn", "--env", "BoxMoving-quarters-g4-b1-train-v0"],
+     r"--algo dqn: rl-zoo's own dqn has no config for box-moving envs \(its default MlpPolicy cannot read "
+     r"their dict observations\)"),
+    (["train", "--algo", "gcdqn", "--env", "NoSuchEnv-v0"], r"--env 'NoSuchEnv-v0' is not a registered"),
+    (["train", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0",
+      "-i", "{tmp}/not_a_model.zip"],
+     r"-i/--trained-agent .*not_a_model.zip is not a saved SB3 model \(a zip archive holding 'data'"),
+    (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "{tmp}"],
+     r"-f/--folder .* holds no gcdqn run on BoxMoving-quarters-g4-b1-train-v0 \(rl-zoo looks for "
+     r".*/gcdqn/\)"),
+    (["enjoy", "--algo", "gcdqn", "--env", "BoxMoving-quarters-g4-b1-train-v0", "-f", "{tmp}",
+      "--exp-id", "3"],
+     r"\(rl-zoo looks for .*/gcdqn/BoxMoving-quarters-g4-b1-train-v0_3/\)"),
 ])
-def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, capsys):
+def test_the_zoo_launcher_checks_what_rl_zoo_would_misread(argv, message, tmp_path, monkeypatch, capsys):
     import sb3_stitch.zoo.__main__ as zoo_main
 
-    assert zoo_main.main(argv) == 2
+    monkeypatch.chdir(tmp_path)  # relative paths (garbage.zip, no_such_logs) name nothing here
+    (tmp_path / "not_a_model.zip").write_text("not a zip archive")
+    assert zoo_main.main([arg.format(tmp=tmp_path) for arg in argv]) == 2
     assert re.search(message, capsys.readouterr().err)
 
 
@@ -448,15 +526,28 @@ def test_evaluate_stitching_names_a_task_that_is_no_task_or_another_grid(model):
         evaluate_stitching(model, make_task("quarters", grid_size=6), n_episodes=2)
 
 
+FLAT_MESSAGE = (r"grid must be a 2-D \(N, N\) array of cell codes, got shape \(16,\); reshape a flat "
+                r"observation with .reshape\(4, 4\)")
+
+
 @pytest.mark.parametrize("draw", ["grid_to_text", "grid_to_rgb"])
 def test_drawing_a_flat_observation_says_how_to_reshape_it(draw):
     import envs
 
     flat = BoxMovingVecEnv(1, grid_size=4, seed=0).reset()["observation"][0]
-    with pytest.raises(ValueError, match=r"grid must be a 2-D \(N, N\) array of cell codes, got shape "
-                                         r"\(16,\); reshape a flat observation with .reshape\(4, 4\)"):
+    with pytest.raises(ValueError, match=FLAT_MESSAGE):
         getattr(envs, draw)(flat)
     assert getattr(envs, draw)(flat.reshape(4, 4)) is not None
+
+
+def test_save_gif_of_flat_observations_says_how_to_reshape_them_and_writes_nothing(tmp_path):
+    from envs import save_gif
+
+    flat = BoxMovingVecEnv(1, grid_size=4, seed=0).reset()["observation"][0]
+    with pytest.raises(ValueError, match=FLAT_MESSAGE):
+        save_gif([flat, flat], tmp_path / "episode.gif")
+    assert not (tmp_path / "episode.gif").exists()
+    assert save_gif([flat.reshape(4, 4)] * 2, tmp_path / "episode.gif").stat().st_size > 0
 
 
 # ----------------------------------------------------------------- a CLI that scripts (issue 28)
@@ -530,3 +621,117 @@ def test_the_checkpoint_rounding_notice_is_only_for_a_value_the_user_gave(tmp_pa
     assert "--checkpoint-freq" not in capsys.readouterr().out  # derived from --eval-freq 300: silent
     assert main([*argv, "--run-dir", str(tmp_path / "b"), "--checkpoint-freq", "300"]) == 0
     assert "--checkpoint-freq 300 is rounded up to 400 env steps" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------- the fresh pass (issue 28)
+# 190 inputs not in the issue's list: train options 28, --params 25, --resume 5, config files 10, eval /
+# record 13, analyze 7, runs / tasks 4, sweep specs 18 and options 6, play 8, tasks 7, env arguments 9
+# and use 9, compute_reward 3, rendering 5, constructors 14, the replay buffer 5, predict 5, load 5,
+# evaluate 2, learn 2. 8 are odd but valid controls (a 100x100 grid, a .txt YAML config, an .GIF name, a
+# scalar sweep axis, a rectangular grid drawn, ...). Of the 182 wrong ones, 24 ended in a traceback, an
+# error that did not name the option, or went on silently; each is a row below.
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--seed", str(2 ** 40)],
+     "argument --seed: must be at most 2**32 - 1 = 4,294,967,295 (numpy and SB3 take 32-bit seeds), got "
+     "1,099,511,627,776"),
+    (["train", "--run-dir", ""], "argument --run-dir: must be a path, got an empty string"),
+    (["eval", "RUN", "--seed", str(2 ** 32)], "argument --seed: must be at most 2**32 - 1"),
+    (["record", "RUN", "--fps", "1000"],
+     "argument --fps: must be at most 50 (GIF delays are whole hundredths of a second"),
+    (["analyze", "RUN", "--reps", "0"], "argument --reps: must be a positive integer, got 0"),
+    (["analyze", "RUN", "--episodes", "-5"], "argument --episodes: must be a positive integer, got -5"),
+    (["analyze", "RUN", "--value-states", "-1"],
+     "argument --value-states: must be a positive integer, got -1"),
+    (["analyze", "RUN", "--seed", "-1"], "argument --seed: must be a non-negative integer, got -1"),
+    (["analyze", "RUN", "--out", ""], "argument --out: must be a path, got an empty string"),
+    (["sweep", "SPEC", "--cpus-per-trial", "nan"],
+     "argument --cpus-per-trial: must be a number > 0, got nan"),
+    (["runs", ""], "argument ROOT: must be a path, got an empty string"),
+])
+def test_the_fresh_pass_options_name_the_option(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("changes, argv, message", [
+    ({}, ["--params", "gamma=[1]"], "[default]: gamma must be a number (its default is 0.99), got [1]"),
+    ({}, ["--params", "tau=fast"], "tau must be a number (its default is 0.005), got 'fast'"),
+    ({}, ["--params", "learning_rate=1e-3", "learning_rate=1e-4"],
+     "--params gives learning_rate twice ('learning_rate=1e-3' and 'learning_rate=1e-4'); give it once"),
+    ({"monitor_kwargs": 5}, [],
+     "monitor_kwargs must be a mapping, e.g. {info_keywords: [is_success]} (or a string rl-zoo evaluates to "
+     "one), got 5"),
+    ({}, ["--device", "tpu"], "--device tpu is not a torch device: use auto, cpu, cuda or cuda:N"),
+])
+def test_the_fresh_pass_configs_are_refused_before_training(changes, argv, message, tmp_path, capsys):
+    assert main(["train", "--conf", tiny_conf(tmp_path, **changes), "--run-dir", str(tmp_path / "runs"),
+                 *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_eval_names_a_device_that_is_no_torch_device(finished_run, capsys):
+    assert main(["eval", str(finished_run), "--device", "tpu"]) == 2
+    assert "--device tpu is not a torch device: use auto, cpu, cuda or cuda:N" in capsys.readouterr().err
+
+
+def test_play_refuses_a_negative_seed(capsys):
+    from envs.play import main as play_main
+
+    with pytest.raises(SystemExit):
+        play_main(["--seed", "-1"])
+    assert "argument --seed: must be a non-negative integer, got '-1'" in capsys.readouterr().err
+
+
+def _vec3() -> BoxMovingVecEnv:
+    return BoxMovingVecEnv(2, grid_size=3, n_boxes=1, seed=0)
+
+
+@pytest.mark.parametrize("call, error, message", [
+    (lambda: envs_module().BoxMovingEnv(grid_size=4).reset(seed=-1), ValueError,
+     "seed must be None or a non-negative integer, got -1"),
+    (lambda: _vec3().seed(1.5), ValueError, "seed must be None or a non-negative integer, got 1.5"),
+    (lambda: _vec3().compute_reward(np.zeros((2, 9), np.uint8), np.zeros((3, 9), np.uint8), None), ValueError,
+     r"achieved_goal and desired_goal must have the same \(or broadcastable\) batch shape, got shapes "
+     r"\(2, 9\) and \(3, 9\)"),
+    (lambda: envs_module().grid_to_text(np.full((4, 4), 99)), ValueError,
+     r"grid must hold cell codes 0..11, got values 99..99"),
+    (lambda: envs_module().grid_to_rgb(np.zeros((4, 4), np.int8), cell_pixels=0), ValueError,
+     r"cell_pixels must be an integer >= 2 \(a cell's side in pixels"),
+    (lambda: envs_module().save_gif([np.zeros((4, 4), np.int8), np.zeros((5, 5), np.int8)], "x.gif"),
+     ValueError,
+     r"grids must all have one shape \(one episode's frames\), got shapes \[\(4, 4\), \(5, 5\)\]"),
+    (lambda: envs_module().save_gif([np.zeros((4, 4), np.int8)], "x.gif", fps=60), ValueError,
+     r"fps must be in \(0, 50\]"),
+    (lambda: GCDQN("MlpPolicy", _vec3()), ValueError,
+     r"policy must be one of \['MultiInputPolicy'\] \(goal-conditioned dict observations\) or a policy "
+     r"class, got 'MlpPolicy'"),
+    (lambda: GCDQN("MultiInputPolicy", _vec3(), batch_size=0), ValueError,
+     "batch_size must be an integer > 0"),
+    (lambda: GCDQN("MultiInputPolicy", _vec3(), train_freq=0), ValueError,
+     "train_freq must be an integer > 0"),
+    (lambda: GCDQN("MultiInputPolicy", _vec3(), gamma=[1]), ValueError, r"gamma must be a number, got \[1\]"),
+    (lambda: replay_buffer(n_envs=0), ValueError, "n_envs must be a positive integer, got 0"),
+    (lambda: GCDQN.load("no_such_model.zip"), FileNotFoundError,
+     r"GCDQN.load: no model file no_such_model.zip \(nor no_such_model.zip.zip\)"),
+])
+def test_the_fresh_pass_api_errors_name_the_argument(call, error, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(error, match=message):
+        call()
+    assert not (tmp_path / "x.gif").exists()
+
+
+def envs_module():
+    import envs
+
+    return envs
+
+
+def replay_buffer(**kwargs):
+    from sb3_stitch import GoalRelabelingReplayBuffer
+
+    vec = _vec3()
+    return GoalRelabelingReplayBuffer(100, vec.observation_space, vec.action_space,
+                                      compute_reward=vec.compute_reward, **kwargs)

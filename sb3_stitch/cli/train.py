@@ -18,7 +18,7 @@ from rich.console import Console
 from envs import REGIMES, SPLITS
 from sb3_stitch import ALGORITHMS
 from sb3_stitch import runs
-from sb3_stitch.argtypes import non_negative_int, num_threads, positive_int
+from sb3_stitch.argtypes import non_negative_int, num_threads, path_arg, positive_int, seed_int
 from sb3_stitch.cli.options import report_error, show_progress
 from sb3_stitch.cli.tables import print_results
 from sb3_stitch.common.networks import PRECISIONS
@@ -27,8 +27,8 @@ from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_state import COMPLETE, FAILED
 from sb3_stitch.config import SCALES
 from sb3_stitch.errors import ConfigError
-from sb3_stitch.experiment import (CHECKPOINT_INTERVAL_S, N_EVALUATIONS, Experiment, Outcome, TrainOptions,
-                                   algorithms_with)
+from sb3_stitch.experiment import (CHECKPOINT_INTERVAL_S, DIVERGED_HINT, N_EVALUATIONS, Experiment, Outcome,
+                                   TrainOptions, algorithms_with)
 from sb3_stitch.signals import StopOnSignals
 
 DEFAULTS = TrainOptions()
@@ -55,11 +55,12 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                              "None keeps the config's")
     parser.add_argument("--scale", choices=sorted(SCALES), default=DEFAULTS.scale,
                         help="which shipped configs --conf defaults to: cpu (minutes) or full (the paper's)")
-    parser.add_argument("--conf", type=Path, default=DEFAULTS.conf,
+    parser.add_argument("--conf", type=path_arg, default=DEFAULTS.conf,
                         help="rl-zoo style YAML config; its section is the task's train env id, else "
-                             "'default'; "
+                             "'default'; a relative path is read from the current directory, else from "
+                             "the config folder zoo_configs/; "
                              "None means zoo_configs/[cpu/][big/]<algo>.yml per --scale and --critic")
-    parser.add_argument("--seed", type=non_negative_int, default=DEFAULTS.seed,
+    parser.add_argument("--seed", type=seed_int, default=DEFAULTS.seed,
                         help="seed of the model and of the training envs")
     parser.add_argument("--timesteps", type=positive_int, default=DEFAULTS.timesteps,
                         help="env steps, all envs together, rounded up to whole rollouts (with a notice); "
@@ -67,7 +68,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--n-envs", type=positive_int, default=DEFAULTS.n_envs,
                         help="parallel envs, keeping the replay capacity per env; None keeps the config's "
                              "n_envs")
-    parser.add_argument("--run-dir", type=Path, default=DEFAULTS.run_dir,
+    parser.add_argument("--run-dir", type=path_arg, default=DEFAULTS.run_dir,
                         help="root of the run directories <run-dir>/<algo>/<task-id>/seed_<seed>/")
     parser.add_argument("--eval-freq", type=positive_int, default=DEFAULTS.eval_freq,
                         help=f"env steps (all envs together) between stitching evaluations; "
@@ -81,7 +82,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help=f"env steps (all envs together, rounded up to whole rollouts) between "
                              f"checkpoints; None means at every evaluation and at least every "
                              f"{CHECKPOINT_INTERVAL_S // 60} minutes; 0 disables them")
-    parser.add_argument("--resume", type=Path, default=DEFAULTS.resume, metavar="RUN_DIR",
+    parser.add_argument("--resume", type=path_arg, default=DEFAULTS.resume, metavar="RUN_DIR",
                         help="continue an interrupted run (or extend a finished one with --timesteps) from "
                              "its checkpoint, with the config stored in the run")
     parser.add_argument("--track-pairs", action="store_true",
@@ -166,8 +167,7 @@ def _report(experiment: Experiment, outcome: Outcome, signals: StopOnSignals, sa
         say(f"Run directory: {run_dir}")
         return 0
     if outcome.state == FAILED:
-        return report_error("train", f"{outcome.error}. Train again with a changed config (e.g. --params "
-                                     f"learning_rate=...) and --overwrite, or into another --run-dir")
+        return report_error("train", f"{outcome.error}. {DIVERGED_HINT}")
     say(f"Stopped by {signals.name} at {outcome.num_timesteps:,} of {outcome.n_timesteps:,} env steps. "
         f"Resume with: sb3-stitch train --resume {run_dir}")
     return signals.exit_status
