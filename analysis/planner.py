@@ -34,6 +34,9 @@ from envs.core import BoxMovingCore
 from envs.generators import DefaultGenerator, Layout
 from envs.keys import sorted_contains, state_keys, tagged_keys
 
+# Which optimal plan the planner picks among equals (rows before columns, the first best tour of the
+# enumeration): datasets record it, so a change of that choice must bump it.
+PLANNER_VERSION = 1
 # Observation code of the agent's cell, indexed [box on the cell, carrying].
 _AGENT_CELL_CODE = np.array([[3, 4], [5, 11]], dtype=np.uint8)
 # Tours enumerate (pick-up order) x (assignment) permutations: (k!)^2 per instance, ~14k at k = 5.

@@ -7,7 +7,8 @@ from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer
 from sb3_stitch.common.evaluation import StitchingEvalCallback, evaluate_stitching
 from sb3_stitch.crl import CRL
 from sb3_stitch.dqn import GCDQN
-from sb3_stitch.errors import CheckpointError, ConfigError, SpecError, TaskError, TrainingDivergedError
+from sb3_stitch.errors import (CheckpointError, ConfigError, DatasetError, SpecError, TaskError,
+                               TrainingDivergedError)
 
 __version__ = "0.1.0"
 
@@ -20,6 +21,7 @@ __all__ = [
     "CRL",
     "CheckpointError",
     "ConfigError",
+    "DatasetError",
     "GCDQN",
     "GoalRelabelingReplayBuffer",
     "SpecError",

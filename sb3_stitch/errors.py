@@ -7,6 +7,8 @@ and what is allowed.
 - :class:`ConfigError`: a config file, section, key, value or command-line option;
 - :class:`SpecError`: a sweep spec (a ``ConfigError``);
 - :class:`CheckpointError`: a checkpoint that is missing, incomplete, corrupt or does not match its run;
+- :class:`DatasetError`: an offline dataset that is missing, not ours, or of another task (a
+  ``ConfigError``);
 - :class:`TaskError`: a task id or task parameters (defined in :mod:`envs`, the bottom layer);
 - :class:`TrainingDivergedError`: a loss that became non-finite during training (a
   ``FloatingPointError``).
@@ -25,6 +27,10 @@ class SpecError(ConfigError):
     """A sweep spec that cannot be run (the message names the key)."""
 
 
+class DatasetError(ConfigError):
+    """An offline dataset directory that is missing, malformed, or recorded on another task."""
+
+
 class CheckpointError(ValueError):
     """A checkpoint directory that is missing, incomplete, corrupt or does not match its manifest."""
 
@@ -33,4 +39,4 @@ class TrainingDivergedError(FloatingPointError):
     """Training produced a non-finite loss: the run stops rather than finish with NaN weights."""
 
 
-__all__ = ["CheckpointError", "ConfigError", "SpecError", "TaskError", "TrainingDivergedError"]
+__all__ = ["CheckpointError", "ConfigError", "DatasetError", "SpecError", "TaskError", "TrainingDivergedError"]

@@ -193,6 +193,29 @@ def check_buffer_fits(observation_space: spaces.Dict, buffer_size: int, n_envs: 
                           f"memory: lower buffer_size or n_envs")
 
 
+class EpisodePlacement(NamedTuple):
+    """Where :meth:`GoalRelabelingReplayBuffer.add_episodes` puts each of E episodes."""
+
+    column: np.ndarray  # (E,) the column holding the episode
+    first: np.ndarray  # (n_envs,) the first episode of each column (E where a column holds none)
+    offset: np.ndarray  # (E,) the column step of the episode's first state
+
+
+def place_episodes(lengths: np.ndarray, n_envs: int) -> EpisodePlacement:
+    """Contiguous runs of episodes, about ``total states / n_envs`` states per column, in order."""
+    states = np.asarray(lengths, dtype=np.int64) + 1
+    starts = np.cumsum(states) - states
+    column = starts * n_envs // int(states.sum())
+    first = np.searchsorted(column, np.arange(n_envs))
+    return EpisodePlacement(column, first, starts - starts[first[column]])
+
+
+def buffer_size_for(lengths: np.ndarray, n_envs: int) -> int:
+    """The smallest ``buffer_size`` whose ``n_envs`` columns hold these episodes (``add_episodes``)."""
+    placement = place_episodes(lengths, n_envs)
+    return n_envs * max(int((placement.offset + np.asarray(lengths) + 1).max()), 2)
+
+
 class GoalRelabelingReplayBuffer(DictReplayBuffer):
     """Replay buffer of GoalEnv trajectories that relabels goals, rewards and MC returns at sample time.
 
@@ -377,6 +400,75 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
             self._achieved_key[next_slots] = self._goal_key(next_obs["achieved_goal"])
         self._head = start + 1
         self._running = ~done
+        written = int(self._head.max()) + 1
+        self.full = written >= n_slots
+        self.pos = written % n_slots
+
+    def add_episodes(self, observations: Mapping[str, np.ndarray], actions: np.ndarray,
+                     lengths: np.ndarray, terminated: np.ndarray) -> None:
+        """Store whole episodes at once (an offline dataset) in an empty buffer, with array writes only.
+
+        Episodes are spread over the columns in order, each column taking about the same number of
+        states, so that sampling's proposals (uniform over every column's filled part) are rarely
+        rejected.
+
+        Parameters
+        ----------
+        observations : dict of np.ndarray
+            Every observation key, ``(sum(lengths + 1), *shape)``: each episode's states, its initial
+            and final one included, the episodes one after another.
+        actions : np.ndarray
+            ``(sum(lengths),)`` actions, the episodes one after another.
+        lengths : np.ndarray
+            ``(E,)`` transitions of each episode, at least 1.
+        terminated : np.ndarray
+            ``(E,)`` whether each episode's last transition terminated it (rather than truncated it).
+        """
+        if self._head.max() >= 0:
+            raise ValueError("add_episodes fills an empty buffer: call reset() first")
+        lengths = np.asarray(lengths, dtype=np.int64).reshape(-1)
+        terminated = np.asarray(terminated, dtype=bool).reshape(-1)
+        actions = np.asarray(actions).reshape(-1)
+        if len(lengths) == 0 or lengths.min() < 1:
+            raise ValueError("lengths must hold at least one episode, each of at least one transition")
+        if terminated.shape != lengths.shape:
+            raise ValueError(f"terminated must have one flag per episode ({len(lengths)}), "
+                             f"got shape {terminated.shape}")
+        states = lengths + 1
+        total = int(states.sum())
+        if len(actions) != total - len(lengths):
+            raise ValueError(f"actions must hold sum(lengths) = {total - len(lengths):,} entries, "
+                             f"got {len(actions):,}")
+        rows = self._layout.pack(observations, total)
+        check_cell_codes("observations", rows)
+        n_slots = self.buffer_size
+        column, first, offset = place_episodes(lengths, self.n_envs)
+        ends = offset + states  # one past each episode's last state
+        if ends.max() > n_slots:
+            raise ValueError(f"the buffer holds {n_slots:,} states per column ({self.n_envs} columns), "
+                             f"the episodes need {int(ends.max()):,}: build it with buffer_size >= "
+                             f"{buffer_size_for(lengths, self.n_envs):,}")
+        owner = np.repeat(np.arange(len(lengths)), states)
+        last = np.cumsum(states) - 1  # position of each episode's final state among all states
+        step = offset[owner] + np.arange(total) - (last + 1 - states)[owner]
+        slots = column[owner] * n_slots + step
+        ordinal = np.arange(len(lengths)) - first[column] + 1  # per column, from 1 as add() counts
+        self._rows[slots] = rows
+        self._step[slots] = step
+        self._episode[slots] = ordinal[owner]
+        is_action = np.ones(total, dtype=bool)
+        is_action[last] = False
+        self._actions[slots[is_action]] = actions
+        self._actions[slots[last]] = -1
+        self._terminated[slots] = 0.0
+        self._terminated[slots[last - 1]] = terminated
+        self._episode_last[column * self._episode_width + ordinal % self._episode_width] = ends - 1
+        if self._goal_key is not None:
+            self._achieved_key[slots] = self._goal_key(self._layout.field(rows, "achieved_goal"))
+        used = np.unique(column)
+        self._head[used] = np.maximum.reduceat(ends - 1, np.searchsorted(column, used))
+        self._n_episodes[used] = np.bincount(column, minlength=self.n_envs)[used]
+        self._running[:] = False
         written = int(self._head.max()) + 1
         self.full = written >= n_slots
         self.pos = written % n_slots
