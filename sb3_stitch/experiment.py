@@ -12,6 +12,13 @@ them by hand. Three steps, each usable alone:
    and the run directory, new or resumed from its checkpoint; :meth:`Experiment.run` trains, writes
    the run state and the model and returns an :class:`Outcome`. Printing is left to the caller.
 
+An offline run (``dataset``: a directory written by ``sb3-stitch dataset``) takes no env step: its
+model stands on one (never stepped) train env, its replay buffer holds the dataset, and its clock is
+gradient updates: ``timesteps``, ``eval_freq``, ``checkpoint_freq``, ``num_timesteps`` and the
+``timesteps`` column of ``evaluations.csv`` (and ``time/total_timesteps`` of ``progress.csv``) all
+count updates. Without ``timesteps`` it performs as many updates as the online run of its config.
+Its checkpoints hold the buffer like online ones, so a resume continues exactly.
+
 Error messages name options in their command-line spelling (``--timesteps``), which is also their
 field name with ``-`` for ``_``. This module imports nothing from :mod:`sb3_stitch.cli`.
 """
@@ -22,7 +29,7 @@ import shutil
 import time
 import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +42,7 @@ from sb3_stitch import runs
 from sb3_stitch.argtypes import CPUS, THREADS_REASON
 from sb3_stitch.common.buffers import check_buffer_fits
 from sb3_stitch.common.checkpoints import Checkpoint, RunCheckpointer, latest_checkpoint
+from sb3_stitch.common.datasets import check_dataset_task, read_dataset, read_info
 from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.networks import PRECISIONS
 from sb3_stitch.common.off_policy import TARGETS, check_device
@@ -77,7 +85,8 @@ class TrainOptions:
     ``precision``) or derives one (``eval_freq``: :data:`N_EVALUATIONS` per run; ``checkpoint_freq``: at
     every evaluation and every :data:`CHECKPOINT_INTERVAL_S` seconds; ``conf``: the shipped config of
     ``algo`` at ``scale`` and ``critic``). ``params`` are ``KEY=VALUE`` overrides as ``--params`` takes
-    them. ``resume`` names a run directory to continue with its stored config: the other fields then
+    them. ``dataset`` makes the run offline (see the module docstring); its variant defaults to
+    ``offline_<kind>``. ``resume`` names a run directory to continue with its stored config: the other fields then
     keep their defaults, except those of :data:`RESUME_OPTIONS`.
     """
 
@@ -108,6 +117,7 @@ class TrainOptions:
     variant: str | None = None
     no_progress_bar: bool = False
     overwrite: bool = False
+    dataset: Path | None = None
 
 
 # Options that resume accepts: they extend the run or say where it runs, not what the experiment is.
@@ -173,6 +183,12 @@ class TrainRequest:
     n_envs: int
     n_timesteps: int
     seed: int
+    dataset: Path | None = None  # an offline run's dataset directory
+
+    @property
+    def clock(self) -> str:
+        """What ``n_timesteps`` and the run's step counts count."""
+        return "updates" if self.dataset is not None else "env steps"
 
 
 def resolve_section(options: TrainOptions) -> tuple[Task, Path, str, dict[str, Any]]:
@@ -194,7 +210,7 @@ def resolve_section(options: TrainOptions) -> tuple[Task, Path, str, dict[str, A
         if "buffer_size" in section:
             section["buffer_size"] = section["buffer_size"] // section.get("n_envs", 1) * options.n_envs
         section["n_envs"] = options.n_envs
-    if options.timesteps is not None:
+    if options.timesteps is not None and options.dataset is None:  # offline, it counts updates (resolve)
         section["n_timesteps"] = options.timesteps
     if options.target is not None:
         if options.algo not in algorithms_with("target"):
@@ -224,8 +240,25 @@ def resolve(options: TrainOptions) -> TrainRequest:
     """Turn options into a checked request (ConfigError / ValueError naming what is wrong)."""
     task, conf, name, section = resolve_section(options)
     hyperparams = {"policy": section.get("policy", "MultiInputPolicy"), **model_kwargs(section)}
-    return TrainRequest(options.algo, ALGORITHMS[options.algo], task, conf, name, hyperparams,
-                        int(section.get("n_envs", 1)), int(section["n_timesteps"]), options.seed)
+    n_envs, n_timesteps = int(section.get("n_envs", 1)), int(section["n_timesteps"])
+    if options.dataset is not None:
+        check_dataset_task(read_info(options.dataset), task, options.dataset)
+        if options.timesteps is not None:
+            n_timesteps = options.timesteps
+        else:  # the online run's updates: one phase of gradient_steps per rollout
+            rollouts = -(-n_timesteps // rollout_size(hyperparams.get("train_freq", 100), n_envs))
+            n_timesteps = rollouts * int(hyperparams.get("gradient_steps", 100))
+        n_envs = 1  # never stepped: one env gives the model its spaces and reward, and the clock its unit
+    return TrainRequest(options.algo, ALGORITHMS[options.algo], task, conf, name, hyperparams, n_envs,
+                        n_timesteps, options.seed, None if options.dataset is None else options.dataset.absolute())
+
+
+def offline_variant(options: TrainOptions) -> str | None:
+    """The run's variant: ``--variant``, else ``offline_<kind>`` for an offline run, so that it never
+    shares a directory (or a table row) with the online run of the same agent and task."""
+    if options.variant is not None or options.dataset is None:
+        return options.variant
+    return f"offline_{read_info(options.dataset).kind}"
 
 
 def request_from_config(config: Mapping[str, Any]) -> TrainRequest:
@@ -233,16 +266,23 @@ def request_from_config(config: Mapping[str, Any]) -> TrainRequest:
     algo = config.get("algo_name")
     if algo not in ALGORITHMS:
         raise ConfigError(f"config.yml names algo_name {algo!r}, not one of {sorted(ALGORITHMS)}")
+    dataset = config.get("dataset")
     return TrainRequest(algo, ALGORITHMS[algo], make_task(**config["task"]),
                         recorded_config_path(config["conf"]["file"]), config["conf"]["section"],
                         dict(config["hyperparams"]), int(config["n_envs"]), int(config["n_timesteps"]),
-                        int(config["seed"]))
+                        int(config["seed"]), None if dataset is None else Path(dataset["path"]))
 
 
 def build_model(request: TrainRequest, device: str) -> Any:
-    """The request's model on its training envs (seeded by the request), not trained yet."""
+    """The request's model on its training envs (seeded by the request), not trained yet; an offline
+    request's with its dataset in the replay buffer."""
     env = request.task.make_vec_env("train", n_envs=request.n_envs, seed=request.seed)
-    return request.algo_class(env=env, seed=request.seed, device=device, verbose=0, **request.hyperparams)
+    model = request.algo_class(env=env, seed=request.seed, device=device, verbose=0, **request.hyperparams)
+    if request.dataset is not None:
+        dataset = read_dataset(request.dataset)
+        check_dataset_task(dataset.info, request.task, request.dataset)
+        model.load_dataset(dataset.episodes)
+    return model
 
 
 def resolve_device(device: str, notify: Notify = _silent) -> str:
@@ -315,6 +355,9 @@ def run_config(request: TrainRequest, model: Any, eval_freq: int, eval_episodes:
         "checkpoint": checkpoint_settings(checkpoint_freq),
         "support": {"track_pairs": bool(track_pairs)},
         "device": str(model.device),
+        "clock": request.clock,
+        "dataset": None if request.dataset is None else {"path": str(request.dataset),
+                                                        **asdict(read_info(request.dataset))},
     }
 
 
@@ -404,8 +447,10 @@ class Experiment:
         output_dir(options.run_dir, "--run-dir")
         device = resolve_device(options.device, notify)
         request = resolve(options)
+        variant = offline_variant(options)
         model = build_model(request, device)
-        rollout = rollout_size(model.train_freq, model.n_envs)
+        # An offline run's updates come in phases that end anywhere: only rollouts need rounding.
+        rollout = 1 if request.dataset is not None else rollout_size(model.train_freq, model.n_envs)
         option = "--timesteps" if options.timesteps is not None else "n_timesteps"
         request.n_timesteps = whole_rollouts(request.n_timesteps, rollout, option, notify)
         eval_freq = options.eval_freq or max(request.n_timesteps // N_EVALUATIONS, 1)
@@ -414,9 +459,8 @@ class Experiment:
             checkpoint_freq = whole_rollouts(checkpoint_freq, rollout, "--checkpoint-freq",
                                              notify if options.checkpoint_freq is not None else None)
         config = run_config(request, model, eval_freq, options.eval_episodes, checkpoint_freq,
-                            options.track_pairs, options.variant, check_splits(options.eval_splits))
-        run_dir = runs.run_dir_of(options.run_dir, config["algo"], request.task, request.seed,
-                                  options.variant)
+                            options.track_pairs, variant, check_splits(options.eval_splits))
+        run_dir = runs.run_dir_of(options.run_dir, config["algo"], request.task, request.seed, variant)
         prepare_run_dir(run_dir, options.overwrite)
         runs.write_config(run_dir, config)
         return cls._build(request, config, run_dir, device, not options.no_progress_bar, model=model)
@@ -448,15 +492,16 @@ class Experiment:
             model = build_model(request, device)
             for name in (EVALUATIONS_FILE, PROGRESS_FILE):
                 (run_dir / name).unlink(missing_ok=True)
-        rollout = rollout_size(config["hyperparams"]["train_freq"], request.n_envs)
+        rollout = 1 if request.dataset is not None else rollout_size(config["hyperparams"]["train_freq"],
+                                                                      request.n_envs)
         if options.timesteps is not None:
             request.n_timesteps = whole_rollouts(options.timesteps, rollout, "--timesteps", notify)
         if request.n_timesteps <= done and (state is None or state.is_complete):
-            raise ConfigError(f"run {run_dir} is complete at {done:,} env steps; pass --timesteps with a "
-                              f"larger total to extend it")
+            raise ConfigError(f"run {run_dir} is complete at {done:,} {request.clock}; pass --timesteps "
+                              f"with a larger total to extend it")
         if request.n_timesteps < done:
-            raise ConfigError(f"--timesteps {request.n_timesteps:,} is below the {done:,} env steps the run "
-                              f"has done")
+            raise ConfigError(f"--timesteps {request.n_timesteps:,} is below the {done:,} {request.clock} "
+                              f"the run has done")
         if options.checkpoint_freq is not None:
             freq = options.checkpoint_freq and whole_rollouts(options.checkpoint_freq, rollout,
                                                               "--checkpoint-freq", notify)
@@ -528,10 +573,7 @@ class Experiment:
                 with warnings.catch_warnings():  # SB3's progress bar uses tqdm.rich,
                                                  # which warns that it is experimental
                     warnings.simplefilter("ignore", TqdmExperimentalWarning)
-                    model.learn(total - model.num_timesteps,
-                                callback=[self.evaluation, self.support, self.checkpointer],
-                                progress_bar=self.progress_bar,
-                                reset_num_timesteps=self.resumed_from is None)
+                    self._train(total - model.num_timesteps)
             except TrainingDivergedError as error:
                 return self._diverged(error)
             except Exception as error:
@@ -550,6 +592,21 @@ class Experiment:
         model.save(run_dir / MODEL_FILE)
         write_run_state(run_dir, COMPLETE, model.num_timesteps, total)
         return Outcome(COMPLETE, model.num_timesteps, total, seconds, self.evaluation.last_results)
+
+    def _train(self, steps: int) -> None:
+        """``learn()`` online; offline, ``learn_offline()`` on the buffer holding the dataset, whose
+        states are the run's training support (no rollout visits any other)."""
+        model, fresh = self.model, self.resumed_from is None
+        if self.request.dataset is None:
+            model.learn(steps, callback=[self.evaluation, self.support, self.checkpointer],
+                        progress_bar=self.progress_bar, reset_num_timesteps=fresh)
+            return
+        if fresh:
+            self.support.record_states(model.replay_buffer.stored_states(),
+                                       self.request.task.train.grid_size)
+        model.learn_offline(steps, callback=[self.evaluation, self.checkpointer],
+                            progress_bar=self.progress_bar, reset_num_timesteps=fresh)
+        self.support.save()
 
     def _diverged(self, error: TrainingDivergedError) -> Outcome:
         """A run whose loss became non-finite: marked failed, pointing to its last finite checkpoint.

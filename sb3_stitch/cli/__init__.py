@@ -8,6 +8,8 @@ Commands (``sb3-stitch COMMAND --help`` lists every option with its default):
 - ``eval RUN_DIR``: success on the train and test splits, and the gap.
 - ``record RUN_DIR``: one episode as a GIF.
 - ``play``: the keyboard game (the options of ``box-moving-play``).
+- ``dataset TASK``: an offline dataset of a task's train split (expert, noisy or explore episodes of
+  the exact planner), in Minari's format, for ``train --dataset``.
 - ``tasks``: the paper's task ids, with their regime, grid, boxes and gymnasium ids.
 - ``runs ROOT``: the run directories under ROOT, with their state, env steps and last success.
 - ``sweep SPEC.yml``: a grid of ``train`` runs (``zoo_configs/sweeps/``) on Ray, locally or on a cluster.
@@ -21,6 +23,7 @@ import sys
 from collections.abc import Sequence
 
 from envs import play as box_moving_play
+from sb3_stitch.cli.dataset import add_dataset_arguments, run_dataset
 from sb3_stitch.cli.evaluate import add_eval_arguments, add_record_arguments, run_eval, run_record
 from sb3_stitch.cli.listing import add_runs_arguments, add_tasks_arguments, run_runs, run_tasks
 from sb3_stitch.cli.sweep import add_sweep_arguments, run_sweep_command
@@ -38,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
         ("train", "train an algorithm on a task into a run directory", add_train_arguments, run_train),
         ("eval", "evaluate a run on the train and test splits", add_eval_arguments, run_eval),
         ("record", "write one episode of a run as a GIF", add_record_arguments, run_record),
+        ("dataset", "generate an offline dataset of a task's train split with the exact planner",
+         add_dataset_arguments, run_dataset),
         ("tasks", "list the paper's task ids", add_tasks_arguments, run_tasks),
         ("runs", "list the run directories under a folder", add_runs_arguments, run_runs),
         ("sweep", "run a grid of train runs on this machine or a Ray cluster", add_sweep_arguments,

@@ -100,6 +100,11 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--variant", default=DEFAULTS.variant, type=variant_name,
                         help="name of this set of --params: runs go to <run-dir>/<algo>/<task-id>/<variant>/"
                              "seed_<seed>/ and analysis keeps variants apart")
+    parser.add_argument("--dataset", type=Path, default=DEFAULTS.dataset, metavar="DIR",
+                        help="train offline on this dataset (sb3-stitch dataset), with no env step: "
+                             "--timesteps, --eval-freq and --checkpoint-freq then count gradient updates "
+                             "(None: as many as the config's online run); the variant defaults to "
+                             "offline_<kind>")
     parser.add_argument("--no-progress-bar", action="store_true", help="no progress bar (logs, sweeps)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     return parser
@@ -150,24 +155,27 @@ def train(options: TrainOptions, console: Console | None = None) -> int:
 
 def _start_line(experiment: Experiment) -> str:
     request, total = experiment.request, experiment.request.n_timesteps
+    clock = request.clock
     if experiment.resumed_from is None:
-        return (f"Training {experiment.title} for {total:,} env steps ({request.n_envs} envs; config "
+        where = f"on dataset {request.dataset}" if request.dataset is not None else f"{request.n_envs} envs"
+        return (f"Training {experiment.title} for {total:,} {clock} ({where}; config "
                 f"{request.conf} [{request.section}]) into {experiment.run_dir}")
     return (f"Resuming {experiment.title} in {experiment.run_dir} from its checkpoint at "
-            f"{experiment.model.num_timesteps:,} env steps, to {total:,}")
+            f"{experiment.model.num_timesteps:,} {clock}, to {total:,}")
 
 
 def _report(experiment: Experiment, outcome: Outcome, signals: StopOnSignals, say, console: Console) -> int:
     """The outcome's lines and exit status."""
     run_dir = experiment.run_dir
     if outcome.state == COMPLETE:
-        print_results(outcome.results, f"{experiment.title}: {outcome.num_timesteps:,} env steps in "
-                                       f"{outcome.seconds:.0f} s", console)
+        print_results(outcome.results, f"{experiment.title}: {outcome.num_timesteps:,} "
+                                       f"{experiment.request.clock} in {outcome.seconds:.0f} s", console)
         say(f"Run directory: {run_dir}")
         return 0
     if outcome.state == FAILED:
         return report_error("train", f"{outcome.error}. Train again with a changed config (e.g. --params "
                                      f"learning_rate=...) and --overwrite, or into another --run-dir")
-    say(f"Stopped by {signals.name} at {outcome.num_timesteps:,} of {outcome.n_timesteps:,} env steps. "
+    say(f"Stopped by {signals.name} at {outcome.num_timesteps:,} of {outcome.n_timesteps:,} "
+        f"{experiment.request.clock}. "
         f"Resume with: sb3-stitch train --resume {run_dir}")
     return signals.exit_status

@@ -345,6 +345,11 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
         state.update(_compute_reward=None, _goal_key=None, _achieved_key=None)
         return state
 
+    def stored_states(self) -> dict[str, np.ndarray]:
+        """Every stored state, ``{key: (n_states, *shape)}`` in slot order (e.g. a dataset's support)."""
+        stored = self._step >= 0
+        return {key: self._field(key)[stored] for key in self._layout.fields}
+
     def _field(self, key: str) -> np.ndarray:
         """View ``(n_envs * T, *shape)`` of one observation key over all slots."""
         return self._layout.field(self._rows, key)

@@ -119,7 +119,7 @@ def write_dataset(path: str | Path, info: DatasetInfo, batches: Iterable[Episode
     ``truncations``), but as contiguous datasets: Minari's own writer makes every tiny episode array
     resizable and chunked, which for short episodes took 4x the disk and twice the time.
     """
-    path = check_new_dataset_dir(path)
+    path = check_new_dataset_dir(path).absolute()  # Minari's size count joins relative paths twice
     minari = _minari()
     import h5py
     from minari.dataset.minari_storage import MinariStorage

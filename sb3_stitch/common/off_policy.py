@@ -25,8 +25,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.vec_env import VecEnv
+from tqdm.auto import tqdm
 
-from sb3_stitch.common.buffers import GOAL_SOURCES, GoalRelabelingReplayBuffer, GoalReplaySamples
+from sb3_stitch.common.buffers import (GOAL_SOURCES, GoalRelabelingReplayBuffer, GoalReplaySamples,
+                                      buffer_size_for)
+from sb3_stitch.common.datasets import Episodes, fill_buffer, read_dataset
 from sb3_stitch.common.policies import GoalConditionedPolicy
 from sb3_stitch.common.spaces import check_goal_observation, check_goal_spaces
 from sb3_stitch.config import check_finite, constructor_parameters
@@ -195,8 +198,17 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         # function reaches it without being stored in replay_buffer_kwargs, which are saved.
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
+        self.replay_buffer = self._make_replay_buffer()
+        if "target_critic" in constructor_parameters(self.policy_class):
+            # Built only where the loss reads it (see uses_target_network).
+            self.policy_kwargs = {**self.policy_kwargs, "target_critic": self.uses_target_network}
+        super()._setup_model()
+        self._create_aliases()
+
+    def _make_replay_buffer(self) -> GoalRelabelingReplayBuffer:
+        """An empty buffer of ``buffer_size`` slots with this algorithm's goal mixture and MC returns."""
         compute_reward, goal_key = reward_functions(self.env)
-        self.replay_buffer = GoalRelabelingReplayBuffer(
+        return GoalRelabelingReplayBuffer(
             self.buffer_size,
             self.observation_space,
             self.action_space,
@@ -207,11 +219,6 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
             **{**self.replay_buffer_kwargs, "goal_mixture": self.goal_mixture, "gamma": self.gamma,
                "compute_mc_returns": self.needs_mc_returns},
         )
-        if "target_critic" in constructor_parameters(self.policy_class):
-            # Built only where the loss reads it (see uses_target_network).
-            self.policy_kwargs = {**self.policy_kwargs, "target_critic": self.uses_target_network}
-        super()._setup_model()
-        self._create_aliases()
 
     @property
     def needs_mc_returns(self) -> bool:
@@ -352,6 +359,78 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         self.stop_requested = False
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps,
                              progress_bar)
+
+    # ------------------------------------------------------------------------ offline training
+    def load_dataset(self, dataset: str | os.PathLike | Episodes) -> None:
+        """Replace the replay buffer by one holding exactly ``dataset`` (a dataset directory or episodes).
+
+        The buffer is rebuilt to the dataset's size (``buffer_size`` follows), with this algorithm's goal
+        mixture and, where the loss reads them (:attr:`needs_mc_returns`), Monte-Carlo returns, which the
+        buffer computes at sample time from the stored episodes. One vectorised write stores them all.
+        """
+        if not isinstance(dataset, Episodes):
+            dataset = read_dataset(dataset).episodes
+        self.buffer_size = buffer_size_for(dataset.lengths, self.n_envs)
+        self.replay_buffer = self._make_replay_buffer()
+        fill_buffer(self.replay_buffer, dataset)
+
+    def learn_offline(self, n_updates: int, dataset: str | os.PathLike | Episodes | None = None,
+                      callback: MaybeCallback = None, log_interval: int | None = None,
+                      tb_log_name: str = "offline", reset_num_timesteps: bool = True,
+                      progress_bar: bool = False):
+        """Train ``n_updates`` gradient updates on a fixed dataset, with no env step.
+
+        The clock is updates: ``num_timesteps`` counts them (and so does ``time/total_timesteps`` in the
+        log, ``time/fps`` being updates per second), so callbacks, evaluations and checkpoints are
+        scheduled in updates exactly as online runs schedule them in env steps. Updates come in phases of
+        ``gradient_steps``, the place of an online rollout: before each phase callbacks see a rollout
+        start (the safe point where evaluations, checkpoints and :meth:`request_stop` act), after it one
+        ``on_step`` and a rollout end. Frequencies that SB3 callbacks count per env (e.g.
+        :class:`~sb3_stitch.common.evaluation.StitchingEvalCallback`'s ``eval_freq``) are in updates
+        when the model's env has one env, as in the offline runs of :mod:`sb3_stitch.experiment`.
+
+        Parameters
+        ----------
+        n_updates : int
+            Gradient updates to perform (the total, counted from the current one without
+            ``reset_num_timesteps``).
+        dataset : path or Episodes, optional
+            Loaded into the replay buffer first (:meth:`load_dataset`); None trains on the buffer as it
+            is (a resumed run's, or one filled before).
+        callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar
+            As in :meth:`learn`; ``log_interval=None`` logs one row per phase, an integer every that
+            many phases.
+        """
+        if isinstance(n_updates, bool) or not isinstance(n_updates, (int, np.integer)) or n_updates < 0:
+            raise ValueError(f"n_updates must be a non-negative integer, got {n_updates!r}")
+        if self.gradient_steps < 1:
+            raise ConfigError(f"learn_offline runs updates in phases of gradient_steps, which must be a "
+                              f"positive integer, got {self.gradient_steps}")
+        if dataset is not None:
+            self.load_dataset(dataset)
+        if self.replay_buffer.size() == 0:
+            raise ValueError("the replay buffer is empty: pass dataset= (a directory written by "
+                             "`sb3-stitch dataset`) to learn_offline")
+        self.stop_requested = False
+        total, callback = self._setup_learn(n_updates, callback, reset_num_timesteps, tb_log_name)
+        callback.on_training_start(locals(), globals())
+        phases = 0
+        with tqdm(total=total, initial=self.num_timesteps, unit="updates", disable=not progress_bar) as bar:
+            while self.num_timesteps < total and not self.stop_requested:
+                callback.on_rollout_start()  # the safe point, as at an online rollout's start
+                updates = min(self.gradient_steps, total - self.num_timesteps)
+                self.train(gradient_steps=updates, batch_size=self.batch_size)
+                self.num_timesteps += updates
+                bar.update(updates)
+                phases += 1
+                callback.update_locals(locals())
+                if not callback.on_step():
+                    break
+                callback.on_rollout_end()
+                if log_interval is None or phases % log_interval == 0:
+                    self.dump_logs()
+        callback.on_training_end()
+        return self
 
     def collect_rollouts(self, env: VecEnv, callback: BaseCallback, train_freq: TrainFreq, replay_buffer,
                          action_noise=None, learning_starts: int = 0,

@@ -14,6 +14,7 @@ full, so the per-step work is a copy plus a loop over the (few) episodes that ju
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -82,11 +83,24 @@ class SupportTracker(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
+        self.save()
+
+    def record_states(self, observations: Mapping[str, np.ndarray], grid_size: int) -> None:
+        """Count states that no rollout visited: an offline run's dataset, its whole training support."""
+        if self.support is None:
+            self.support = SupportIndex(grid_size, track_pairs=self.track_pairs)
+        obs = np.asarray(observations["observation"])
+        self._add(obs, np.asarray(observations["desired_goal"]) if self.track_pairs else None)
+
+    def save(self) -> Path | None:
+        """Write the index to ``run_dir`` (nothing without one); returns the file written."""
         self.flush()
-        if self.run_dir is not None:
-            path = self.support.save(self.run_dir)
-            if self.verbose:
-                print(f"Saved the training support ({len(self.support)} states) to {path}")
+        if self.run_dir is None:
+            return None
+        path = self.support.save(self.run_dir)
+        if self.verbose:
+            print(f"Saved the training support ({len(self.support)} states) to {path}")
+        return path
 
     def _record(self, observations: Any) -> None:
         is_dict = isinstance(observations, dict)
