@@ -39,4 +39,5 @@ class TrainingDivergedError(FloatingPointError):
     """Training produced a non-finite loss: the run stops rather than finish with NaN weights."""
 
 
-__all__ = ["CheckpointError", "ConfigError", "DatasetError", "SpecError", "TaskError", "TrainingDivergedError"]
+__all__ = ["CheckpointError", "ConfigError", "DatasetError", "SpecError", "TaskError",
+           "TrainingDivergedError"]

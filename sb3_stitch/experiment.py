@@ -86,8 +86,8 @@ class TrainOptions:
     every evaluation and every :data:`CHECKPOINT_INTERVAL_S` seconds; ``conf``: the shipped config of
     ``algo`` at ``scale`` and ``critic``). ``params`` are ``KEY=VALUE`` overrides as ``--params`` takes
     them. ``dataset`` makes the run offline (see the module docstring); its variant defaults to
-    ``offline_<kind>``. ``resume`` names a run directory to continue with its stored config: the other fields then
-    keep their defaults, except those of :data:`RESUME_OPTIONS`.
+    ``offline_<kind>``. ``resume`` names a run directory to continue with its stored config: the other
+    fields then keep their defaults, except those of :data:`RESUME_OPTIONS`.
     """
 
     algo: str = "gcdqn"
@@ -241,7 +241,8 @@ def resolve(options: TrainOptions) -> TrainRequest:
     task, conf, name, section = resolve_section(options)
     hyperparams = {"policy": section.get("policy", "MultiInputPolicy"), **model_kwargs(section)}
     n_envs, n_timesteps = int(section.get("n_envs", 1)), int(section["n_timesteps"])
-    if options.dataset is not None:
+    dataset = None if options.dataset is None else Path(options.dataset).absolute()  # resumable from anywhere
+    if dataset is not None:
         check_dataset_task(read_info(options.dataset), task, options.dataset)
         if options.timesteps is not None:
             n_timesteps = options.timesteps
@@ -250,7 +251,7 @@ def resolve(options: TrainOptions) -> TrainRequest:
             n_timesteps = rollouts * int(hyperparams.get("gradient_steps", 100))
         n_envs = 1  # never stepped: one env gives the model its spaces and reward, and the clock its unit
     return TrainRequest(options.algo, ALGORITHMS[options.algo], task, conf, name, hyperparams, n_envs,
-                        n_timesteps, options.seed, None if options.dataset is None else options.dataset.absolute())
+                        n_timesteps, options.seed, dataset)
 
 
 def offline_variant(options: TrainOptions) -> str | None:

@@ -60,10 +60,12 @@ def test_every_transition_is_one_the_env_produces_from_its_state_and_action(task
     episodes = episodes_of(task_id, kind)
     observations = episodes.observations
     state, following = transitions(episodes)
-    problem = problem_from_observations(observations["observation"][state], observations["desired_goal"][state])
+    problem = problem_from_observations(observations["observation"][state],
+                                        observations["desired_goal"][state])
     size = problem.grid_size
     core = BoxMovingCore(len(state), DefaultGenerator(size))
-    core.load(np.arange(len(state)), Layout(problem.box, problem.target, problem.agent, None), problem.carrying)
+    core.load(np.arange(len(state)), Layout(problem.box, problem.target, problem.agent, None),
+              problem.carrying)
     result = core.step(episodes.actions)
     np.testing.assert_array_equal(core.observation(), observations["observation"][following])
     np.testing.assert_array_equal(result.reward, episodes.rewards)
@@ -184,7 +186,8 @@ def test_the_buffer_takes_a_dataset_in_one_write_and_samples_only_its_transition
     assert len(buffer.stored_states()["observation"]) == len(episode_rows(episodes))
     state, following = transitions(episodes)
     obs = episodes.observations["observation"]
-    known = {(obs[i].tobytes(), int(a), obs[j].tobytes()) for i, a, j in zip(state, episodes.actions, following)}
+    known = {(obs[i].tobytes(), int(a), obs[j].tobytes())
+             for i, a, j in zip(state, episodes.actions, following)}
     batch = buffer.sample(500)
     sampled = zip(batch.observations["observation"].numpy(), batch.actions.numpy()[:, 0],
                   batch.next_observations["observation"].numpy())

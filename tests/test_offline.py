@@ -119,7 +119,8 @@ def test_a_stopped_offline_run_resumes_to_the_same_result(dataset, conf, tmp_pat
     resumed = Experiment.prepare(TrainOptions(resume=experiment.run_dir, device="cpu", no_progress_bar=True))
     assert resumed.model.num_timesteps == 14 and resumed.model.replay_buffer.size() > 0
     assert resumed.run().state == COMPLETE
-    expected, actual = model_state(reference.run_dir / "model.zip"), model_state(experiment.run_dir / "model.zip")
+    expected = model_state(reference.run_dir / "model.zip")
+    actual = model_state(experiment.run_dir / "model.zip")
     assert expected.keys() == actual.keys()
     for key, value in expected.items():
         assert torch.equal(value, actual[key]) if torch.is_tensor(value) else value == actual[key], key
@@ -156,7 +157,8 @@ def test_train_dataset_refuses_a_dataset_of_another_task_or_a_missing_one(datase
     base = ["train", "--conf", str(conf), "--run-dir", str(tmp_path), "--device", "cpu", "--timesteps", "4"]
     assert main([*base, "--dataset", str(dataset)]) == 2  # the default task, Quarters 4x4
     error = capsys.readouterr().err
-    assert "holds episodes of no_stitching-g3-b1, not of the run's task quarters-g4-b1 (4x4 grid, 1 boxes)" in error
+    assert ("holds episodes of no_stitching-g3-b1, not of the run's task quarters-g4-b1 (4x4 grid, "
+            "1 boxes)") in error
     assert main([*base, "--dataset", str(tmp_path / "missing")]) == 2
     assert "does not exist" in capsys.readouterr().err
     with pytest.raises(DatasetError, match="not of the run's task"):
