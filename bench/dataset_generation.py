@@ -85,7 +85,7 @@ def main() -> None:
                 for phase, n, wall, cpu in bench(task_id, kind, args.transitions, Path(root)):
                     table.add_row(task_id, kind, phase, f"{n:,}", f"{wall:.1f}", f"{cpu:.1f}",
                                   f"{n / wall:,.0f}", f"{n / max(cpu, 1e-9):,.0f}")
-    Console().print(table)
+    Console(width=130).print(table)
 
 
 if __name__ == "__main__":
