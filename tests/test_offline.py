@@ -62,16 +62,17 @@ def test_every_agent_trains_offline_without_an_env_step(algo, kwargs, dataset, o
 
 @pytest.mark.slow
 def test_offline_gcdqn_learns_the_train_split_from_a_fixed_dataset(one_torch_thread):
-    """GCDQN-TD on 1,000 uniformly random episodes of Quarters 4x4 (1 box): 1,500 updates reach most
-    train episodes. (On expert episodes alone the same budget learns nothing: the critic never sees
-    the actions the planner does not take, the offline-RL problem the datasets are there to study.)"""
+    """GCDQN-TD on 1,000 uniformly random episodes of Quarters 4x4 (1 box): 1,250 updates solve most
+    train episodes (0.48 at 750 updates, 0.97 at 1,000 when measured). On expert episodes alone such
+    budgets learn nothing: the critic never sees the actions the planner does not take, the offline-RL
+    problem the datasets are there to study."""
     task = make_task("quarters", 4, 1)
     episodes = next(generate(task, "explore", 1000, seed=0))
     model = GCDQN("MultiInputPolicy", task.make_vec_env("train", n_envs=1, seed=0), target="td",
                   learning_rate=1e-3, tau=0.05, gradient_steps=250, seed=0,
                   policy_kwargs={"encoding": "onehot", "temperature_lr": 3e-3})
     untrained = evaluate_stitching(model, task, n_episodes=100, seed=1, splits=("train",))["train"].success
-    model.learn_offline(1500, dataset=episodes)
+    model.learn_offline(1250, dataset=episodes)
     trained = evaluate_stitching(model, task, n_episodes=100, seed=1, splits=("train",))["train"].success
     assert untrained < 0.2 and trained >= 0.6
 
