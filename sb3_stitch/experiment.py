@@ -326,6 +326,12 @@ def rollout_size(train_freq: Any, n_envs: int) -> int:
     return int(frequency if isinstance(frequency, int) else frequency[0]) * int(n_envs)
 
 
+def rounding_unit(request: TrainRequest, train_freq: Any) -> int:
+    """What budgets are rounded up to: a whole rollout online; 1 offline, whose phases of updates end
+    anywhere."""
+    return 1 if request.dataset is not None else rollout_size(train_freq, request.n_envs)
+
+
 def checkpoint_settings(freq: int) -> dict[str, Any]:
     """The ``checkpoint`` entry of ``config.yml``: env steps between checkpoints (0: none), wall-time
     bound."""
@@ -450,8 +456,7 @@ class Experiment:
         request = resolve(options)
         variant = offline_variant(options)
         model = build_model(request, device)
-        # An offline run's updates come in phases that end anywhere: only rollouts need rounding.
-        rollout = 1 if request.dataset is not None else rollout_size(model.train_freq, model.n_envs)
+        rollout = rounding_unit(request, model.train_freq)
         option = "--timesteps" if options.timesteps is not None else "n_timesteps"
         request.n_timesteps = whole_rollouts(request.n_timesteps, rollout, option, notify)
         eval_freq = options.eval_freq or max(request.n_timesteps // N_EVALUATIONS, 1)
@@ -493,8 +498,7 @@ class Experiment:
             model = build_model(request, device)
             for name in (EVALUATIONS_FILE, PROGRESS_FILE):
                 (run_dir / name).unlink(missing_ok=True)
-        rollout = 1 if request.dataset is not None else rollout_size(config["hyperparams"]["train_freq"],
-                                                                      request.n_envs)
+        rollout = rounding_unit(request, config["hyperparams"]["train_freq"])
         if options.timesteps is not None:
             request.n_timesteps = whole_rollouts(options.timesteps, rollout, "--timesteps", notify)
         if request.n_timesteps <= done and (state is None or state.is_complete):
