@@ -19,7 +19,7 @@ from envs.core import BoxMovingCore
 from envs.generators import DefaultGenerator, Layout, QuartersGenerator
 from sb3_stitch.cli import main
 from sb3_stitch.common.buffers import GoalRelabelingReplayBuffer, buffer_size_for
-from sb3_stitch.common.datasets import KINDS, DatasetInfo, fill_buffer, read_dataset
+from sb3_stitch.common.datasets import KINDS, DatasetInfo, fill_buffer, read_dataset, write_dataset
 from sb3_stitch.errors import DatasetError
 
 TASKS = ("quarters-g4-b1", "quarters-g6-b2-filtered", "few_to_many-g4-b3-m1")
@@ -199,3 +199,18 @@ def test_the_buffer_takes_a_dataset_in_one_write_and_samples_only_its_transition
                                        compute_reward=env.compute_reward)
     with pytest.raises(ValueError, match="build it with buffer_size >="):
         fill_buffer(small, episodes)
+
+
+def test_an_interrupted_write_leaves_no_dataset(tmp_path):
+    task = make_task("quarters", 4, 1)
+
+    def batches():
+        yield next(generate(task, "expert", 5))
+        raise KeyboardInterrupt
+
+    info = DatasetInfo(task.task_id, "expert", 0.0, 0, PLANNER_VERSION)
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset(tmp_path / "ds", info, batches())
+    assert not (tmp_path / "ds").exists()
+    with pytest.raises(DatasetError, match="does not exist"):
+        read_dataset(tmp_path / "ds")

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import shutil
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -118,6 +120,9 @@ def write_dataset(path: str | Path, info: DatasetInfo, batches: Iterable[Episode
     ``observations`` group of one dataset per key, then ``actions``, ``rewards``, ``terminations`` and
     ``truncations``), but as contiguous datasets: Minari's own writer makes every tiny episode array
     resizable and chunked, which for short episodes took 4x the disk and twice the time.
+
+    The dataset is built in a hidden sibling directory and renamed to ``path`` once complete, so an
+    interrupted generation never leaves a dataset that reads as whole.
     """
     path = check_new_dataset_dir(path).absolute()  # Minari's size count joins relative paths twice
     minari = _minari()
@@ -126,12 +131,15 @@ def write_dataset(path: str | Path, info: DatasetInfo, batches: Iterable[Episode
 
     task = info.task
     env = task.make_env(info.split)
-    path.mkdir(parents=True)
-    storage = MinariStorage.new(path / DATA_DIR, observation_space=env.observation_space,
+    building = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    if building.exists():
+        shutil.rmtree(building)
+    building.mkdir(parents=True)
+    storage = MinariStorage.new(building / DATA_DIR, observation_space=env.observation_space,
                                 action_space=env.action_space, env_spec=_env_spec(task, info.split),
                                 data_format="hdf5")
     n_episodes = n_steps = 0
-    with h5py.File(path / DATA_DIR / HDF5_FILE, "a", track_order=True) as file:
+    with h5py.File(building / DATA_DIR / HDF5_FILE, "a", track_order=True) as file:
         for batch in batches:
             state_ends = np.cumsum(batch.lengths + 1).tolist()
             step_ends = np.cumsum(batch.lengths).tolist()
@@ -158,6 +166,7 @@ def write_dataset(path: str | Path, info: DatasetInfo, batches: Iterable[Episode
         "description": f"{info.kind} episodes of the {info.split} split of {info.task_id} (sb3-stitch)",
         METADATA_KEY: dataclasses.asdict(info),
     })
+    os.rename(building, path)
     return path
 
 
