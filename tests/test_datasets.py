@@ -211,6 +211,6 @@ def test_an_interrupted_write_leaves_no_dataset(tmp_path):
     info = DatasetInfo(task.task_id, "expert", 0.0, 0, PLANNER_VERSION)
     with pytest.raises(KeyboardInterrupt):
         write_dataset(tmp_path / "ds", info, batches())
-    assert not (tmp_path / "ds").exists()
+    assert not any(tmp_path.iterdir())  # neither the dataset nor its half-built sibling
     with pytest.raises(DatasetError, match="does not exist"):
         read_dataset(tmp_path / "ds")

@@ -126,7 +126,6 @@ def write_dataset(path: str | Path, info: DatasetInfo, batches: Iterable[Episode
     """
     path = check_new_dataset_dir(path).absolute()  # Minari's size count joins relative paths twice
     minari = _minari()
-    import h5py
     from minari.dataset.minari_storage import MinariStorage
 
     task = info.task
@@ -135,11 +134,32 @@ def write_dataset(path: str | Path, info: DatasetInfo, batches: Iterable[Episode
     if building.exists():
         shutil.rmtree(building)
     building.mkdir(parents=True)
-    storage = MinariStorage.new(building / DATA_DIR, observation_space=env.observation_space,
-                                action_space=env.action_space, env_spec=_env_spec(task, info.split),
-                                data_format="hdf5")
+    try:
+        storage = MinariStorage.new(building / DATA_DIR, observation_space=env.observation_space,
+                                    action_space=env.action_space, env_spec=_env_spec(task, info.split),
+                                    data_format="hdf5")
+        n_episodes, n_steps = _write_episodes(building / DATA_DIR / HDF5_FILE, batches)
+        storage.update_metadata({
+            "dataset_id": info.dataset_id, "minari_version": minari.__version__,
+            "total_episodes": n_episodes, "total_steps": n_steps, "dataset_size": storage.get_size(),
+            "algorithm_name": f"exact planner ({info.kind})",
+            "eval_env_spec": _env_spec(task, "test").to_json(),
+            "description": f"{info.kind} episodes of the {info.split} split of {info.task_id} (sb3-stitch)",
+            METADATA_KEY: dataclasses.asdict(info),
+        })
+    except BaseException:  # Ctrl-C included: nothing half-written stays behind
+        shutil.rmtree(building)
+        raise
+    os.rename(building, path)
+    return path
+
+
+def _write_episodes(file_path: Path, batches: Iterable[Episodes]) -> tuple[int, int]:
+    """Append every episode of ``batches`` to the HDF5 file in Minari's layout; (episodes, steps)."""
+    import h5py
+
     n_episodes = n_steps = 0
-    with h5py.File(building / DATA_DIR / HDF5_FILE, "a", track_order=True) as file:
+    with h5py.File(file_path, "a", track_order=True) as file:
         for batch in batches:
             state_ends = np.cumsum(batch.lengths + 1).tolist()
             step_ends = np.cumsum(batch.lengths).tolist()
@@ -158,16 +178,7 @@ def write_dataset(path: str | Path, info: DatasetInfo, batches: Iterable[Episode
                 group.create_dataset("truncations", data=last & ~batch.terminated[index])
                 n_episodes += 1
             n_steps += batch.n_transitions
-    storage.update_metadata({
-        "dataset_id": info.dataset_id, "minari_version": minari.__version__,
-        "total_episodes": n_episodes, "total_steps": n_steps, "dataset_size": storage.get_size(),
-        "algorithm_name": f"exact planner ({info.kind})",
-        "eval_env_spec": _env_spec(task, "test").to_json(),
-        "description": f"{info.kind} episodes of the {info.split} split of {info.task_id} (sb3-stitch)",
-        METADATA_KEY: dataclasses.asdict(info),
-    })
-    os.rename(building, path)
-    return path
+    return n_episodes, n_steps
 
 
 def read_info(path: str | Path) -> DatasetInfo:
