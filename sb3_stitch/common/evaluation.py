@@ -139,6 +139,9 @@ def evaluation_rows(results: dict[str, Any], timesteps: int) -> list[dict[str, A
 class StitchingEvalCallback(BaseCallback):
     """Evaluate train and test success every ``eval_freq`` env steps (per env) during ``learn()``.
 
+    Offline (:meth:`GoalConditionedAlgorithm.learn_offline`) the steps are gradient updates and the
+    rollout boundaries the starts of its update phases.
+
     Evaluations happen at rollout boundaries, the first after every ``eval_freq`` steps per env, and
     only when the weights changed since the previous one: an off-policy algorithm updates its weights
     only between rollouts, so evaluating mid-rollout would repeat the previous figures at a later
