@@ -27,7 +27,7 @@ from sb3_stitch.experiment import Experiment, TrainOptions
 
 TASK = make_task("no_stitching", grid_size=3, n_boxes=1)
 AGENTS = [("gcdqn", {"target": "td"}), ("gcdqn", {"target": "mc"}), ("clearning", {"target": "td"}),
-          ("clearning", {"target": "mc"}), ("crl", {}), ("cmd", {})]
+          ("clearning", {"target": "mc"}), ("crl", {}), ("cmd", {}), ("gcqrdqn", {}), ("gcbc", {})]
 
 
 @pytest.fixture(scope="module")
