@@ -3,8 +3,6 @@ layer (checkpointed, resumable exactly) and ``sb3-stitch train --dataset``."""
 
 from __future__ import annotations
 
-import io
-import zipfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -24,6 +22,7 @@ from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, read_run_state
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.errors import DatasetError
 from sb3_stitch.experiment import Experiment, TrainOptions
+from test_resume import flat_state
 
 TASK = make_task("no_stitching", grid_size=3, n_boxes=1)
 AGENTS = [("gcdqn", {"target": "td"}), ("gcdqn", {"target": "mc"}), ("clearning", {"target": "td"}),
@@ -77,25 +76,6 @@ def test_offline_gcdqn_learns_the_train_split_from_a_fixed_dataset(one_torch_thr
     assert untrained < 0.2 and trained >= 0.6
 
 
-def model_state(path: Path) -> dict[str, object]:
-    """Every tensor and number of the policy and of both optimizers in a model.zip, by path."""
-    archive, flat = zipfile.ZipFile(path), {}
-
-    def walk(value, prefix):
-        if isinstance(value, dict):
-            for key, item in value.items():
-                walk(item, f"{prefix}/{key}")
-        elif isinstance(value, (list, tuple)):
-            for i, item in enumerate(value):
-                walk(item, f"{prefix}/{i}")
-        else:
-            flat[prefix] = value
-
-    for name in ("policy.pth", "policy.optimizer.pth", "policy.temperature_optimizer.pth"):
-        walk(torch.load(io.BytesIO(archive.read(name)), weights_only=False), name)
-    return flat
-
-
 def test_a_stopped_offline_run_resumes_to_the_same_result(dataset, conf, tmp_path, one_torch_thread,
                                                           monkeypatch):
     options = TrainOptions(task="no_stitching", grid_size=3, n_boxes=1, conf=conf, dataset=dataset,
@@ -120,8 +100,8 @@ def test_a_stopped_offline_run_resumes_to_the_same_result(dataset, conf, tmp_pat
     resumed = Experiment.prepare(TrainOptions(resume=experiment.run_dir, device="cpu", no_progress_bar=True))
     assert resumed.model.num_timesteps == 14 and resumed.model.replay_buffer.size() > 0
     assert resumed.run().state == COMPLETE
-    expected = model_state(reference.run_dir / "model.zip")
-    actual = model_state(experiment.run_dir / "model.zip")
+    expected = flat_state(reference.run_dir / "model.zip")
+    actual = flat_state(experiment.run_dir / "model.zip")
     assert expected.keys() == actual.keys()
     for key, value in expected.items():
         assert torch.equal(value, actual[key]) if torch.is_tensor(value) else value == actual[key], key
