@@ -267,6 +267,29 @@ def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsy
     assert f"run directories: {tmp_path / 'out'}/<algo>/<task>/<variant>/seed_<seed>" in out
 
 
+def test_a_diverged_trial_is_neither_resumed_nor_restarted(conf, tmp_path, capsys, monkeypatch):
+    """Its resume would repeat the diverging updates (the run keeps its config): the dry run says so, and
+    the trial fails at once with what to do, never training (the sweep reports it with that message)."""
+    from sb3_stitch.common.run_state import FAILED
+    from sb3_stitch.sweep.trial import DIVERGED, TrialError, planned_action, run_trial
+
+    monkeypatch.setenv("COLUMNS", "400")
+    spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
+    trial = load_spec(spec, out=tmp_path / "out").trials[0]
+    trial.run_dir.mkdir(parents=True)
+    (trial.run_dir / "config.yml").write_text("algo: gcdqn_td\n")
+    state = write_run_state(trial.run_dir, FAILED, 200, 400,
+                            error="TrainingDivergedError: training diverged: mean loss nan")
+    assert planned_action(trial.run_dir, state) == DIVERGED
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
+    assert "4 trials (0 to skip, 0 to resume, 3 to start, 1 diverged)" in capsys.readouterr().out
+    with pytest.raises(TrialError, match="neither resumes nor restarts a diverged trial"):
+        run_trial(trial.options, trial.run_dir)
+    assert read_run_state(trial.run_dir).num_timesteps == 200  # nothing trained
+    other = write_run_state(trial.run_dir, FAILED, 200, 400, error="RuntimeError: a worker died")
+    assert planned_action(trial.run_dir, other) == "resume"  # any other failure is resumed as before
+
+
 # --------------------------------------------------------------------------------------- local Ray
 def test_a_sweep_runs_resumes_and_skips_on_local_ray(conf, tmp_path, monkeypatch, capsys):
     """An interrupted trial resumes, new ones start, and a second --resume runs nothing."""

@@ -63,9 +63,9 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     from sb3_stitch.common.run_state import read_run_state
     from sb3_stitch.sweep.progress import (TrialProgress, format_duration, read_progress, time_left,
                                            time_left_summary)
-    from sb3_stitch.sweep.trial import RESUME, SKIP, START, planned_action
+    from sb3_stitch.sweep.trial import DIVERGED, RESUME, SKIP, START, planned_action
 
-    rows, progress, counts = [], [], {SKIP: 0, RESUME: 0, START: 0, "unreadable": 0}
+    rows, progress, counts = [], [], {SKIP: 0, RESUME: 0, START: 0, DIVERGED: 0, "unreadable": 0}
     for trial in sweep.trials:
         try:
             state = read_run_state(trial.run_dir)
@@ -78,12 +78,13 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
         counts[action] += 1
         rows.append((trial, action, detail))
         progress.append(info)
-    # The sweep stops on an unreadable trial rather than training it: it has no time left to give.
-    left = [None if action == "unreadable" else seconds
+    # The sweep trains neither an unreadable trial (it stops) nor a diverged one: no time left to give.
+    left = [None if action in ("unreadable", DIVERGED) else seconds
             for (_, action, _), seconds in zip(rows, time_left(sweep.trials, progress))]
     summary = ", ".join(f"{counts[action]} to {action}" for action in (SKIP, RESUME, START))
-    if counts["unreadable"]:
-        summary += f", {counts['unreadable']} unreadable"
+    for action in (DIVERGED, "unreadable"):
+        if counts[action]:
+            summary += f", {counts[action]} {action}"
     # Each run directory is <out>/<algo>/<task>/<variant>/seed_<seed>: said once in the caption rather than
     # in a column that repeats the other four and folds over several lines in a terminal.
     table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials ({summary})",

@@ -30,7 +30,8 @@ from sb3_stitch.common.run_state import COMPLETE, read_run_state
 from sb3_stitch.layout import CONFIG_FILE
 from sb3_stitch.signals import STOP_SIGNALS
 from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left, time_left_summary
-from sb3_stitch.sweep.trial import SKIP, attempts_so_far, planned_action, run_trial
+from sb3_stitch.sweep.trial import (DIVERGED, DIVERGED_TRIAL_HINT, SKIP, attempts_so_far, planned_action,
+                                    run_trial)
 
 if TYPE_CHECKING:
     from sb3_stitch.experiment import TrainOptions
@@ -133,8 +134,13 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
     result = SweepResult()
     todo: list[Trial] = []
     for trial in sweep.trials:
-        if planned_action(trial.run_dir, read_run_state(trial.run_dir)) == SKIP:
+        state = read_run_state(trial.run_dir)
+        action = planned_action(trial.run_dir, state)
+        if action == SKIP:
             result.states[trial.name] = "skipped"
+        elif action == DIVERGED:  # reported as the failure it is, without a process to find that out
+            result.states[trial.name] = "failed"
+            result.errors[trial.name] = f"{trial.run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}"
         else:
             todo.append(trial)
     init_ray(address)

@@ -20,10 +20,13 @@ from sb3_stitch.common.evaluation import SplitResult
 from sb3_stitch.common.run_state import (FAILED, INTERRUPTED, RUNNING, RunState, read_run_state,
                                          write_run_state)
 from sb3_stitch.errors import ConfigError
-from sb3_stitch.experiment import Experiment, Outcome, TrainOptions
+from sb3_stitch.experiment import Experiment, Outcome, TrainOptions, diverged
 from sb3_stitch.layout import CHECKPOINT_DIR, CONFIG_FILE
 
-SKIP, RESUME, START = "skip", "resume", "start"
+SKIP, RESUME, START, DIVERGED = "skip", "resume", "start", "diverged"
+# A diverged trial's resume would repeat its diverging updates exactly (its config is the run's).
+DIVERGED_TRIAL_HINT = ("a sweep neither resumes nor restarts a diverged trial: change its settings in the spec "
+                       "(a new variant is a new trial), or delete its run directory to run it again")
 
 
 class TrialError(RuntimeError):
@@ -46,12 +49,15 @@ def attempts_so_far(run_dir: str | os.PathLike) -> int:
 def planned_action(run_dir: str | os.PathLike, state: RunState | None) -> str:
     """What a sweep does with a trial whose run directory holds ``state`` (its :func:`read_run_state`).
 
-    ``SKIP`` a complete run, ``RESUME`` a begun one (its ``config.yml`` exists: stopped, killed, failed
-    or older than run states), ``START`` the rest. The one rule behind :func:`run_trial`, the sweep's
-    choice of trials to launch and ``sweep --dry-run``.
+    ``SKIP`` a complete run, ``DIVERGED`` a run stopped by a non-finite loss (left as it is: see
+    :data:`DIVERGED_TRIAL_HINT`), ``RESUME`` a begun one (its ``config.yml`` exists: stopped, killed,
+    failed otherwise or older than run states), ``START`` the rest. The one rule behind
+    :func:`run_trial`, the sweep's choice of trials to launch and ``sweep --dry-run``.
     """
     if state is not None and state.is_complete:
         return SKIP
+    if diverged(state):
+        return DIVERGED
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
 
 
@@ -67,6 +73,8 @@ def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: in
     attempt = attempts_so_far(run_dir) + 1
     where = f"on {socket.gethostname()} (pid {os.getpid()})"
     action = planned_action(run_dir, state)
+    if action == DIVERGED:
+        raise TrialError(f"{run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}")
     if action == SKIP:
         return {"state": state.state, "num_timesteps": state.num_timesteps, "attempt": attempt - 1,
                 "host": socket.gethostname(), "pid": os.getpid(), "skipped": True}
