@@ -140,7 +140,8 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
             result.states[trial.name] = "skipped"
         elif action == DIVERGED:  # reported as the failure it is, without a process to find that out
             result.states[trial.name] = "failed"
-            result.errors[trial.name] = f"{trial.run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}"
+            result.errors[trial.name] = (f"{trial.run_dir}: the run is {state.describe()}; "
+                                         f"{DIVERGED_TRIAL_HINT}")
         else:
             todo.append(trial)
     init_ray(address)

@@ -25,8 +25,8 @@ from sb3_stitch.layout import CHECKPOINT_DIR, CONFIG_FILE
 
 SKIP, RESUME, START, DIVERGED = "skip", "resume", "start", "diverged"
 # A diverged trial's resume would repeat its diverging updates exactly (its config is the run's).
-DIVERGED_TRIAL_HINT = ("a sweep neither resumes nor restarts a diverged trial: change its settings in the spec "
-                       "(a new variant is a new trial), or delete its run directory to run it again")
+DIVERGED_TRIAL_HINT = ("a sweep neither resumes nor restarts a diverged trial: change its settings in the "
+                       "spec (a new variant is a new trial), or delete its run directory to run it again")
 
 
 class TrialError(RuntimeError):
