@@ -174,7 +174,7 @@ SUPPORT_COLUMNS = {
 }
 
 
-def _label(labels: pd.Series) -> str:
+def common_label(labels: pd.Series) -> str:
     """The seeds' common closed / open label, or ``mixed`` when they disagree."""
     return labels.iloc[0] if labels.nunique() == 1 else "mixed"
 
@@ -213,7 +213,7 @@ def support_table(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
         rows.append({
             "task": task, "algo": algo,
             "support_coverage": runs["support_coverage"].mean(),
-            "test_label": _label(runs["test_label"]),
+            "test_label": common_label(runs["test_label"]),
             "test_closed_fraction": runs["test_closed_fraction"].mean(),
             "success": success.mean(), "left_support": left.mean(),
             "failures_left": left[~success].mean(),

@@ -44,6 +44,7 @@ OUTCOMES = ("success, on support while solving", "success, left while solving",
             "failure, on support while solving", "failure, left while solving")
 OUTCOME_COLORS = dict(zip(OUTCOMES, ("#4c9f70", "#a6d8b4", "#8c8c8c", "#d1495b")))
 PANEL_SIZE = (4.5, 3.6)
+SPLIT_LABELS = {"train": "train", "test": "test", "gap": "gap (train - test)"}  # a series' label per split
 
 
 def save_figure(fig: Figure, path: str | Path) -> list[Path]:
@@ -670,5 +671,103 @@ def plot_value_vs_distance(table: pd.DataFrame, path: str | Path | None = None) 
             sns.boxplot(group, x="optimal_distance", y="value", color="C0", fliersize=2, ax=ax)
         ax.set(title=f"{name}: {spearman_title(group['optimal_distance'], group['value'])}",
                xlabel="optimal distance to the goal (steps)", ylabel="critic value")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def _interval(ax: Axes, x: pd.Series, rows: pd.DataFrame, color: tuple[float, float, float], label: str,
+              **kwargs) -> None:
+    """IQM points of ``rows`` at ``x``, joined by a line, with their 95% CIs as error bars."""
+    errors = np.stack([rows["iqm"] - rows["ci_low"], rows["ci_high"] - rows["iqm"]])
+    ax.errorbar(x, rows["iqm"], yerr=errors, color=color, marker="o", capsize=3, label=label, **kwargs)
+
+
+def plot_small_vs_big(summary: pd.DataFrame, small: str = "small", big: str = "big",
+                      path: str | Path | None = None) -> Figure:
+    """The paper's scaling figure: per agent, the final IQM with the ``small`` critic (x) against the
+    ``big`` one (y), 95% CIs as error bars both ways, one panel for test success and one for the gap.
+
+    Above the x = y line on test success (below it on the gap), the bigger critic stitched better.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        :func:`analysis.scaling.size_summary` (``critic`` holds the size); agents that lack either size
+        are left out.
+    """
+    _require(summary, ("algo", "critic", "split", "iqm", "ci_low", "ci_high"), "summary")
+    sizes = summary[summary["critic"].isin((small, big))].set_index(["split", "algo", "critic"])
+    algos = sorted(algo for algo, group in summary.groupby("algo") if {small, big} <= set(group["critic"]))
+    if not algos:
+        raise ValueError(f"no agent has records of both the {small!r} and the {big!r} critic")
+    palette = _palette(algos)
+    fig, axes = _panels(2, sharey=False)
+    for ax, (split, what) in zip(axes, (("test", "test success"), ("gap", "gap: train - test success"))):
+        for algo in algos:
+            x, y = sizes.loc[(split, algo, small)], sizes.loc[(split, algo, big)]
+            ax.errorbar(x["iqm"], y["iqm"], color=palette[algo], marker="o", capsize=3, label=algo,
+                        xerr=[[x["iqm"] - x["ci_low"]], [x["ci_high"] - x["iqm"]]],
+                        yerr=[[y["iqm"] - y["ci_low"]], [y["ci_high"] - y["iqm"]]])
+        low = -1.05 if split == "gap" else -0.05
+        ax.plot([low, 1.05], [low, 1.05], color="gray", linestyle=":", label=IDENTITY_LABEL)
+        ax.set(title=what, xlabel=f"{small} critic (IQM)", ylabel=f"{big} critic (IQM)", xlim=(low, 1.05),
+               ylim=(low, 1.05), aspect="equal")
+    _legend_of_all_panels(axes)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_capacity_curve(summary: pd.DataFrame, min_sizes: int = 3, path: str | Path | None = None) -> Figure:
+    """Final test success and gap (IQM, 95% CI error bars) against the critic's parameter count (log
+    scale), one panel per agent with at least ``min_sizes`` sizes: a curve, not two points.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        :func:`analysis.scaling.size_summary`, with its ``parameters`` column.
+    """
+    _require(summary, ("algo", "critic", "parameters", "split", "iqm", "ci_low", "ci_high"), "summary")
+    algos = sorted(algo for algo, group in summary.groupby("algo") if group["critic"].nunique() >= min_sizes)
+    if not algos:
+        raise ValueError(f"no agent has records of {min_sizes} critic sizes or more")
+    palette = dict(zip(("test", "gap"), sns.color_palette("colorblind", 2)))
+    fig, axes = _panels(len(algos))
+    for ax, algo in zip(axes, algos):
+        for split, color in palette.items():
+            rows = summary[(summary["algo"] == algo) & (summary["split"] == split)].sort_values("parameters")
+            _interval(ax, rows["parameters"], rows, color, SPLIT_LABELS[split])
+        ax.axhline(0, color="black", linewidth=0.8)
+        ax.set_xscale("log")
+        ax.set(title=algo, xlabel="critic parameters", ylabel="success (IQM)")
+    _legend_of_all_panels(axes)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_by_n_on_target(summary: pd.DataFrame, path: str | Path | None = None) -> Figure:
+    """Final train and test success and the gap (IQM, 95% CI error bars) against the boxes on their
+    targets in training, one panel per (grid size, agent): the paper's box-count figure, where a gap
+    that widens with more boxes on target is stitching getting harder.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        :func:`analysis.box_count.box_count_summary` (``grid_size`` and ``n_on_target`` columns).
+    """
+    _require(summary, ("algo", "grid_size", "n_on_target", "split", "iqm", "ci_low", "ci_high"), "summary")
+    panels = sorted(summary.groupby(["grid_size", "algo"]).groups)
+    palette = dict(zip(("train", "test", "gap"), sns.color_palette("colorblind", 3)))
+    fig, axes = _panels(len(panels))
+    counts = sorted(summary["n_on_target"].unique())
+    for ax, (grid_size, algo) in zip(axes, panels):
+        for split, color in palette.items():
+            rows = summary[(summary["algo"] == algo) & (summary["grid_size"] == grid_size)
+                           & (summary["split"] == split)].sort_values("n_on_target")
+            _interval(ax, rows["n_on_target"], rows, color, SPLIT_LABELS[split])
+        ax.axhline(0, color="black", linewidth=0.8)
+        ax.set_xticks(counts, [str(count) for count in counts])
+        ax.set(title=f"{algo}, {grid_size}x{grid_size}", xlabel="boxes on target in training",
+               ylabel="success (IQM)")
+    _legend_of_all_panels(axes)
     fig.tight_layout()
     return _finish(fig, path)

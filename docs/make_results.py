@@ -22,11 +22,13 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
+from analysis.box_count import box_count_summary, box_count_table
 from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, choose_settings, experiment_table,
                                   first_failures, length_table, support_table, tuning_table)
 from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
+from analysis.scaling import precision_check, scaling_table, size_summary
 from analysis.stats import final_summary, learning_curves, markdown_table
 from envs.tasks import FILTERED_SUFFIX
 from sb3_stitch.runs import DEFAULT_VARIANT
@@ -50,6 +52,8 @@ EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_lo
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
 QUARTERS_6X6 = "quarters-g6-b?-filtered"  # the records of issue 13, made with the training filter
+SCALING = "scaling_few_to_many_cpu"  # zoo_configs/sweeps/scaling_few_to_many_cpu.yml: issue 29
+BOX_COUNT = "box_count_few_to_many_cpu"  # zoo_configs/sweeps/box_count_few_to_many_cpu.yml: issue 31, part 2
 EPISODE_LENGTHS = "episode_lengths.csv"  # python -m analysis.horizon (docs/results.md gives the command)
 
 
@@ -224,10 +228,56 @@ def filter_block(name: str, roots: list[Path]) -> str:
     return experiment_block(name, [root for root in roots if agent_task(root) in unfiltered])
 
 
+SCALING_COLUMNS = {"algo": "agent", "critic": "critic", "parameters": "critic parameters",
+                   "train": "train success", "test": "test success", "gap": "gap (train - test)",
+                   "n_seeds": "seeds"}
+
+
+def scaling_block(name: str, roots: list[Path]) -> str:
+    """Success per critic size, small to big, with the critic's parameter count (``<name>_summary.csv``),
+    and the figures ``small_vs_big`` (the paper's: test success and gap, small against big, per agent)
+    and, once an agent has a middle size, ``capacity`` (test success and gap against parameters)."""
+    summary = size_summary(roots)
+    table = scaling_table(summary)
+    table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
+    out = figure_dir(name, roots)
+    if {"small", "big"} <= set(summary["critic"]):
+        plots.plot_small_vs_big(summary, path=out / "small_vs_big")
+    if summary.groupby("algo")["critic"].nunique().max() >= 3:
+        plots.plot_capacity_curve(summary, path=out / "capacity")
+    return markdown_table(one_task_less(table).rename(columns=SCALING_COLUMNS))
+
+
+def precision_block(name: str, roots: list[Path]) -> str:
+    """fp32 against bf16 per seed and IQM, with whether the difference is within seed noise
+    (``<name>.csv``)."""
+    table = precision_check(roots)
+    table.to_csv(sweep_dir(roots) / f"{name}.csv", index=False)
+    return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))
+
+
+BOX_COUNT_COLUMNS = {"algo": "agent", "grid_size": "grid", "n_boxes": "boxes",
+                     "n_on_target": "boxes on target in training", "train": "train success",
+                     "test": "test success", "gap": "gap (train - test)", "n_seeds": "seeds",
+                     "test_label": "test set-up", "test_closed_fraction": "test episodes closed",
+                     "support_coverage": "train support coverage"}
+
+
+def box_count_block(name: str, roots: list[Path]) -> str:
+    """Train, test and gap per agent and boxes on target (``<name>_summary.csv``), with each setting's
+    closed/open label and coverage, and the figure ``figures/<name>/by_n_on_target``."""
+    summary = box_count_summary(roots)
+    table = box_count_table(roots, summary)
+    table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
+    plots.plot_by_n_on_target(summary, path=figure_dir(name, roots) / "by_n_on_target")
+    return markdown_table(table[list(BOX_COUNT_COLUMNS)].rename(columns=BOX_COUNT_COLUMNS))
+
+
 # The drawers of the blocks, by the names the blocks give (Block.draw).
 DRAWERS = {"tuning": tuning_block, "choice": choice_block, "experiment": experiment_block,
            "filter": filter_block, "curves": curve_block, "support": support_block, "length": length_block,
-           "horizon": horizon_block}
+           "horizon": horizon_block, "scaling": scaling_block, "precision": precision_block,
+           "box_count": box_count_block}
 RECORDS_4X4, RECORDS_5X5 = f"*/{TASK_4X4}/default", f"*/{TASK_5X5}/default"
 RECORDS_EXACT = f"*/{QUARTERS_6X6}/default"
 RECORDS_UNFILTERED = "*/quarters-g6-b?/default"
@@ -259,6 +309,11 @@ BLOCKS = {
     "exact_horizon": Block("horizon", EXACT, EPISODE_LENGTHS),
     "exact_long": Block("curves", EXACT_LONG, RECORDS_EXACT, options=BOTH_SPLITS),
     "exact_long_horizon": Block("horizon", EXACT_LONG, EPISODE_LENGTHS),
+    # Issue 29: the big critic's records, the middle size's and the small-critic records of experiment 1.
+    "scaling": Block("scaling", SCALING, f"*/{TASK_4X4}/big",
+                     beside=((SCALING, f"*/{TASK_4X4}/middle"), (EXPERIMENTS, RECORDS_4X4))),
+    "scaling_precision": Block("precision", SCALING, f"*/{TASK_4X4}/check_*"),
+    "box_count": Block("box_count", BOX_COUNT, "*/*/default"),
 }
 
 
