@@ -115,8 +115,9 @@ def precision_check(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     df = df.assign(algo=df["run_dir"].map(lambda d: keys[d].algo),
                    precision=df["variant"].map(PRECISIONS))
     final = final_values(df[(df["metric"] == "success") & df["split"].isin(("train", "test"))])
+    final = final.assign(split=pd.Categorical(final["split"], categories=["train", "test"]))  # train first
     rows = []
-    for (task, algo, split), group in final.groupby(["task", "algo", "split"], sort=True):
+    for (task, algo, split), group in final.groupby(["task", "algo", "split"], sort=True, observed=True):
         row: dict[str, Any] = {"task": task, "algo": algo, "split": split}
         values = {precision: group[group["precision"] == precision].sort_values("seed")
                   for precision in PRECISIONS.values()}

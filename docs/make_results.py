@@ -245,7 +245,8 @@ def scaling_block(name: str, roots: list[Path]) -> str:
         plots.plot_small_vs_big(summary, path=out / "small_vs_big")
     if summary.groupby("algo")["critic"].nunique().max() >= 3:
         plots.plot_capacity_curve(summary, path=out / "capacity")
-    return markdown_table(one_task_less(table).rename(columns=SCALING_COLUMNS))
+    shown = table.assign(parameters=table["parameters"].map("{:,}".format))  # 17,631,244: digits grouped
+    return markdown_table(one_task_less(shown).rename(columns=SCALING_COLUMNS))
 
 
 def precision_block(name: str, roots: list[Path]) -> str:

@@ -67,3 +67,31 @@ def test_a_figure_the_records_no_longer_call_for_is_removed(make_results, monkey
     # Only the block's own folder is emptied: the other blocks' figures of the sweep stay.
     assert (figures / "exact_support" / "failure_causes.png").is_file()
     assert (figures / "exact" / "learning_curves.png").is_file()
+
+
+def test_every_block_has_its_markers_in_the_page(make_results):
+    """A block without records yet is skipped, so its markers are checked here rather than on rebuild."""
+    text = (DOCS / "results.md").read_text()
+    for name in make_results.BLOCKS:
+        assert f"<!-- results:{name} -->\n" in text and f"<!-- /results:{name} -->" in text, name
+
+
+def test_the_scaling_blocks_draw_the_big_critics_beside_the_committed_small_ones(make_results, monkeypatch):
+    from test_scaling import sized_record
+
+    sweep = make_results.RESULTS / make_results.SCALING
+    for seed in range(2):
+        for variant in ("big", "middle", "check_fp32", "check_bf16"):
+            sized_record(sweep, "crl", variant, seed, train=0.9, test=0.85 + 0.01 * seed)
+    monkeypatch.setattr(make_results, "BLOCKS", {name: make_results.BLOCKS[name]
+                                                 for name in ("scaling", "scaling_precision")})
+    assert make_results.main() == 0
+    page = make_results.DOCUMENT.read_text()
+    scaling = page.split("<!-- results:scaling -->")[1].split("<!-- /results:scaling -->")[0]
+    crl = [line.split(" | ")[1] for line in scaling.splitlines() if line.startswith("| crl |")]
+    assert crl == ["small", "middle", "big"]
+    assert "| gcdqn_td | small |" in scaling  # the other agents' small critics, before their big runs
+    precision = page.split("<!-- results:scaling_precision -->")[1]
+    assert "| crl | test | 0.850 | 0.860 | 0.850 | 0.860 |" in precision
+    figures = sweep / "figures" / "scaling"
+    assert (figures / "small_vs_big.png").is_file() and (figures / "capacity.png").is_file()
