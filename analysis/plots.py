@@ -45,6 +45,7 @@ OUTCOMES = ("success, on support while solving", "success, left while solving",
 OUTCOME_COLORS = dict(zip(OUTCOMES, ("#4c9f70", "#a6d8b4", "#8c8c8c", "#d1495b")))
 PANEL_SIZE = (4.5, 3.6)
 SPLIT_LABELS = {"train": "train", "test": "test", "gap": "gap (train - test)"}  # a series' label per split
+CURVE_SIZES = 3  # critic sizes an agent needs for a capacity curve: with two it is a pair of points
 
 
 def save_figure(fig: Figure, path: str | Path) -> list[Path]:
@@ -717,7 +718,8 @@ def plot_small_vs_big(summary: pd.DataFrame, small: str = "small", big: str = "b
     return _finish(fig, path)
 
 
-def plot_capacity_curve(summary: pd.DataFrame, min_sizes: int = 3, path: str | Path | None = None) -> Figure:
+def plot_capacity_curve(summary: pd.DataFrame, min_sizes: int = CURVE_SIZES,
+                        path: str | Path | None = None) -> Figure:
     """Final test success and gap (IQM, 95% CI error bars) against the critic's parameter count (log
     scale), one panel per agent with at least ``min_sizes`` sizes: a curve, not two points.
 

@@ -5,6 +5,7 @@ sizes the variants of ``zoo_configs/sweeps/scaling_few_to_many_cpu.yml`` that na
 ``big``); a run's size is its variant, or its critic label for the default variant, read from its
 :class:`analysis.runs.RunKey` (never from a folder name).
 
+- :func:`sized_runs`: the runs with their size and parameter count (what learning curves per size draw);
 - :func:`size_summary`: final IQM [95% CI] per (task, agent, size, split), with the parameter count;
 - :func:`scaling_table`: that summary laid out one row per (agent, size);
 - :func:`precision_check`: fp32 against bf16 per seed and IQM, and whether the difference is within
@@ -23,7 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis.runs import final_values, find_run_dirs, load_runs, read_analysis_config, run_key
+from analysis.runs import final_values, load_runs, read_analysis_config, run_key
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm, summarize
 from sb3_stitch.experiment import build_model, request_from_config
 from sb3_stitch.runs import DEFAULT_VARIANT
@@ -67,15 +68,14 @@ def sized_runs(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
                      parameters=df["run_dir"].map(parameters))
 
 
-def size_summary(records: str | Path | Iterable[str | Path], reps: int = DEFAULT_REPS,
-                 seed: int = DEFAULT_SEED) -> pd.DataFrame:
-    """Final success per (task, agent, size, split): IQM, 95% stratified bootstrap CI, seeds, parameters.
+def size_summary(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> pd.DataFrame:
+    """Final success per (task, agent, size, split) of :func:`sized_runs` ``df``: IQM, 95% stratified
+    bootstrap CI, seeds, parameters.
 
     Rows come per agent in order of parameter count, so a table or curve reads from small to big. Each
     size is one shape: seeds of a size whose critics differ are refused, as they could not share a point
     of the capacity curve.
     """
-    df = sized_runs(find_run_dirs(records))
     success = final_values(df[(df["metric"] == "success") & df["split"].isin(SPLITS)])
     shapes = success.groupby(["task", "algo", "critic"])["parameters"].nunique()
     if (shapes > 1).any():

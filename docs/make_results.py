@@ -28,7 +28,7 @@ from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, choose_settin
 from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
-from analysis.scaling import precision_check, scaling_table, size_summary
+from analysis.scaling import precision_check, scaling_table, size_summary, sized_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
 from envs.tasks import FILTERED_SUFFIX
 from sb3_stitch.runs import DEFAULT_VARIANT
@@ -235,15 +235,18 @@ SCALING_COLUMNS = {"algo": "agent", "critic": "critic", "parameters": "critic pa
 
 def scaling_block(name: str, roots: list[Path]) -> str:
     """Success per critic size, small to big, with the critic's parameter count (``<name>_summary.csv``),
-    and the figures ``small_vs_big`` (the paper's: test success and gap, small against big, per agent)
-    and, once an agent has a middle size, ``capacity`` (test success and gap against parameters)."""
-    summary = size_summary(roots)
+    and the figures ``learning_curves`` and ``boxes_on_target`` (one curve per agent and size),
+    ``small_vs_big`` (the paper's: test success and gap, small against big, per agent) and, once an
+    agent has a middle size, ``capacity`` (test success and gap against parameters)."""
+    runs = sized_runs(roots)
+    summary = size_summary(runs)
     table = scaling_table(summary)
     table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
     out = figure_dir(name, roots)
-    if {"small", "big"} <= set(summary["critic"]):
-        plots.plot_small_vs_big(summary, path=out / "small_vs_big")
-    if summary.groupby("algo")["critic"].nunique().max() >= 3:
+    plots.plot_learning_curves(runs, path=out / "learning_curves")
+    plots.plot_learning_curves(runs, metric="boxes_on_target", path=out / "boxes_on_target")
+    plots.plot_small_vs_big(summary, path=out / "small_vs_big")
+    if summary.groupby("algo")["critic"].nunique().max() >= plots.CURVE_SIZES:
         plots.plot_capacity_curve(summary, path=out / "capacity")
     shown = table.assign(parameters=table["parameters"].map("{:,}".format))  # 17,631,244: digits grouped
     return markdown_table(one_task_less(shown).rename(columns=SCALING_COLUMNS))

@@ -94,4 +94,5 @@ def test_the_scaling_blocks_draw_the_big_critics_beside_the_committed_small_ones
     precision = page.split("<!-- results:scaling_precision -->")[1]
     assert "| crl | test | 0.850 | 0.860 | 0.850 | 0.860 |" in precision
     figures = sweep / "figures" / "scaling"
-    assert (figures / "small_vs_big.png").is_file() and (figures / "capacity.png").is_file()
+    for figure in ("learning_curves", "boxes_on_target", "small_vs_big", "capacity"):
+        assert (figures / f"{figure}.png").is_file(), figure

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from analysis import plots
-from analysis.scaling import critic_parameters, precision_check, scaling_table, size_summary
+from analysis.scaling import critic_parameters, precision_check, scaling_table, size_summary, sized_runs
 from sb3_stitch.common.run_state import COMPLETE, write_run_state
 from sb3_stitch.experiment import build_model, request_from_config
 from sb3_stitch.runs import write_config
@@ -71,7 +71,7 @@ def sizes(tmp_path_factory) -> Path:
 
 
 def test_the_scaling_table_reads_small_to_big_with_parameter_counts(sizes):
-    summary = size_summary(sizes, reps=200)
+    summary = size_summary(sized_runs(sizes), reps=200)
     table = scaling_table(summary)
     assert list(table.columns) == ["task", "algo", "critic", "parameters", "train", "test", "gap", "n_seeds"]
     crl = table[table["algo"] == "crl"]
@@ -91,11 +91,11 @@ def test_seeds_of_one_size_with_different_critics_are_refused(tmp_path):
     config["hyperparams"]["policy_kwargs"]["net_arch"] = {**MIDDLE, "width": 128}
     write_config(run_dir, config)
     with pytest.raises(ValueError, match="size 'middle' have critics of 2 different parameter counts"):
-        size_summary(tmp_path, reps=50)
+        size_summary(sized_runs(tmp_path), reps=50)
 
 
 def test_the_figures_place_each_agent_at_its_sizes_iqms(sizes):
-    summary = size_summary(sizes, reps=200)
+    summary = size_summary(sized_runs(sizes), reps=200)
     fig = plots.plot_small_vs_big(summary)
     test_panel = fig.axes[0]
     (line,) = [bars.lines[0] for bars in test_panel.containers if bars.get_label() == "crl"]
