@@ -236,14 +236,19 @@ def resolve_section(options: TrainOptions) -> tuple[Task, Path, str, dict[str, A
     return task, Path(conf), name, section
 
 
-def resolve(options: TrainOptions) -> TrainRequest:
-    """Turn options into a checked request (ConfigError / ValueError naming what is wrong)."""
+def resolve(options: TrainOptions, dataset_made_later: bool = False) -> TrainRequest:
+    """Turn options into a checked request (ConfigError / ValueError naming what is wrong).
+
+    ``dataset_made_later``: ``options.dataset`` is one a sweep makes before its trials start, and checks
+    against the trial's task itself (:mod:`sb3_stitch.sweep.datasets`), so it need not exist yet.
+    """
     task, conf, name, section = resolve_section(options)
     hyperparams = {"policy": section.get("policy", "MultiInputPolicy"), **model_kwargs(section)}
     n_envs, n_timesteps = int(section.get("n_envs", 1)), int(section["n_timesteps"])
     dataset = None if options.dataset is None else Path(options.dataset).absolute()  # resumable from anywhere
     if dataset is not None:
-        check_dataset_task(read_info(options.dataset), task, options.dataset)
+        if not dataset_made_later:
+            check_dataset_task(read_info(options.dataset), task, options.dataset)
         if options.timesteps is not None:
             n_timesteps = options.timesteps
         else:  # the online run's updates: one phase of gradient_steps per rollout

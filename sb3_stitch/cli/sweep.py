@@ -88,13 +88,45 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     # in a column that repeats the other four and folds over several lines in a terminal.
     table = Table(title=f"sweep {sweep.name}: {len(sweep.trials)} trials ({summary})",
                   caption=f"run directories: {sweep.out}/<algo>/<task>/<variant>/seed_<seed>")
-    for column in ("#", "algo", "task", "variant", "seed", "action", "state", "time left"):
+    for column in ("#", "algo", "task", "variant", "seed", "budget", "action", "state", "time left"):
         table.add_column(column, overflow="fold")
     for i, ((trial, action, detail), seconds) in enumerate(zip(rows, left), 1):
-        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed), action, detail,
-                      format_duration(seconds))
+        table.add_row(str(i), trial.algo_label, trial.task_id, trial.variant, str(trial.seed),
+                      f"{trial.n_timesteps:,} {trial.clock}", action, detail, format_duration(seconds))
     console.print(table)
     console.print(time_left_summary(left, concurrency), markup=False, highlight=False, soft_wrap=True)
+    print_datasets(sweep, console)
+
+
+def print_datasets(sweep: Sweep, console: Console) -> None:
+    """The sweep's datasets, each there already or to be made first, with the command that makes it
+    (what the sweep itself runs), so that they can also be made ahead, one per core."""
+    if not sweep.datasets:
+        return
+    table = Table(title=f"datasets: {len(sweep.missing_datasets)} of {len(sweep.datasets)} to make before "
+                        f"the trials start")
+    for column in ("name", "task", "kind", "episodes", "epsilon", "seed", "path", "state"):
+        table.add_column(column, overflow="fold")
+    for dataset in sweep.datasets:
+        table.add_row(dataset.name, dataset.task_id, dataset.kind, f"{dataset.episodes:,}",
+                      f"{dataset.epsilon:g}", str(dataset.seed), str(dataset.path),
+                      "there" if dataset.exists else "to make")
+    console.print(table)
+    for dataset in sweep.missing_datasets:
+        console.print(dataset.command(), markup=False, highlight=False, soft_wrap=True)
+
+
+def make_datasets(sweep: Sweep, console: Console) -> None:
+    """Make the sweep's missing datasets, one after another, before any trial starts (the generator is
+    :mod:`analysis.datasets`'s, as ``sb3-stitch dataset`` runs it)."""
+    from analysis.datasets import make_dataset
+    from envs import task_from_id
+
+    for dataset in sweep.missing_datasets:
+        console.print(f"making dataset {dataset.path}: {dataset.command()}", markup=False, highlight=False,
+                      soft_wrap=True)
+        make_dataset(task_from_id(dataset.task_id), dataset.kind, dataset.episodes, dataset.path,
+                     dataset.epsilon if dataset.kind == "noisy" else None, dataset.seed, progress_bar=False)
 
 
 def summarize_sweep(out: Path, console: Console) -> None:
@@ -144,6 +176,10 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
         return report_error("sweep", f"{len(existing)} of the {len(sweep.trials)} trials already have run "
                                      f"directories under {out}; pass --resume to continue the sweep "
                                      f"(complete trials are skipped) or choose another --out")
+    try:
+        make_datasets(sweep, console)
+    except ValueError as error:  # DatasetError is a ConfigError, a ValueError
+        return report_error("sweep", error)
     result = run_sweep(sweep, args.cpus_per_trial, args.gpus_per_trial, args.max_concurrent, args.retries,
                        args.address, args.num_threads, console)
     for name, error in result.errors.items():

@@ -19,6 +19,12 @@ A spec (``zoo_configs/sweeps/*.yml``)::
     groups:                        # optional, instead of one product: a product per group
       - {algo: [crl], variant: [l2]}
 
+An offline sweep adds a ``datasets`` section and a ``dataset`` axis of its names
+(:mod:`sb3_stitch.sweep.datasets`): each trial then trains on its task's dataset of that name, its
+budget (``timesteps``) counts gradient updates, and its variant is ``offline_<name>``
+(``offline_<name>_<variant>`` beside a named variant), so offline runs never share a directory with
+online ones.
+
 Within ``groups``, each entry gives some axes; the others take their values from ``axes``. Each trial
 is one run directory ``<out>/<algo>/<task id>/<variant>/seed_<s>/``, trained from its
 :class:`~sb3_stitch.experiment.TrainOptions`, which :func:`~sb3_stitch.experiment.resolve` checks here
@@ -39,14 +45,15 @@ from sb3_stitch.config import find_config_file, read_yaml
 from sb3_stitch.errors import ConfigError, SpecError
 from sb3_stitch.experiment import TrainOptions, algorithms_with, resolve
 from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, check_path_part
+from sb3_stitch.sweep.datasets import DatasetEntry, PlannedDataset, parse_datasets
 
-SPEC_KEYS = ("name", "description", "base", "axes", "groups")
-AXES = ("algo", "conf", "task", "critic", "variant", "seed", "timesteps")
+SPEC_KEYS = ("name", "description", "datasets", "base", "axes", "groups")
+AXES = ("algo", "conf", "task", "critic", "variant", "dataset", "seed", "timesteps")
 REQUIRED_AXES = ("algo", "task")
 # Train options a trial's axes or the sweep itself set: a spec's base must not.
 SWEEP_OPTIONS = frozenset({"algo", "target", "task", "grid_size", "n_boxes", "n_on_target", "quarter_filter",
                            "conf", "critic", "seed", "params", "variant", "run_dir", "resume", "overwrite",
-                           "no_progress_bar"})
+                           "no_progress_bar", "dataset"})
 TASK_OPTIONS = ("grid_size", "n_boxes", "n_on_target", "quarter_filter")
 TRAIN_OPTIONS = frozenset(option.name for option in fields(TrainOptions))
 
@@ -61,7 +68,9 @@ class Trial:
     seed: int
     run_dir: Path
     options: TrainOptions = field(repr=False)
-    n_timesteps: int = field(repr=False)  # the env-step budget its config and options resolve to
+    n_timesteps: int = field(repr=False)  # the budget its config and options resolve to, in ``clock``
+    clock: str = field(default="env steps", repr=False)  # "updates" for an offline trial
+    dataset: PlannedDataset | None = field(default=None, repr=False)
 
     @property
     def name(self) -> str:
@@ -73,6 +82,12 @@ class Sweep:
     name: str
     out: Path
     trials: tuple[Trial, ...]
+    datasets: tuple[PlannedDataset, ...] = ()  # those its trials read, in the order they first do
+
+    @property
+    def missing_datasets(self) -> list[PlannedDataset]:
+        """The datasets to make before the trials start."""
+        return [dataset for dataset in self.datasets if not dataset.exists]
 
 
 def split_algo_label(label: str, where: str) -> tuple[str, str | None]:
@@ -175,6 +190,7 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
     if missing:
         raise SpecError(f"{where}.axes: missing {missing} (every trial needs an algorithm and a task)")
     variants = axes.get("variant", {DEFAULT_VARIANT: {}})
+    datasets = parse_datasets(spec.get("datasets"), f"{where}.datasets")
     groups = spec.get("groups")
     if groups is None:
         groups = [{}]
@@ -196,18 +212,41 @@ def expand(spec: Mapping[str, Any], out: str | Path | None = None, where: str = 
         keys = [axis for axis in AXES if axis in chosen and axis != "variant"]
         for values in itertools.product(*(chosen[axis] for axis in keys), variant_names):
             combos.append((dict(zip([*keys, "variant"], values)), label))
-    trials = [_trial(combo, variants, base_options, out, label) for combo, label in combos]
+    trials = [_trial(combo, variants, datasets, base_options, out, label) for combo, label in combos]
     seen: dict[Path, str] = {}
+    planned: dict[Path, PlannedDataset] = {}
     for trial, (combo, label) in zip(trials, combos):
         if trial.run_dir in seen:
             raise SpecError(f"{label}: two trials map to one run directory {trial.run_dir} "
                             f"({seen[trial.run_dir]} and {combo}); give them different variants")
         seen[trial.run_dir] = str(combo)
-    return Sweep(name, out, tuple(trials))
+        dataset = trial.dataset
+        if dataset is not None and planned.setdefault(dataset.path, dataset) != dataset:
+            other = planned[dataset.path]
+            raise SpecError(f"{where}.datasets: {dataset.path} would hold two datasets, {other.name!r} of "
+                            f"{other.task_id} and {dataset.name!r} of {dataset.task_id}; put {{task}} and "
+                            f"{{name}} in the path")
+    return Sweep(name, out, tuple(trials), tuple(planned.values()))
 
 
-def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base: Mapping[str, Any], out: Path,
-           where: str) -> Trial:
+def _offline(combo: Mapping[str, Any], datasets: Mapping[str, DatasetEntry], task_id: str, variant: str,
+             where: str) -> tuple[PlannedDataset | None, str]:
+    """The trial's dataset (checked, if it exists already, to hold what the spec says) and its variant."""
+    if "dataset" not in combo:
+        return None, variant
+    name = combo["dataset"]
+    if name not in datasets:
+        raise SpecError(f"{where}.dataset: {name!r} is not defined in the spec's datasets section "
+                        f"(defined: {sorted(datasets)})")
+    at = f"{where}.dataset {name!r}"
+    dataset = datasets[name].planned(task_id, at)
+    dataset.check(at)
+    offline = f"offline_{name}"
+    return dataset, offline if variant == DEFAULT_VARIANT else f"{offline}_{variant}"
+
+
+def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], datasets: Mapping[str, DatasetEntry],
+           base: Mapping[str, Any], out: Path, where: str) -> Trial:
     label = str(combo["algo"])
     algo, target = split_algo_label(label, f"{where}.algo")
     task_id = str(combo["task"])
@@ -225,6 +264,7 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base: Mapping[
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"{where}.seed: seeds are non-negative integers, got {seed!r}")
     variant = str(combo["variant"])
+    dataset, run_variant = _offline(combo, datasets, task.task_id, variant, where)
     conf = None
     if "conf" in combo:
         try:
@@ -239,11 +279,14 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], base: Mapping[
     axes = {key: combo[key] for key in ("critic", "timesteps") if key in combo}
     try:
         options = TrainOptions(algo=algo, task=task.regime, **task_options, target=target, conf=conf,
-                               params=tuple(_flatten(variants.get(variant) or {})), variant=variant,
-                               seed=seed, run_dir=out, **axes, **base)
-        request = resolve(options)  # every option, config, key and value is checked before anything starts
+                               params=tuple(_flatten(variants.get(variant) or {})), variant=run_variant,
+                               seed=seed, run_dir=out, dataset=None if dataset is None else dataset.path,
+                               **axes, **base)
+        # every option, config, key and value is checked before anything starts (the dataset by _offline)
+        request = resolve(options, dataset_made_later=True)
     except (ConfigError, ValueError, FileNotFoundError) as error:
-        raise SpecError(f"{where} ({label}, {task_id}, {variant}): {error}") from None
+        raise SpecError(f"{where} ({label}, {task_id}, {run_variant}): {error}") from None
     resolved_label = algo_label(algo, request.hyperparams)
-    run_dir = out / resolved_label / task.task_id / variant / f"seed_{seed}"
-    return Trial(resolved_label, task.task_id, variant, seed, run_dir, options, request.n_timesteps)
+    run_dir = out / resolved_label / task.task_id / run_variant / f"seed_{seed}"
+    return Trial(resolved_label, task.task_id, run_variant, seed, run_dir, options, request.n_timesteps,
+                 request.clock, dataset)

@@ -22,6 +22,7 @@ from sb3_stitch.common.run_state import (FAILED, INTERRUPTED, RUNNING, RunState,
 from sb3_stitch.errors import ConfigError
 from sb3_stitch.experiment import Experiment, Outcome, TrainOptions
 from sb3_stitch.layout import CHECKPOINT_DIR, CONFIG_FILE
+from sb3_stitch.runs import read_run_config
 
 SKIP, RESUME, START = "skip", "resume", "start"
 
@@ -76,7 +77,8 @@ def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: in
             # attempt on another host (whose pid cannot be checked from here) belongs to a dead process.
             write_run_state(run_dir, INTERRUPTED, state.num_timesteps, state.n_timesteps)
         checkpoint = latest_checkpoint(run_dir / CHECKPOINT_DIR, verify_hashes=False)
-        start = (f"checkpoint at {checkpoint.num_timesteps:,} env steps" if checkpoint
+        clock = read_run_config(run_dir, required=()).get("clock", "env steps")
+        start = (f"checkpoint at {checkpoint.num_timesteps:,} {clock}" if checkpoint
                  else "step 0 (no checkpoint)")
         line = f"attempt {attempt} {where}: resuming from the {start}"
         options = TrainOptions(resume=run_dir, no_progress_bar=True, num_threads=num_threads)
@@ -86,11 +88,12 @@ def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: in
     with trial_log_path(run_dir).open("a") as log:
         _log(log, line)
         try:
-            outcome = Experiment.prepare(options, lambda text: _log(log, text)).run()
+            experiment = Experiment.prepare(options, lambda text: _log(log, text))
+            outcome = experiment.run()
         except (ConfigError, ValueError, FileNotFoundError) as error:
             _log(log, f"error: {error}")
             raise TrialError(f"{run_dir}: {error}") from None
-        _log(log, _outcome_line(outcome))
+        _log(log, _outcome_line(outcome, experiment.request.clock))
     if outcome.state == FAILED:
         raise TrialError(f"{run_dir}: {outcome.error}")
     return {"state": outcome.state, "num_timesteps": outcome.num_timesteps, "attempt": attempt,
@@ -102,10 +105,11 @@ def _log(log: TextIO, line: str) -> None:
     log.flush()
 
 
-def _outcome_line(outcome: Outcome) -> str:
-    """``complete at 800 / 800 env steps (train success 0.750, test success 0.250)``."""
+def _outcome_line(outcome: Outcome, clock: str) -> str:
+    """``complete at 800 / 800 env steps (train success 0.750, test success 0.250)``; ``clock``: what the
+    run counts (updates offline)."""
     success = ", ".join(f"{split} success {result.success:.3f}" for split, result in outcome.results.items()
                         if isinstance(result, SplitResult))
-    line = f"{outcome.state} at {outcome.num_timesteps:,} / {outcome.n_timesteps:,} env steps"
+    line = f"{outcome.state} at {outcome.num_timesteps:,} / {outcome.n_timesteps:,} {clock}"
     line += f" ({success})" if success else ""
     return line + (f": {outcome.error}" if outcome.error else "")
