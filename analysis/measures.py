@@ -373,6 +373,16 @@ def state_distances(rollouts: Rollouts) -> np.ndarray:
     return optimal_lengths_from(rollouts.states.reshape(e * t, c), goals).reshape(e, t)
 
 
+def visited_pairs(rollouts: Rollouts, n_pairs: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Up to ``n_pairs`` (state, goal) pairs drawn without replacement from the states the episodes
+    visited, each with its episode's goal: where a critic's values are probed against the exact
+    distance (states an agent reaches, on the split whose goals it was asked for)."""
+    inside = rollouts.step_mask()
+    goals = np.broadcast_to(rollouts.goals[:, None], rollouts.states.shape)[inside]
+    pick = np.random.default_rng(seed).permutation(len(goals))[:n_pairs]
+    return rollouts.states[inside][pick], goals[pick]
+
+
 def critic_rank_correlation(values: np.ndarray, optimal_distances: np.ndarray) -> float:
     """Spearman rank correlation of critic values with minus the exact distances to the goal.
 

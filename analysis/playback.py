@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from analysis.runs import RunKey, load_model, read_analysis_config
 from envs import SPLITS, Task
 from envs.config import EnvConfig
@@ -23,6 +25,12 @@ from sb3_stitch.common.rollouts import Rollouts, rollout
 # rollout(policy, env_config, n_episodes, seed): functools.partial(rollout, deterministic=True) plays the
 # greedy policy, and the report's tests stand in for it.
 Play = Callable[[Any, EnvConfig, int, int], Rollouts]
+
+
+def critic_values(model: Any, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """``max_a Q(s, a, g)``: the critic's value of reaching ``g`` from ``s``, for a batch of states."""
+    obs = {"observation": observations, "achieved_goal": observations, "desired_goal": goals}
+    return np.asarray(model.policy.predict_values(obs)).max(axis=1)
 
 
 @dataclass(frozen=True)
@@ -57,3 +65,10 @@ class TrainedRun:
         task = self.task if episode_length is None else self.task.with_episode_length(episode_length)
         return {split: play(self.model, task.config(split), n_episodes, split_seed(seed, split))
                 for split in self.splits}
+
+    def critic_values(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray | None:
+        """:func:`critic_values` of the run's model, or None for an agent without a value function
+        (GCBC: its logits are the cloned policy's log-probabilities, which rank actions, not states)."""
+        if not self.model.policy.has_value_function:
+            return None
+        return critic_values(self.model, observations, goals)

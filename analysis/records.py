@@ -8,8 +8,9 @@ fresh machine, so they are committed as records: per run, a folder with
   directory without a model, and :func:`analysis.runs.load_runs` reads it as one);
 - ``record.json``: figures measured once, at export time, from the model and the training support:
   greedy success per split and the share of greedy failures stuck in a loop, the support's size and
-  coverage, the closed / open label of the test split, and the off-support statistics of the test
-  rollouts;
+  coverage, the closed / open label of the test split, the off-support statistics of the test
+  rollouts, and per split the rank correlation of the critic's values with the exact optimal distance
+  (:func:`critic_probe`, the ground truth only the planner gives);
 - ``episodes.csv``: one row per rolled-out episode (split, success, off-support fraction, first step
   off support, first solved step, optimal solution length), for the off-support and length figures;
 - ``examples.npz`` (runs evaluated on the test split): a few whole test episodes, the first of each
@@ -34,9 +35,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from analysis.measures import (EXAMPLE_FIELDS, OffSupport, closed_vs_open, coverage, episode_table,
-                               example_episodes, failures_looping, left_while_solving, off_support)
-from analysis.planner import optimal_lengths
+from analysis.measures import (EXAMPLE_FIELDS, OffSupport, closed_vs_open, coverage, critic_rank_correlation,
+                               episode_table, example_episodes, failures_looping, left_while_solving,
+                               off_support, visited_pairs)
+from analysis.planner import optimal_lengths, optimal_lengths_from
 from analysis.playback import TrainedRun
 from analysis.runs import RUN_KEYS, complete_run_dirs, find_run_dirs, incomplete_runs, run_key
 from sb3_stitch.common.rollouts import Rollouts, rollout
@@ -49,6 +51,34 @@ EXAMPLES_FILE = "examples.npz"
 COPIED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, RUN_STATE_FILE)
 DEFAULT_EPISODES = 200  # per split, as the training-time evaluation of the results
 DEFAULT_SEED = 20_000  # a layout stream that neither training (seed) nor its evaluation (seed + 10,000) uses
+PROBE_PAIRS = 500  # (state, goal) pairs per split where the critic meets the exact distance
+NO_VALUE_FUNCTION = ("no value function: GCBC's logits are the cloned policy's action log-probabilities, "
+                     "which rank actions in one state, not states by their distance to the goal")
+
+
+def critic_probe(run: TrainedRun, played: dict[str, Rollouts], n_pairs: int = PROBE_PAIRS,
+                 seed: int = DEFAULT_SEED) -> dict[str, float | None]:
+    """Per split, the Spearman rank correlation of the critic's values with minus the exact optimal
+    distance, on up to ``n_pairs`` (state, goal) pairs of the split's rollouts
+    (:func:`~analysis.measures.visited_pairs`); None for an agent without a value function.
+
+    It asks whether a critic orders the test pairs it never trained on as well as the train pairs,
+    apart from whether its policy then succeeds; a constant distance (every pair solved) gives NaN.
+    """
+    probe: dict[str, float | None] = {}
+    for split, rollouts in played.items():
+        states, goals = visited_pairs(rollouts, n_pairs, seed)
+        values = run.critic_values(states, goals)
+        probe[split] = (None if values is None
+                        else _rank_correlation(values, optimal_lengths_from(states, goals)))
+    return probe
+
+
+def _rank_correlation(values: np.ndarray, distances: np.ndarray) -> float:
+    """:func:`~analysis.measures.critic_rank_correlation`, NaN where it is undefined (a constant)."""
+    if len(values) < 2 or np.ptp(distances) == 0 or np.ptp(values) == 0:
+        return float("nan")
+    return critic_rank_correlation(values, distances)
 
 
 def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED
@@ -66,10 +96,12 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
     support = SupportIndex.load(run.run_dir / SUPPORT_FILE)
     sampled = run.roll_out(n_episodes, seed)
     greedy = run.roll_out(n_episodes, seed, play=partial(rollout, deterministic=True))
+    probe = critic_probe(run, sampled, seed=seed)
     episodes, per_split, closed, examples = [], {}, None, None
     for split, rollouts in sampled.items():
         off = off_support(rollouts, support)
-        per_split[split] = _split_figures(rollouts, greedy[split], off)
+        per_split[split] = {**_split_figures(rollouts, greedy[split], off),
+                            "critic_rank_correlation": probe[split]}
         episodes.append(episode_table(split, rollouts, off, optimal_lengths(rollouts.init_grids)))
         if split == "test":
             closed = closed_vs_open(rollouts.init_grids, support)
@@ -82,6 +114,9 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
                     "n_reachable": covered.n_reachable},
         "test_setup": None if closed is None else {"label": closed.label,
                                                    "closed_fraction": closed.closed_fraction},
+        "critic_probe": {"pairs_per_split": PROBE_PAIRS,
+                         "values": "max_a Q(s, a, g)" if run.model.policy.has_value_function else None,
+                         "why_none": None if run.model.policy.has_value_function else NO_VALUE_FUNCTION},
         "splits": per_split,
     }
     return _json_ready(record), pd.concat(episodes, ignore_index=True), examples
@@ -187,8 +222,11 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
                          "test_label": setup.get("label"),
                          "test_closed_fraction": setup.get("closed_fraction"),
                          "record_dir": str(record_dir)})
-    return pd.DataFrame(rows).astype({"success_stayed": float, "success_left": float,
-                                      "greedy_failures_looping": float})
+    table = pd.DataFrame(rows)
+    if "critic_rank_correlation" not in table:  # every record exported before the critic probe
+        table["critic_rank_correlation"] = np.nan
+    return table.astype({"success_stayed": float, "success_left": float, "greedy_failures_looping": float,
+                         "critic_rank_correlation": float})
 
 
 def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:

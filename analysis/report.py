@@ -24,9 +24,9 @@ from rich.markup import escape
 from tqdm import tqdm
 
 from analysis import plots
-from analysis.measures import closed_vs_open, episode_table, off_support
+from analysis.measures import closed_vs_open, episode_table, off_support, visited_pairs
 from analysis.planner import optimal_lengths_from
-from analysis.playback import TrainedRun
+from analysis.playback import TrainedRun, critic_values
 from analysis.runs import find_run_dirs, incomplete_runs, load_runs
 from analysis.stats import (CONFIDENCE, DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves,
                             markdown_table, print_table, save_table, success_overview)
@@ -133,12 +133,6 @@ class RunRollouts:
     closed_fraction: float | None  # test episodes with an optimal solution on the training support
 
 
-def _critic_values(model: Any, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """``max_a Q(s, a, g)``: the critic's value of reaching ``g`` from ``s``, for a batch of states."""
-    obs = {"observation": observations, "achieved_goal": observations, "desired_goal": goals}
-    return np.asarray(model.policy.predict_values(obs)).max(axis=1)
-
-
 def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, value_states: int
                  ) -> RunRollouts:
     """Roll out a run's model on the splits it evaluated, measure its support and critic values.
@@ -156,12 +150,9 @@ def roll_out_run(run_dir: Path, api: RolloutAPI, n_episodes: int, seed: int, val
     if "test" not in played:
         return RunRollouts(pd.concat(episodes, ignore_index=True), observations, None, None, None)
     test = played["test"]
-    inside = test.step_mask()
-    goals = np.broadcast_to(test.goals[:, None], test.states.shape)[inside]
-    pick = np.random.default_rng(seed).permutation(len(goals))[:value_states]
-    states, goals = observations["test"][pick], goals[pick]
+    states, goals = visited_pairs(test, value_states, seed)
     values = pd.DataFrame({"optimal_distance": np.asarray(api.optimal_distances(states, goals), dtype=float),
-                           "value": _critic_values(run.model, states, goals)})
+                           "value": critic_values(run.model, states, goals)})
     closed = api.closed_vs_open(test.init_grids, support)
     return RunRollouts(pd.concat(episodes, ignore_index=True), observations, values, str(closed.label),
                        float(closed.closed_fraction))

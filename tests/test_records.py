@@ -9,20 +9,26 @@ from __future__ import annotations
 import importlib.util
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from scipy.stats import spearmanr
 
 from algo_fixtures import TINY_CONFIG
-from analysis.measures import EXAMPLE_KINDS, failures_looping
-from analysis.planner import optimal_lengths
-from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, RECORD_FILE,
-                              export_record, export_records, load_episodes, load_examples, load_records, main)
+from analysis.measures import EXAMPLE_KINDS, failures_looping, visited_pairs
+from analysis.planner import optimal_lengths, optimal_lengths_from
+from analysis.playback import TrainedRun, critic_values
+from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, PROBE_PAIRS,
+                              RECORD_FILE, critic_probe, export_record, export_records, load_episodes,
+                              load_examples, load_records, main)
 from analysis.runs import RUN_KEYS, load_model, load_runs
 from envs.tasks import make_task, task_from_id
+from sb3_stitch import GCBC
 from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.evaluation import evaluate_stitching, split_seed
 from sb3_stitch.common.rollouts import rollout
@@ -252,3 +258,35 @@ def test_the_migration_gives_old_quarters_records_the_filtered_id_once(migration
             assert (tmp_path / "sweep" / "gcdqn_td" / path.relative_to(other.parent)).read_bytes() == \
                 path.read_bytes()
     assert migration.migrate(tmp_path) == []  # a second run changes nothing
+
+
+def test_the_record_gives_each_splits_critic_rank_correlation_on_its_rollouts_pairs(runs_root, tmp_path):
+    run_dir = run_of(runs_root)
+    record = json.loads((export_record(run_dir, tmp_path / "record", n_episodes=EPISODES)
+                         / RECORD_FILE).read_text())
+    assert record["critic_probe"] == {"pairs_per_split": PROBE_PAIRS, "values": "max_a Q(s, a, g)",
+                                      "why_none": None}
+    run = TrainedRun.load(run_dir)
+    for split, rollouts in run.roll_out(EPISODES, DEFAULT_SEED).items():
+        states, goals = visited_pairs(rollouts, PROBE_PAIRS, DEFAULT_SEED)
+        assert len(states) == min(PROBE_PAIRS, int(rollouts.step_mask().sum()))
+        distances = optimal_lengths_from(states, goals)  # the exact distance (tests/test_analysis_planner.py)
+        expected = spearmanr(critic_values(run.model, states, goals), -distances).statistic
+        assert record["splits"][split]["critic_rank_correlation"] == pytest.approx(expected)
+    assert load_records(tmp_path / "record")["critic_rank_correlation"].notna().all()
+
+
+def test_a_critic_that_orders_pairs_as_the_planner_scores_one_and_gcbc_has_none(runs_root):
+    run = TrainedRun.load(run_of(runs_root))
+    played = run.roll_out(EPISODES, DEFAULT_SEED)
+    exact = SimpleNamespace(critic_values=lambda states, goals: -optimal_lengths_from(states, goals) + 0.5)
+    reversed_ = SimpleNamespace(critic_values=lambda states, goals: 2.0 * optimal_lengths_from(states,
+                                                                                               goals))
+    assert critic_probe(exact, played) == {"train": 1.0, "test": 1.0}
+    assert critic_probe(reversed_, played) == {"train": -1.0, "test": -1.0}
+    task = make_task("few_to_many", grid_size=3, n_boxes=2)
+    gcbc = GCBC("MultiInputPolicy", task.make_vec_env("train", n_envs=1), batch_size=16,
+                policy_kwargs={"net_arch": {"arch": "mlp", "hidden_sizes": [16]}})
+    cloned = replace(run, model=gcbc)
+    assert cloned.critic_values(*visited_pairs(played["test"], 8, 0)) is None
+    assert critic_probe(cloned, played) == {"train": None, "test": None}

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from contextlib import AbstractContextManager
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -95,6 +95,10 @@ class GoalConditionedPolicy(BasePolicy):
         AMX) while weights, optimizer states, the temperature, losses and targets stay float32; it raises
         a ValueError at the first forward on a device without native bfloat16.
     """
+
+    # Whether predict_values are a critic's values of reaching the goal (what analysis probes against
+    # the exact distance); GCBC's logits are log-probabilities of actions instead.
+    has_value_function: ClassVar[bool] = True
 
     def __init__(
         self,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import torch as th
 
@@ -23,6 +23,8 @@ class GCBCPolicy(GoalConditionedPolicy):
         Ensemble size of the policy network (default 1; members' logits are averaged).
     Other parameters: see :class:`~sb3_stitch.common.policies.GoalConditionedPolicy`.
     """
+
+    has_value_function: ClassVar[bool] = False  # its logits rank actions, they value no state
 
     def __init__(self, *args: Any, n_critics: int = 1, **kwargs: Any) -> None:
         if kwargs.get("temperature_lr") is not None:
