@@ -17,8 +17,9 @@ from sb3_stitch.cli import main
 from sb3_stitch.cli.sweep import make_datasets
 from sb3_stitch.common.datasets import read_info
 from sb3_stitch.common.run_state import COMPLETE, read_run_state
+from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.runs import read_run_config
-from sb3_stitch.sweep.spec import SpecError, expand
+from sb3_stitch.sweep.spec import SpecError, expand, load_spec
 from sb3_stitch.sweep.trial import run_trial
 
 TASKS = ["no_stitching-g3-b1", "no_stitching-g3-b2"]
@@ -136,3 +137,23 @@ def test_dry_run_gives_budgets_in_updates_and_the_commands_that_make_the_dataset
     assert (f"sb3-stitch dataset {TASKS[0]} --kind noisy --episodes 20 --epsilon 0.5 --seed 3 --out "
             f"{tmp_path / 'datasets' / TASKS[0] / 'noisy'}") in out
     assert not (tmp_path / "datasets").exists() and not (tmp_path / "out").exists()
+
+
+def test_the_shipped_offline_spec_holds_the_data_and_the_updates_fixed():
+    sweep = load_spec(CONFIG_DIR / "sweeps" / "offline_td_vs_mc_cpu.yml", out="out")
+    assert len(sweep.trials) == 7 * 3 * 2 * 5
+    assert {(t.n_timesteps, t.clock) for t in sweep.trials} == {(20_000, "updates")}
+    assert {t.variant for t in sweep.trials} == {"offline_expert", "offline_noisy"}
+    assert [(d.task_id, d.kind, d.episodes, d.epsilon) for d in sweep.datasets] == [
+        (task, kind, 10_000, epsilon) for task in ("quarters-g6-b1", "quarters-g6-b4", "few_to_many-g5-b3-m1")
+        for kind, epsilon in (("expert", 0.0), ("noisy", 0.2))]
+    confs = {(t.algo_label, t.task_id.split("-")[0]): t.options.conf.relative_to(CONFIG_DIR).as_posix()
+             for t in sweep.trials}
+    assert confs == {**{(label, "quarters"): f"cpu/tuned_quarters/{label}.yml"
+                        for label in ("gcdqn_td", "clearning_td", "clearning_mc", "crl")},
+                     ("gcdqn_mc", "quarters"): "cpu/tuned_quarters/gcdqn_td.yml",  # no MC tuning on Quarters
+                     **{(label, "few_to_many"): f"cpu/tuned/{label}.yml"
+                        for label in ("gcdqn_td", "gcdqn_mc", "clearning_td", "clearning_mc", "crl")},
+                     **{(label, regime): f"cpu/{label}.yml" for label in ("gcbc", "gcqrdqn")
+                        for regime in ("quarters", "few_to_many")}}
+    assert {t.algo_label for t in sweep.trials[:50]} == {"gcdqn_td", "gcdqn_mc"}  # the question first
