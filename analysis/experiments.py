@@ -8,6 +8,8 @@
   that splits successes from failures; :func:`first_failures`: the example failure drawn for each;
 - :func:`length_table`: the train/test gap next to the gap left at equal optimal solution lengths
   (whether test tasks fail because they are longer);
+- :func:`offline_table`: offline runs (issue 32) per task, dataset kind and agent: success on train,
+  test and the gap, and how each critic orders the states of either split against the exact distance;
 - :func:`choose_settings`: each agent's choice over one or more tuning studies, from which the
   committed ``zoo_configs/cpu/tuned*/`` files are written (``docs/write_tuned_configs.py``; the page's
   own machinery, which studies and how its blocks are spliced in, is ``docs/results_page.py``).
@@ -22,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.records import load_episodes, load_records
-from analysis.runs import final_values, find_run_dirs, load_runs, run_key
+from analysis.runs import RunKey, final_values, find_run_dirs, load_runs, read_analysis_config, run_key
 from analysis.stats import (DEFAULT_REPS, DEFAULT_SEED, format_interval, interval_cells, iqm, iqm_ci,
                             summarize)
 
@@ -122,6 +124,54 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
     table["greedy test stuck"] = stuck.reindex(table.index).round(3)
     table = table.join(converged(df).set_index(keys)[["train_at_80", "converged"]])
     table["train_at_80"] = table["train_at_80"].round(3)
+    return table.reset_index()
+
+
+OFFLINE_KEYS = ["task", "dataset", "agent"]
+
+
+def _offline_identity(run_dir: Path) -> dict[str, str]:
+    """A record's row identity in :func:`offline_table`: its dataset's kind from ``config.yml`` and its
+    algorithm label (the variant, ``offline_<name>``, only restates the dataset)."""
+    config = read_analysis_config(run_dir)
+    if not config.get("dataset"):
+        raise ValueError(f"{run_dir} is an online run (its config.yml names no dataset): the offline table "
+                         f"compares runs trained on fixed datasets")
+    key = RunKey.of(config)
+    return {"run_dir": str(run_dir), "dataset": config["dataset"]["kind"], "agent": key.algo,
+            "variant": key.variant}
+
+
+def offline_table(records: str | Path | Iterable[str | Path], reps: int = DEFAULT_REPS,
+                  seed: int = DEFAULT_SEED) -> pd.DataFrame:
+    """Final success per (task, dataset kind, agent) of offline runs, and how well their critics rank.
+
+    Success is IQM [95% stratified bootstrap CI] over seeds of the last training-time evaluation on
+    train, test and the gap (as :func:`experiment_table`). ``rank train`` and ``rank test`` are the
+    records' ``critic_rank_correlation`` (Spearman, critic value against minus the exact distance, on
+    pairs of the record's rollouts of that split), IQM [CI] over seeds; ``n/a`` for an agent without a
+    value function (GCBC). A critic that stitches should order the test pairs it never trained on about as
+    well as the train pairs, whether or not its policy then succeeds. Each row must be one variant.
+    """
+    records = find_run_dirs(records)
+    identity = pd.DataFrame([_offline_identity(path) for path in records])
+    variants = identity.groupby(["dataset", "agent"])["variant"].nunique()
+    if (variants > 1).any():
+        dataset, agent = variants[variants > 1].index[0]
+        raise ValueError(f"the offline table has one row per (task, dataset, agent), but {agent} on the "
+                         f"{dataset} datasets has records of {variants.max()} variants: pass one at a time")
+    identity = identity.drop(columns="variant")
+    by = [*OFFLINE_KEYS, "split"]
+    runs = load_runs(records).merge(identity, on="run_dir")
+    summary = summarize(final_values(runs[runs["metric"] == "success"]), by=by, reps=reps, seed=seed)
+    table = interval_cells(summary, OFFLINE_KEYS)[["train", "test", "gap"]]
+    table = table.join(summary.groupby(OFFLINE_KEYS)["n_seeds"].min())
+    ranks = load_records(records).merge(
+        identity.rename(columns={"run_dir": "record_dir"}), on="record_dir")
+    ranks = summarize(ranks.rename(columns={"critic_rank_correlation": "value"}), by=by, reps=reps, seed=seed)
+    for split in ("train", "test"):
+        rows = ranks[ranks["split"] == split].set_index(OFFLINE_KEYS)
+        table[f"rank {split}"] = rows.apply(format_interval, axis=1).reindex(table.index)
     return table.reset_index()
 
 

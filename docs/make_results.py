@@ -23,7 +23,7 @@ import pandas as pd
 
 from analysis import plots
 from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, choose_settings, experiment_table,
-                                  first_failures, length_table, support_table, tuning_table)
+                                  first_failures, length_table, offline_table, support_table, tuning_table)
 from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
@@ -47,6 +47,7 @@ PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
 EXACT_UNFILTERED = "quarters_6x6_unfiltered_cpu"  # zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml
 EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_long_cpu.yml: DQN-TD, 6M steps
+OFFLINE = "offline_td_vs_mc_cpu"  # zoo_configs/sweeps/offline_td_vs_mc_cpu.yml: issue 32, data held fixed
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
 QUARTERS_6X6 = "quarters-g6-b?-filtered"  # the records of issue 13, made with the training filter
@@ -224,10 +225,21 @@ def filter_block(name: str, roots: list[Path]) -> str:
     return experiment_block(name, [root for root in roots if agent_task(root) in unfiltered])
 
 
+def offline_block(name: str, roots: list[Path]) -> str:
+    """Offline runs per task, dataset kind and agent: success on train, test and the gap, and each
+    split's critic rank correlation with the exact distance (``<name>.csv``;
+    :func:`analysis.experiments.offline_table`)."""
+    table = offline_table(roots)
+    table.to_csv(sweep_dir(roots) / f"{name}.csv", index=False)
+    return markdown_table(table.rename(columns={
+        "train": "train success", "test": "test success", "gap": "gap (train - test)", "n_seeds": "seeds",
+        "rank train": "critic rank, train", "rank test": "critic rank, test"}))
+
+
 # The drawers of the blocks, by the names the blocks give (Block.draw).
 DRAWERS = {"tuning": tuning_block, "choice": choice_block, "experiment": experiment_block,
            "filter": filter_block, "curves": curve_block, "support": support_block, "length": length_block,
-           "horizon": horizon_block}
+           "horizon": horizon_block, "offline": offline_block}
 RECORDS_4X4, RECORDS_5X5 = f"*/{TASK_4X4}/default", f"*/{TASK_5X5}/default"
 RECORDS_EXACT = f"*/{QUARTERS_6X6}/default"
 RECORDS_UNFILTERED = "*/quarters-g6-b?/default"
@@ -259,6 +271,7 @@ BLOCKS = {
     "exact_horizon": Block("horizon", EXACT, EPISODE_LENGTHS),
     "exact_long": Block("curves", EXACT_LONG, RECORDS_EXACT, options=BOTH_SPLITS),
     "exact_long_horizon": Block("horizon", EXACT_LONG, EPISODE_LENGTHS),
+    "offline_td_vs_mc": Block("offline", OFFLINE, "*/*/offline_*"),
 }
 
 

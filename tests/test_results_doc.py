@@ -67,3 +67,22 @@ def test_a_figure_the_records_no_longer_call_for_is_removed(make_results, monkey
     # Only the block's own folder is emptied: the other blocks' figures of the sweep stay.
     assert (figures / "exact_support" / "failure_causes.png").is_file()
     assert (figures / "exact" / "learning_curves.png").is_file()
+
+
+def test_the_offline_block_is_drawn_from_the_offline_sweeps_records(make_results, monkeypatch):
+    from test_experiments import offline_records
+
+    monkeypatch.setattr(make_results, "BLOCKS", {"offline_td_vs_mc": make_results.BLOCKS["offline_td_vs_mc"]})
+    before = make_results.DOCUMENT.read_text()
+    assert make_results.main() == 0 and make_results.DOCUMENT.read_text() == before  # no records: skipped
+    offline_records(make_results.RESULTS / make_results.OFFLINE)
+    assert make_results.main() == 0
+    page = make_results.DOCUMENT.read_text()
+    block = page.split("<!-- results:offline_td_vs_mc -->")[1].split("<!-- /results:offline_td_vs_mc -->")[0]
+    assert "critic rank, test" in block and "No records yet" not in block
+    rows = [line for line in block.splitlines() if "few_to_many-g4-b3-m1" in line]
+    assert len(rows) == 3 and any("gcbc" in row and row.count("n/a") == 2 for row in rows)
+    assert page.replace(block, "") == before.split("<!-- results:offline_td_vs_mc -->")[0] + \
+        "<!-- results:offline_td_vs_mc --><!-- /results:offline_td_vs_mc -->" + \
+        before.split("<!-- /results:offline_td_vs_mc -->")[1]  # the prose around it is left alone
+    assert (make_results.RESULTS / make_results.OFFLINE / "offline_td_vs_mc.csv").is_file()
