@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import EngFormatter
 
-from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS
+from analysis.runs import EVALUATION_COLUMNS, RUN_KEYS, read_analysis_config
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, final_summary, learning_curves, summarize
 from envs.codes import HAS_AGENT, HAS_BOX, OBSERVATION_CODES, with_targets
 from envs.generators import QuartersGenerator
@@ -134,10 +134,26 @@ def _check_runs(df: pd.DataFrame, metric: str, splits: Sequence[str]) -> None:
             raise ValueError(f"df holds no {metric!r} values on the {split!r} split")
 
 
+CLOCK_LABELS = {"env steps": "environment steps", "updates": "gradient updates"}
+
+
+def steps_label(df: pd.DataFrame) -> str:
+    """What the runs' ``timesteps`` count, from each run's ``config.yml`` ``clock``: environment steps
+    online, gradient updates offline (a table without ``run_dir``, or runs older than the clock, count
+    env steps); both, named as such, where online and offline runs share an axis."""
+    run_dirs = df["run_dir"].unique() if "run_dir" in df.columns else []
+    clocks = ({read_analysis_config(run_dir).get("clock", "env steps") for run_dir in run_dirs}
+              or {"env steps"})
+    if len(clocks) > 1:
+        return "environment steps (online) or gradient updates (offline)"
+    return CLOCK_LABELS[clocks.pop()]
+
+
 def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.DataFrame | None = None,
                          path: str | Path | None = None, reps: int = DEFAULT_REPS,
                          seed: int = DEFAULT_SEED) -> Figure:
-    """``metric`` vs environment steps on the train (solid) and test (dashed) split, one panel per task.
+    """``metric`` vs environment steps (offline runs: gradient updates, :func:`steps_label`) on the train
+    (solid) and test (dashed) split, one panel per task.
 
     Lines are the IQM over seeds at each evaluation step, bands its 95% stratified bootstrap CI; one
     colour per method (see :func:`with_method`).
@@ -154,6 +170,7 @@ def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.D
     tasks = sorted(curves["task"].unique())
     palette = _palette(curves["method"])
     fig, axes = _panels(len(tasks))
+    xlabel = steps_label(df)
     for ax, task in zip(axes, tasks):
         for (method, split), curve in curves[curves["task"] == task].groupby(["method", "split"]):
             color = palette[method]
@@ -161,7 +178,7 @@ def plot_learning_curves(df: pd.DataFrame, metric: str = "success", curves: pd.D
                     label=f"{method} {split}")
             ax.fill_between(curve["timesteps"], curve["ci_low"], curve["ci_high"], color=color, alpha=0.2,
                             linewidth=0)
-        ax.set(title=task, xlabel="environment steps", ylabel=f"{metric} (IQM)")
+        ax.set(title=task, xlabel=xlabel, ylabel=f"{metric} (IQM)")
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 400k, 1.2M: long step counts overlap
     _legend_of_all_panels(axes)  # beside: with ten curves a legend inside hides some of them
     fig.tight_layout()

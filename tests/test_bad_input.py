@@ -572,7 +572,7 @@ def test_runs_lists_run_directories_with_state_steps_and_success(finished_run, c
     assert main(["runs", str(finished_run.parents[2]), "--json"]) == 0
     [row] = json.loads(capsys.readouterr().out)
     assert row["run_dir"] == str(finished_run) and row["algo"] == "gcdqn_td" and row["seed"] == 0
-    assert row["state"] == "complete" and row["env_steps"] == row["total"] == 400
+    assert row["state"] == "complete" and row["steps"] == row["total"] == 400 and row["clock"] == "env steps"
     assert 0.0 <= row["train_success"] <= 1.0 and 0.0 <= row["test_success"] <= 1.0
     assert main(["runs", str(finished_run)]) == 0 and "complete" in capsys.readouterr().out
 

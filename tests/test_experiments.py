@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
+from analysis import plots
 from analysis.experiments import (SUPPORT_COLUMNS, choose_settings, converged, experiment_table,
                                   length_matched, offline_table, support_table, tuning_table)
 from analysis.records import export_records, load_episodes, load_records
@@ -349,3 +350,16 @@ def test_the_offline_table_refuses_online_runs_and_two_variants_in_one_row(tmp_p
     write_config(other, {**config, "variant": "offline_expert_small_lr"})
     with pytest.raises(ValueError, match="gcbc on the expert datasets has records of 2 variants"):
         offline_table(root)
+
+
+def test_offline_curves_are_drawn_against_updates(tmp_path):
+    offline = load_runs(offline_records(tmp_path / "offline"))
+    online = load_runs(fake_record(tmp_path / "online", "gcdqn_td", "default",
+                                   {"train": [0.5], "test": [0.2]}))
+    assert plots.steps_label(offline) == "gradient updates"
+    assert plots.steps_label(online) == "environment steps"
+    assert plots.steps_label(online.drop(columns="run_dir")) == "environment steps"  # a table without runs
+    assert plots.steps_label(pd.concat([online, offline])) == ("environment steps (online) or gradient "
+                                                               "updates (offline)")
+    figure = plots.plot_learning_curves(offline)
+    assert {ax.get_xlabel() for ax in figure.axes if ax.get_title()} == {"gradient updates"}

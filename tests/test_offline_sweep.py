@@ -3,6 +3,7 @@ runs, the datasets made by the sweep, and trials that train offline into ``offli
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pandas as pd
@@ -105,7 +106,7 @@ def test_an_existing_dataset_must_be_of_the_trials_task_and_hold_what_the_spec_s
     assert dataset.exists and not expand(spec, out=tmp_path / "out").missing_datasets
 
 
-def test_the_sweep_makes_its_datasets_and_its_trials_train_offline(conf, tmp_path, one_torch_thread):
+def test_the_sweep_makes_its_datasets_and_its_trials_train_offline(conf, tmp_path, one_torch_thread, capsys):
     spec = offline_spec(conf, tmp_path / "datasets")
     spec["axes"].update(algo=["gcdqn_mc"], task=TASKS[:1])
     sweep = expand(spec, out=tmp_path / "out")
@@ -122,6 +123,9 @@ def test_the_sweep_makes_its_datasets_and_its_trials_train_offline(conf, tmp_pat
     assert read_run_state(trial.run_dir).is_complete
     assert pd.read_csv(trial.run_dir / "evaluations.csv")["timesteps"].max() == 30
     assert "complete at 30 / 30 updates" in (trial.run_dir.parent / "seed_0.log").read_text()
+    assert main(["runs", str(tmp_path / "out"), "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert (row["variant"], row["steps"], row["total"], row["clock"]) == ("offline_noisy", 30, 30, "updates")
 
 
 def test_dry_run_gives_budgets_in_updates_and_the_commands_that_make_the_datasets(conf, tmp_path, capsys,

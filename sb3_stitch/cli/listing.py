@@ -34,7 +34,7 @@ def add_runs_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     return parser
 
 
-RUN_COLUMNS = ("run_dir", "algo", "task_id", "variant", "seed", "state", "env_steps", "total",
+RUN_COLUMNS = ("run_dir", "algo", "task_id", "variant", "seed", "state", "steps", "total", "clock",
                "train_success", "test_success")
 
 
@@ -50,7 +50,10 @@ def task_rows() -> list[dict[str, Any]]:
 
 
 def run_rows(root: Path) -> list[dict[str, Any]]:
-    """One row per run directory under ``root``: identity, state, env steps and last success rates."""
+    """One row per run directory under ``root``: identity, state, steps and last success rates.
+
+    ``steps`` and ``total`` count what the run's ``clock`` says: env steps online, updates offline.
+    """
     from sb3_stitch.sweep.progress import read_progress  # reads run directories only (no Ray)
 
     if not root.is_dir():
@@ -66,7 +69,8 @@ def run_rows(root: Path) -> list[dict[str, Any]]:
             continue
         rows.append({"run_dir": str(run_dir), "algo": config["algo"], "task_id": config["task_id"],
                      "variant": config.get("variant"), "seed": config["seed"], "state": progress.state,
-                     "env_steps": progress.steps, "total": progress.total, "train_success": progress.train,
+                     "steps": progress.steps, "total": progress.total,
+                     "clock": config.get("clock", "env steps"), "train_success": progress.train,
                      "test_success": progress.test})
     if not rows:
         raise FileNotFoundError(f"no run directory (holding {CONFIG_FILE}) under {root}")
