@@ -66,9 +66,16 @@ class TrainedRun:
         return {split: play(self.model, task.config(split), n_episodes, split_seed(seed, split))
                 for split in self.splits}
 
+    @property
+    def has_value_function(self) -> bool:
+        """Whether the model has a critic to probe: not GCBC (its logits are the cloned policy's
+        log-probabilities, which rank actions, not states), nor a scripted policy standing in for a
+        model (a callable, as rollouts take)."""
+        return getattr(getattr(self.model, "policy", None), "has_value_function", False)
+
     def critic_values(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray | None:
-        """:func:`critic_values` of the run's model, or None for an agent without a value function
-        (GCBC: its logits are the cloned policy's log-probabilities, which rank actions, not states)."""
-        if not self.model.policy.has_value_function:
+        """:func:`critic_values` of the run's model, or None without a value function
+        (:attr:`has_value_function`)."""
+        if not self.has_value_function:
             return None
         return critic_values(self.model, observations, goals)

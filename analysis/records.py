@@ -53,7 +53,8 @@ DEFAULT_EPISODES = 200  # per split, as the training-time evaluation of the resu
 DEFAULT_SEED = 20_000  # a layout stream that neither training (seed) nor its evaluation (seed + 10,000) uses
 PROBE_PAIRS = 500  # (state, goal) pairs per split where the critic meets the exact distance
 NO_VALUE_FUNCTION = ("no value function: GCBC's logits are the cloned policy's action log-probabilities, "
-                     "which rank actions in one state, not states by their distance to the goal")
+                     "which rank actions in one state, not states by their distance to the goal (or a "
+                     "scripted policy without a critic)")
 
 
 def critic_probe(run: TrainedRun, played: dict[str, Rollouts], n_pairs: int = PROBE_PAIRS,
@@ -115,8 +116,8 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
         "test_setup": None if closed is None else {"label": closed.label,
                                                    "closed_fraction": closed.closed_fraction},
         "critic_probe": {"pairs_per_split": PROBE_PAIRS,
-                         "values": "max_a Q(s, a, g)" if run.model.policy.has_value_function else None,
-                         "why_none": None if run.model.policy.has_value_function else NO_VALUE_FUNCTION},
+                         "values": "max_a Q(s, a, g)" if run.has_value_function else None,
+                         "why_none": None if run.has_value_function else NO_VALUE_FUNCTION},
         "splits": per_split,
     }
     return _json_ready(record), pd.concat(episodes, ignore_index=True), examples
