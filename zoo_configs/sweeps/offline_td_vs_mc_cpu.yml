@@ -15,7 +15,12 @@
 # shortest trial, and 20,000 updates x 256 samples draw each transition 12-66 times, the regime of
 # offline GCRL benchmarks, while the agents' 10,000 (start, goal) tasks are the same for every agent.
 # 20,000 updates is two thirds of the online Quarters runs' 31,250 (2M env steps), the most that keeps
-# the sweep near the online ones' cost.
+# the sweep near the online ones' cost. Pilot (one seed, one thread, this VM under the load below): on
+# quarters-g6-b1's noisy dataset of 10,000 episodes DQN-TD reached 0.015 / 0.65 / 0.81 / 0.93 train
+# success (test 0.005 / 0.58 / 0.76 / 0.87) at 2,500 / 5,000 / 7,500 / 10,000 updates, in 166 CPU-s
+# (281 s wall) with loading and evaluations, its record's critic rank 0.77 train / 0.82 test; DQN-MC
+# stayed at 0.000 (0.005 at 7,500), rank -0.07 / -0.22, in 129 CPU-s. On 2,000 episodes both were at 0
+# after 2,000 updates: the experiment needs its 10^4 updates.
 # Cost, from `python bench/update_rate.py ALGO [--target td|mc] [--n-quantiles 32]` (fixed batch 256,
 # Few-to-Many 5x5, small critic, one torch thread, median of 3; per CPU second of the process, on this
 # 2-core AMD EPYC VM with a load average of 6-9: two training runs and other helpers beside it):
