@@ -99,7 +99,7 @@ def test_the_scaling_blocks_draw_the_big_critics_beside_the_committed_small_ones
 
 
 def test_the_offline_block_is_drawn_from_the_offline_sweeps_records(make_results, monkeypatch):
-    from test_experiments import offline_records
+    from offline_records import offline_records
 
     monkeypatch.setattr(make_results, "BLOCKS", {"offline_td_vs_mc": make_results.BLOCKS["offline_td_vs_mc"]})
     before = make_results.DOCUMENT.read_text()
