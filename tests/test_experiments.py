@@ -12,8 +12,10 @@ import pytest
 import yaml
 
 from algo_fixtures import TINY_CONFIG
+from offline_records import fake_offline_record, offline_records
+from analysis import plots
 from analysis.experiments import (SUPPORT_COLUMNS, choose_settings, converged, experiment_table,
-                                  length_matched, support_table, tuning_table)
+                                  length_matched, offline_table, support_table, tuning_table)
 from analysis.records import export_records, load_episodes, load_records
 from analysis.runs import load_runs
 from analysis.stats import iqm, markdown_table
@@ -283,3 +285,45 @@ def test_length_matching_compares_the_splits_at_the_lengths_both_have():
         length_matched(episodes.drop(columns="optimal_length"))
     with pytest.raises(ValueError, match="needs episodes of both splits"):
         length_matched(episodes[episodes["split"] == "train"])
+
+
+def test_the_offline_table_gives_success_and_critic_ranks_per_task_dataset_and_agent(tmp_path):
+    table = offline_table(offline_records(tmp_path), reps=200)
+    assert list(table.columns) == ["task", "dataset", "agent", "train", "test", "gap", "n_seeds",
+                                   "rank train", "rank test"]
+    rows = table.set_index(["dataset", "agent"])
+    assert sorted(rows.index) == [("expert", "gcbc"), ("expert", "gcdqn_mc"), ("noisy", "gcdqn_mc")]
+    expert = rows.loc[("expert", "gcdqn_mc")]
+    assert expert["n_seeds"] == 3 and expert["task"] == TASK
+    halves = [0.45, 0.35, 0.4]
+    for column, values in (("train", [0.9, 0.7, 0.8]), ("test", halves), ("gap", halves),
+                           ("rank train", [0.8, 0.6, 0.7]), ("rank test", [0.3, 0.1, 0.2])):
+        assert expert[column].startswith(f"{iqm(np.array(values)):.3f} [")
+    assert rows.loc[("noisy", "gcdqn_mc"), "rank test"] == "0.900 [0.900, 0.900]"
+    assert rows.loc[("expert", "gcbc"), ["rank train", "rank test"]].tolist() == ["n/a", "n/a"]
+
+
+def test_the_offline_table_refuses_online_runs_and_two_variants_in_one_row(tmp_path):
+    fake_record(tmp_path / "online", "gcdqn_td", "default", {"train": [0.5], "test": [0.2]})
+    with pytest.raises(ValueError, match="online run .*names no dataset"):
+        offline_table(tmp_path / "online")
+    root = offline_records(tmp_path / "offline")
+    other = fake_offline_record(root / "lr", "gcbc", "expert", 1, {"train": 0.5, "test": 0.1},
+                                {"train": None, "test": None})
+    config = yaml.safe_load((other / "config.yml").read_text())
+    write_config(other, {**config, "variant": "offline_expert_small_lr"})
+    with pytest.raises(ValueError, match="gcbc on the expert datasets has records of 2 variants"):
+        offline_table(root)
+
+
+def test_offline_curves_are_drawn_against_updates(tmp_path):
+    offline = load_runs(offline_records(tmp_path / "offline"))
+    online = load_runs(fake_record(tmp_path / "online", "gcdqn_td", "default",
+                                   {"train": [0.5], "test": [0.2]}))
+    assert plots.steps_label(offline) == "gradient updates"
+    assert plots.steps_label(online) == "environment steps"
+    assert plots.steps_label(online.drop(columns="run_dir")) == "environment steps"  # a table without runs
+    assert plots.steps_label(pd.concat([online, offline])) == ("environment steps (online) or gradient "
+                                                               "updates (offline)")
+    figure = plots.plot_learning_curves(offline)
+    assert {ax.get_xlabel() for ax in figure.axes if ax.get_title()} == {"gradient updates"}
