@@ -477,6 +477,32 @@ def test_a_corrupt_checkpoint_falls_back_to_a_verified_old_one(finished_run, tmp
     assert main(["train", "--resume", str(run_dir), "--timesteps", "800", "--no-progress-bar"]) == 0
 
 
+def test_a_checkpoint_replaced_while_it_is_read_is_no_checkpoint_there(finished_run, tmp_path, monkeypatch):
+    """A reader beside a running training (sweep --dry-run) can lose the directory to the next rotation
+    between two reads: it falls back to checkpoint.old, or reads as none, never a FileNotFoundError."""
+    import shutil
+    from pathlib import Path
+
+    from sb3_stitch.common.checkpoints import latest_checkpoint, read_checkpoint
+    from sb3_stitch.errors import CheckpointError
+
+    run_dir = copied_run(finished_run, tmp_path)
+    current, old = run_dir / "checkpoint", run_dir / "checkpoint.old"
+    read_text = Path.read_text
+
+    def renamed_meanwhile(path, *args, **kwargs):  # the writer renames the checkpoint just before the read
+        if path.parent == current:
+            raise FileNotFoundError(2, "No such file or directory", str(path))
+        return read_text(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", renamed_meanwhile)
+    with pytest.raises(CheckpointError, match="changed while it was read"):
+        read_checkpoint(current)
+    assert latest_checkpoint(current) is None
+    shutil.copytree(current, old)
+    assert latest_checkpoint(current).path == old
+
+
 # ------------------------------------------------------------------- misleading messages (issue 28)
 def test_a_config_or_spec_that_is_a_directory_is_called_one(tmp_path, capsys):
     assert main(["train", "--conf", str(tmp_path), "--run-dir", str(tmp_path / "runs")]) == 2

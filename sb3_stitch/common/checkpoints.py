@@ -195,8 +195,21 @@ def write_checkpoint(directory: str | os.PathLike, model: BaseAlgorithm,
 
 
 def read_checkpoint(directory: str | os.PathLike, verify_hashes: bool = True) -> Checkpoint:
-    """The checkpoint in ``directory``, checked against its manifest (CheckpointError otherwise)."""
+    """The checkpoint in ``directory``, checked against its manifest (CheckpointError otherwise).
+
+    A reader beside a running training (``sweep --dry-run``, a test polling for progress) can see the
+    directory renamed to ``.old`` or removed between two of its reads: that too is a CheckpointError
+    (not there any more), never a FileNotFoundError from halfway through.
+    """
     directory = Path(directory)
+    try:
+        return _read_checkpoint(directory, verify_hashes)
+    except FileNotFoundError as error:
+        raise CheckpointError(f"{directory} changed while it was read (a newer checkpoint replacing it): "
+                              f"{error.filename} is gone") from None
+
+
+def _read_checkpoint(directory: Path, verify_hashes: bool) -> Checkpoint:
     manifest_path = directory / MANIFEST_FILE
     if not manifest_path.is_file():
         raise CheckpointError(f"{directory} is not a complete checkpoint: no {MANIFEST_FILE} "
