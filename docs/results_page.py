@@ -47,7 +47,8 @@ class TunedConfigs(NamedTuple):
 # The committed tuned configs (docs/write_tuned_configs.py writes them, a test checks them).
 TUNED_CONFIGS = {
     "tuned": TunedConfigs(("tuning_few_to_many",), 800_000,
-                          "zoo_configs/sweeps/few_to_many_cpu.yml and mc_vs_td_few_to_many_5x5_cpu.yml"),
+                          "zoo_configs/sweeps/few_to_many_cpu.yml, mc_vs_td_few_to_many_5x5_cpu.yml and "
+                          "the Few-to-Many sweeps after them (quasimetric_*, scaling_*, box_count_*)"),
     "tuned_quarters": TunedConfigs(("tuning_quarters", "tuning_quarters_4x4"), 2_000_000,
                                    "zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml and, with the "
                                    "training filter, quarters_6x6_cpu.yml"),

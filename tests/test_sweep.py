@@ -77,6 +77,12 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     assert len(tuning.trials) == 6 * 4  # the same number of trials for every agent, CMD's included
     assert {t.variant for t in tuning.trials if t.algo_label == "cmd"} == {
         f"lr{lr}_mrn{k}" for lr in ("3e-4", "1e-3") for k in (4, 8)}
+    quasimetric = [trial for name in ("quasimetric_few_to_many_cpu", "quasimetric_few_to_many_5x5_cpu")
+                   for trial in load_spec(CONFIG_DIR / "sweeps" / f"{name}.yml", out="out").trials]
+    assert {(t.algo_label, t.task_id, t.options.timesteps) for t in quasimetric} == {
+        ("cmd", "few_to_many-g4-b3-m1", 800_000), ("cmd", "few_to_many-g5-b3-m1", 3_000_000)}
+    assert len(quasimetric) == 2 * 5
+    assert all(str(t.options.conf).endswith("tuned/cmd.yml") for t in quasimetric)
     tuning_quarters = load_spec(CONFIG_DIR / "sweeps" / "tuning_quarters.yml", out="out")
     assert (len(tuning_quarters.trials) == 4 * 4
             and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1-filtered"})

@@ -1,7 +1,8 @@
 # crl with the setting its tuning study chose: lr1e-3_l2, final train success 0.270 after 300,800 env
 # steps, scored on the train split only (zoo_configs/sweeps/tuning_few_to_many.yml; docs/results.md).
 # Everything else is zoo_configs/compare/crl.yml. Written by docs/write_tuned_configs.py; used by
-# zoo_configs/sweeps/few_to_many_cpu.yml and mc_vs_td_few_to_many_5x5_cpu.yml.
+# zoo_configs/sweeps/few_to_many_cpu.yml, mc_vs_td_few_to_many_5x5_cpu.yml and the Few-to-Many sweeps
+# after them (quasimetric_*, scaling_*, box_count_*).
 
 default:
   n_envs: 64

@@ -1,0 +1,21 @@
+# cmd with the setting its tuning study chose: lr1e-3_mrn8, final train success 0.005 after 300,800
+# env steps, scored on the train split only (zoo_configs/sweeps/tuning_few_to_many.yml;
+# docs/results.md). Everything else is zoo_configs/compare/cmd.yml. Written by
+# docs/write_tuned_configs.py; used by zoo_configs/sweeps/few_to_many_cpu.yml,
+# mc_vs_td_few_to_many_5x5_cpu.yml and the Few-to-Many sweeps after them (quasimetric_*, scaling_*,
+# box_count_*).
+
+default:
+  n_envs: 64
+  n_timesteps: 800000
+  policy: MultiInputPolicy
+  buffer_size: 64000
+  learning_starts: 1000
+  batch_size: 256
+  learning_rate: 0.001
+  gamma: 0.99
+  train_freq: 100
+  gradient_steps: 100
+  loss: sigmoid_bce
+  policy_kwargs: {net_arch: small, repr_dim: 64, energy: mrn, n_components: 8, encoding: onehot, target_entropy: 1.1,
+    temperature_lr: 0.003}
