@@ -42,6 +42,7 @@ DOCUMENT = DOCS / "results.md"
 TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
 EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
 EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
+QUASIMETRIC = "quasimetric_few_to_many_cpu"  # zoo_configs/sweeps/quasimetric_few_to_many_cpu.yml: CMD
 TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml (Quarters 6x6, 1 box)
 TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarters_4x4.yml (the proxy)
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
@@ -310,6 +311,8 @@ BLOCKS = {
     "length_5x5": Block("length", EXPERIMENTS_5X5, RECORDS_5X5),
     "energy_5x5": Block("experiment", EXPERIMENTS_5X5, f"crl/{TASK_5X5}/*", options=ENERGY),
     "probe_5x5": Block("curves", EXPERIMENTS, f"*/{TASK_5X5}/*"),
+    "quasimetric": Block("experiment", QUASIMETRIC, RECORDS_4X4,
+                         beside=((EXPERIMENTS, f"crl/{TASK_4X4}/default"),)),
     "tuning_quarters": Block("tuning", TUNING_QUARTERS),
     "tuning_quarters_4x4": Block("tuning", TUNING_QUARTERS_4X4),
     "tuned_quarters": Block("choice", tuned="tuned_quarters"),
