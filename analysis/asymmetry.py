@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -40,8 +40,16 @@ from sb3_stitch.crl.policies import ContrastivePolicy
 from sb3_stitch.layout import SUPPORT_FILE
 from sb3_stitch.paths import output_file
 
-PAIR_COLUMNS = ("forward", "backward", "forward_asymmetric", "backward_asymmetric", "exact_forward",
-                "exact_backward")
+PAIR_COLUMNS = ("forward", "backward", "forward_symmetric", "backward_symmetric", "forward_asymmetric",
+                "backward_asymmetric", "exact_forward", "exact_backward")
+
+
+class LearnedDistances(NamedTuple):
+    """``d(s, g)`` per row, and the MRN terms at the best action (NaN without the MRN energy)."""
+
+    distance: np.ndarray  # minus the best action's logit (ensemble averaged in log-sum-exp)
+    symmetric: np.ndarray  # the MRN symmetric term, ensemble mean
+    asymmetric: np.ndarray  # the MRN asymmetric term, ensemble mean
 
 
 def _contrastive_policy(model: Any) -> ContrastivePolicy:
@@ -52,11 +60,11 @@ def _contrastive_policy(model: Any) -> ContrastivePolicy:
     return policy
 
 
-def learned_distances(model: Any, observations: np.ndarray,
-                      goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``d(s, g)`` of each row and its asymmetric MRN term (NaN without MRN energy), float64 ``(N,)`` each.
+def learned_distances(model: Any, observations: np.ndarray, goals: np.ndarray) -> LearnedDistances:
+    """``d(s, g)`` of each row and its MRN terms (NaN without the MRN energy), float64 ``(N,)`` each.
 
-    The asymmetric term is taken at the action that attains ``max_a`` and averaged over the ensemble.
+    The terms are taken at the action that attains ``max_a`` and averaged over the ensemble, so their
+    sum is the members' mean MRN distance there (``distance`` averages in log-sum-exp, as acting does).
 
     Parameters
     ----------
@@ -77,12 +85,12 @@ def learned_distances(model: Any, observations: np.ndarray,
         best = logits.argmax(dim=-1)
         distance = -logits.gather(1, best[:, None])[:, 0]
         if policy.energy == "mrn":
-            _, asymmetric = mrn_parts(phi.float(), psi.float(), policy.n_components)  # (E, N, A, 1)
             rows = th.arange(len(best), device=best.device)
-            asymmetric = asymmetric[..., 0][:, rows, best].mean(dim=0)
+            parts = [part[..., 0][:, rows, best].mean(dim=0)  # (E, N, A, 1) -> (N,) at the best action
+                     for part in mrn_parts(phi.float(), psi.float(), policy.n_components)]
         else:
-            asymmetric = th.full_like(distance, float("nan"))
-    return distance.double().cpu().numpy(), asymmetric.double().cpu().numpy()
+            parts = [th.full_like(distance, float("nan"))] * 2
+    return LearnedDistances(*(value.double().cpu().numpy() for value in (distance, *parts)))
 
 
 def sample_support_pairs(support: SupportIndex, n_pairs: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -109,10 +117,10 @@ def pair_distances(model: Any, states: np.ndarray, others: np.ndarray) -> pd.Dat
 
     Columns: :data:`PAIR_COLUMNS`.
     """
-    forward, forward_asym = learned_distances(model, states, others)
-    backward, backward_asym = learned_distances(model, others, states)
-    return pd.DataFrame({"forward": forward, "backward": backward, "forward_asymmetric": forward_asym,
-                         "backward_asymmetric": backward_asym,
+    forward, backward = learned_distances(model, states, others), learned_distances(model, others, states)
+    return pd.DataFrame({"forward": forward.distance, "backward": backward.distance,
+                         "forward_symmetric": forward.symmetric, "backward_symmetric": backward.symmetric,
+                         "forward_asymmetric": forward.asymmetric, "backward_asymmetric": backward.asymmetric,
                          "exact_forward": optimal_lengths_from(states, others).astype(float),
                          "exact_backward": optimal_lengths_from(others, states).astype(float)})
 
@@ -132,14 +140,14 @@ def _spearman(a: pd.Series, b: pd.Series) -> float:
 def asymmetry_summary(pairs: pd.DataFrame) -> dict[str, float | int]:
     """One row of figures from :func:`pair_distances`.
 
-    - ``asymmetric_share``: the MRN asymmetric term's share of the learned distance (NaN without MRN);
+    - ``asymmetric_share``: the MRN asymmetric term's share of the MRN distance (NaN without MRN);
     - ``learned_asymmetry`` / ``exact_asymmetry``: mean ``|d(s, t) - d(t, s)|`` over the mean distance;
     - ``rank_correlation``: Spearman of the learned with the exact distance (both directions pooled);
     - ``asymmetry_correlation``: Spearman of ``d(s, t) - d(t, s)`` with its exact counterpart, i.e.
       whether the learned asymmetry follows the agent's walk, the only asymmetry the task has.
     """
-    total = pairs["forward"] + pairs["backward"]
     asymmetric = pairs["forward_asymmetric"] + pairs["backward_asymmetric"]
+    total = asymmetric + pairs["forward_symmetric"] + pairs["backward_symmetric"]
     learned = pd.concat([pairs["forward"], pairs["backward"]], ignore_index=True)
     exact = pd.concat([pairs["exact_forward"], pairs["exact_backward"]], ignore_index=True)
     return {"pairs": len(pairs),
@@ -163,8 +171,8 @@ def failure_association(model: Any, starts: np.ndarray, goals: np.ndarray,
     success = np.asarray(success, dtype=bool)
     if len(success) != len(starts):
         raise ValueError(f"success must have one entry per start state, got {len(success)} and {len(starts)}")
-    forward, _ = learned_distances(model, starts, goals)
-    backward, _ = learned_distances(model, goals, starts)
+    forward = learned_distances(model, starts, goals).distance
+    backward = learned_distances(model, goals, starts).distance
     scale = np.abs(forward + backward) / 2
     asymmetry = np.divide(forward - backward, scale, out=np.zeros_like(scale), where=scale > 0)
     failed, solved = asymmetry[~success], asymmetry[success]

@@ -45,17 +45,22 @@ def states() -> SupportIndex:
 def test_learned_distance_is_minus_the_best_action_logit_and_the_asymmetric_term_bounded_by_it(env, states):
     model = CMD("MultiInputPolicy", env, **SMALL_CMD)
     first, second = sample_support_pairs(states, 50, seed=0)
-    distance, asymmetric = learned_distances(model, first, second)
+    distance, symmetric, asymmetric = learned_distances(model, first, second)
     with torch.no_grad():
         logits = model.policy.action_logits(torch.as_tensor(first), torch.as_tensor(second)).numpy()
+        energies = model.policy.action_energies(torch.as_tensor(first), torch.as_tensor(second)).numpy()
     np.testing.assert_allclose(distance, -logits.max(axis=1), rtol=1e-5)
-    assert np.all(asymmetric >= 0) and np.all(asymmetric <= distance + 1e-6) and np.any(asymmetric > 0)
+    # The terms at the best action sum to the members' mean MRN distance there.
+    best_action = logits.argmax(axis=1)
+    member_mean = -energies[:, np.arange(len(first)), best_action].mean(axis=0)
+    np.testing.assert_allclose(symmetric + asymmetric, member_mean, rtol=1e-4)
+    assert np.all(asymmetric >= 0) and np.all(symmetric >= 0) and np.any(asymmetric > 0)
 
 
 def test_crl_has_learned_distances_but_no_mrn_split(env, states):
     model = CRL("MultiInputPolicy", env, buffer_size=1000, seed=0, policy_kwargs={"energy": "l2"})
-    distance, asymmetric = learned_distances(model, *sample_support_pairs(states, 10, seed=1))
-    assert np.all(distance >= 0) and np.isnan(asymmetric).all()
+    distance, symmetric, asymmetric = learned_distances(model, *sample_support_pairs(states, 10, seed=1))
+    assert np.all(distance >= 0) and np.isnan(asymmetric).all() and np.isnan(symmetric).all()
 
 
 def test_support_pairs_are_distinct_training_states(states):
@@ -75,7 +80,8 @@ def test_pair_distances_hold_the_exact_lengths_both_ways(env, states):
 
 def test_summary_of_a_symmetric_distance_and_of_a_hand_built_asymmetric_one():
     exact = np.array([1.0, 2.0, 3.0, 4.0])
-    symmetric = pd.DataFrame({"forward": exact, "backward": exact, "forward_asymmetric": np.zeros(4),
+    symmetric = pd.DataFrame({"forward": exact, "backward": exact, "forward_symmetric": exact,
+                              "backward_symmetric": exact, "forward_asymmetric": np.zeros(4),
                               "backward_asymmetric": np.zeros(4), "exact_forward": exact,
                               "exact_backward": exact})
     summary = asymmetry_summary(symmetric)
@@ -84,7 +90,7 @@ def test_summary_of_a_symmetric_distance_and_of_a_hand_built_asymmetric_one():
     skewed = symmetric.assign(forward=exact + 1, forward_asymmetric=np.ones(4),
                               exact_forward=exact + [0, 1, 2, 3])
     summary = asymmetry_summary(skewed)
-    # |f - b| = 1 everywhere, mean (f + b) / 2 = 3; asymmetric terms 4 of a total 24.
+    # |f - b| = 1 everywhere, mean (f + b) / 2 = 3; asymmetric terms 4 of an MRN total 4 + 20.
     assert summary["learned_asymmetry"] == pytest.approx(1 / 3)
     assert summary["asymmetric_share"] == pytest.approx(4 / 24)
     assert np.isnan(summary["asymmetry_correlation"])  # a constant learned asymmetry has no ranks
@@ -93,8 +99,8 @@ def test_summary_of_a_symmetric_distance_and_of_a_hand_built_asymmetric_one():
 def test_failure_association_separates_groups_and_refuses_mismatched_lengths(env, states):
     model = CMD("MultiInputPolicy", env, **SMALL_CMD)
     first, second = sample_support_pairs(states, 30, seed=4)
-    forward, _ = learned_distances(model, first, second)
-    backward, _ = learned_distances(model, second, first)
+    forward = learned_distances(model, first, second).distance
+    backward = learned_distances(model, second, first).distance
     asymmetry = (forward - backward) / (np.abs(forward + backward) / 2)
     failed = asymmetry > np.median(asymmetry)  # the most asymmetric half fails
     result = failure_association(model, first, second, ~failed)
