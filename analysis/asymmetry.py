@@ -80,14 +80,19 @@ def learned_distances(model: Any, observations: np.ndarray, goals: np.ndarray) -
     with th.no_grad():
         obs = th.as_tensor(observations, device=policy.device)
         goal = th.as_tensor(goals, device=policy.device)
-        phi, psi = policy.embed_every_action(obs), policy.embed_goals(goal).unsqueeze(2)  # (E, N, A | 1, d)
-        logits = policy.action_logits(obs, goal)  # (N, A)
+        if policy.energy == "mrn":  # the terms give the energies too: the embeddings are computed once
+            phi = policy.embed_every_action(obs)  # (E, N, A, d)
+            psi = policy.embed_goals(goal).unsqueeze(2)  # (E, N, 1, d)
+            terms = [term[..., 0] for term in mrn_parts(phi.float(), psi.float(), policy.n_components)]
+            energies = -(terms[0] + terms[1])  # (E, N, A)
+        else:
+            energies = policy.action_energies(obs, goal)
+        logits = policy.logits_of_energies(energies)  # (N, A)
         best = logits.argmax(dim=-1)
         distance = -logits.gather(1, best[:, None])[:, 0]
         if policy.energy == "mrn":
             rows = th.arange(len(best), device=best.device)
-            parts = [part[..., 0][:, rows, best].mean(dim=0)  # (E, N, A, 1) -> (N,) at the best action
-                     for part in mrn_parts(phi.float(), psi.float(), policy.n_components)]
+            parts = [term[:, rows, best].mean(dim=0) for term in terms]  # at the best action, (N,)
         else:
             parts = [th.full_like(distance, float("nan"))] * 2
     return LearnedDistances(*(value.double().cpu().numpy() for value in (distance, *parts)))

@@ -173,7 +173,11 @@ class ContrastivePolicy(GoalConditionedPolicy):
         return pairwise_energy(self.energy, phi, psi, self.n_components).squeeze(-1)
 
     def action_logits(self, observation: th.Tensor, goal: th.Tensor) -> th.Tensor:
-        energies = self.action_energies(observation, goal)
+        return self.logits_of_energies(self.action_energies(observation, goal))
+
+    @staticmethod
+    def logits_of_energies(energies: th.Tensor) -> th.Tensor:
+        """Boltzmann logits ``(B, A)`` of the members' energies ``(E, B, A)``: log of the mean Q."""
         return th.logsumexp(energies, dim=0) - math.log(energies.shape[0])
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
