@@ -30,7 +30,7 @@ from sb3_stitch.common.run_state import COMPLETE, read_run_state
 from sb3_stitch.layout import CONFIG_FILE
 from sb3_stitch.signals import STOP_SIGNALS
 from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left, time_left_summary
-from sb3_stitch.sweep.trial import (DIVERGED, DIVERGED_TRIAL_HINT, SKIP, attempts_so_far, planned_action,
+from sb3_stitch.sweep.trial import (DIVERGED, SKIP, attempts_so_far, diverged_trial_message, planned_action,
                                     run_trial)
 
 if TYPE_CHECKING:
@@ -140,8 +140,7 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
             result.states[trial.name] = "skipped"
         elif action == DIVERGED:  # reported as the failure it is, without a process to find that out
             result.states[trial.name] = "failed"
-            result.errors[trial.name] = (f"{trial.run_dir}: the run is {state.describe()}; "
-                                         f"{DIVERGED_TRIAL_HINT}")
+            result.errors[trial.name] = diverged_trial_message(trial.run_dir, state)
         else:
             todo.append(trial)
     init_ray(address)

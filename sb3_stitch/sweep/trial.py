@@ -62,6 +62,11 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None) -> str:
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
 
 
+def diverged_trial_message(run_dir: str | os.PathLike, state: RunState) -> str:
+    """What a sweep reports for a trial that :func:`planned_action` calls ``DIVERGED``."""
+    return f"{run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}"
+
+
 def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: int = 1) -> dict[str, Any]:
     """Run, resume or skip the trial that ``options`` train into ``run_dir``.
 
@@ -75,7 +80,7 @@ def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: in
     where = f"on {socket.gethostname()} (pid {os.getpid()})"
     action = planned_action(run_dir, state)
     if action == DIVERGED:
-        raise TrialError(f"{run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}")
+        raise TrialError(diverged_trial_message(run_dir, state))
     if action == SKIP:
         return {"state": state.state, "num_timesteps": state.num_timesteps, "attempt": attempt - 1,
                 "host": socket.gethostname(), "pid": os.getpid(), "skipped": True}
