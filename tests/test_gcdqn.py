@@ -86,13 +86,13 @@ def test_random_goal_logits_are_the_policy_logits_of_the_random_rows(env):
     model = make_model(env, "td")
     sources = np.array([0, 1, 1, 2, 1, 3, 0, 1], dtype=np.int8)  # indices into GOAL_SOURCES
     batch = grid_batch(len(sources))._replace(goal_sources=torch.as_tensor(sources))
-    rows = torch.as_tensor(sources == GOAL_SOURCES.index("random"))
+    rows = torch.as_tensor(np.flatnonzero(sources == GOAL_SOURCES.index("random")))
     torch.testing.assert_close(batch.goal_rows("random"), rows)
     logits = model.critic_loss(batch).random_goal_logits
     obs, goals = batch.observations["observation"], batch.observations["desired_goal"]
     with torch.no_grad():
         expected = model.policy.action_logits(obs[rows], goals[rows])
-    assert logits.shape == (int(rows.sum()), 6) and not logits.requires_grad
+    assert logits.shape == (len(rows), 6) and not logits.requires_grad
     torch.testing.assert_close(logits, expected)
 
 

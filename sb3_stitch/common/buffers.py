@@ -58,8 +58,10 @@ _FUTURE, _RANDOM, _ENV = (GOAL_SOURCES.index(name) for name in ("future", "rando
 class GoalReplaySamples(NamedTuple):
     """A relabeled batch; ``desired_goal`` of both observation dicts holds the relabeled goal.
 
-    ``discounts`` is always ``None``: it only exists so that SB3's own ``train`` loops (DQN, SAC),
-    which read it, accept these samples unchanged.
+    ``goal_sources`` (B,) int8 stays on the CPU whatever the device: it is bookkeeping about the batch,
+    not model input, so reading it (which rows to pick for the temperature, whether there are any) never
+    waits for the device. ``discounts`` is always ``None``: it only exists so that SB3's own ``train``
+    loops (DQN, SAC), which read it, accept these samples unchanged.
     """
 
     observations: TensorDict
@@ -72,10 +74,11 @@ class GoalReplaySamples(NamedTuple):
     discounts: th.Tensor | None = None
 
     def goal_rows(self, source: str) -> th.Tensor:
-        """Boolean mask (B,) of the rows whose goal was drawn from ``source`` (one of ``GOAL_SOURCES``)."""
+        """Indices (int64, on the CPU) of the rows whose goal was drawn from ``source`` (one of
+        ``GOAL_SOURCES``), in row order; their count is known without a device sync."""
         if source not in GOAL_SOURCES:
             raise ValueError(f"source must be one of {GOAL_SOURCES}, got {source!r}")
-        return self.goal_sources == GOAL_SOURCES.index(source)
+        return th.nonzero(self.goal_sources.cpu() == GOAL_SOURCES.index(source)).view(-1)
 
 
 def truncated_geometric_offsets(u: np.ndarray, n_later: np.ndarray, gamma: float) -> np.ndarray:
@@ -606,7 +609,7 @@ class GoalRelabelingReplayBuffer(DictReplayBuffer):
             dones=to_torch(self._terminated[slots].reshape(-1, 1)),
             rewards=to_torch(rewards.reshape(-1, 1)),
             mc_returns=None if mc_returns is None else to_torch(mc_returns.reshape(-1, 1)),
-            goal_sources=to_torch(sources),
+            goal_sources=th.from_numpy(sources),
         )
 
     def _tensor(self, array: np.ndarray) -> th.Tensor:

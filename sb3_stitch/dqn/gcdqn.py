@@ -71,7 +71,7 @@ class GCDQN(GoalConditionedAlgorithm):
         q_taken = q_values.gather(2, actions.long()).squeeze(2)
         loss = F.mse_loss(q_taken, targets.expand_as(q_taken))
         # Rows relabeled with random goals are the temperature's (observation, random goal) pairs.
-        random_rows = batch.goal_rows("random")
-        random_goal_logits = q_values.detach().mean(dim=0)[random_rows] if bool(random_rows.any()) else None
+        random_rows = batch.goal_rows("random").to(q_values.device, non_blocking=True)
+        random_goal_logits = q_values.detach().mean(dim=0)[random_rows] if len(random_rows) else None
         return CriticLoss(loss, {"q_mean": q_taken.detach().mean(), "target_mean": targets.mean()},
                           random_goal_logits)

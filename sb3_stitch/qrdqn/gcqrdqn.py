@@ -66,8 +66,8 @@ class GCQRDQN(GoalConditionedAlgorithm):
         loss = quantile_huber_loss(taken.reshape(-1, n_quantiles),
                                    targets.expand(n_members, -1, -1).reshape(-1, n_quantiles),
                                    sum_over_quantiles=True)
-        random_rows = batch.goal_rows("random")
+        random_rows = batch.goal_rows("random").to(quantiles.device, non_blocking=True)
         q_values = quantiles.detach().mean(dim=2).mean(dim=0)
-        random_goal_logits = q_values[random_rows] if bool(random_rows.any()) else None
+        random_goal_logits = q_values[random_rows] if len(random_rows) else None
         return CriticLoss(loss, {"q_mean": taken.detach().mean(), "target_mean": targets.mean()},
                           random_goal_logits)
