@@ -8,6 +8,8 @@ sizes the variants of ``zoo_configs/sweeps/scaling_few_to_many_cpu.yml`` that na
 - :func:`sized_runs`: the runs with their size and parameter count (what learning curves per size draw);
 - :func:`size_summary`: final IQM [95% CI] per (task, agent, size, split), with the parameter count;
 - :func:`scaling_table`: that summary laid out one row per (agent, size);
+- :func:`scale_against_td_mc`: the paper's comparison, "scale narrows the gap more than TD vs MC": the
+  big-minus-small change per agent beside the TD-minus-MC difference per family and size, with CIs;
 - :func:`precision_check`: fp32 against bf16 per seed and IQM, and whether the difference is within
   seed noise.
 """
@@ -25,12 +27,15 @@ import numpy as np
 import pandas as pd
 
 from analysis.runs import final_values, load_runs, read_analysis_config, run_key
-from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm, summarize
+from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm, iqm_difference_ci, summarize
 from sb3_stitch.experiment import build_model, request_from_config
 from sb3_stitch.runs import DEFAULT_VARIANT
 
 SPLITS = ("train", "test", "gap")
 PRECISIONS = {"check_fp32": "fp32", "check_bf16": "bf16"}  # the bf16 check's variants, by precision
+# The agents the paper pairs as one method's TD and MC versions, by family.
+TD_MC_PAIRS = {"DQN": ("gcdqn_td", "gcdqn_mc"), "C-learning": ("clearning_td", "clearning_mc")}
+SMALL, BIG = "small", "big"
 # The config keys that decide a critic's shape: its algorithm, task (the input and output sizes) and
 # hyperparameters; conf is what request_from_config needs to read them.
 SHAPE_KEYS = ("algo_name", "task", "hyperparams", "conf")
@@ -97,6 +102,47 @@ def scaling_table(summary: pd.DataFrame) -> pd.DataFrame:
     table = rows.join(cells).reset_index()
     table = table.sort_values(["task", "algo", "parameters"], kind="stable").reset_index(drop=True)
     return table[["task", "algo", "critic", "parameters", *SPLITS, "n_seeds"]]
+
+
+def scale_against_td_mc(df: pd.DataFrame, splits: Iterable[str] = ("test", "gap"), reps: int = DEFAULT_REPS,
+                        seed: int = DEFAULT_SEED) -> pd.DataFrame:
+    """The two effects the paper compares, on the same scale: what a bigger critic changes, and what TD
+    instead of MC changes.
+
+    Rows of two kinds per (task, split): ``big - small``, IQM(big) - IQM(small) of one agent (every
+    agent with both sizes), and ``TD - MC``, IQM(TD) - IQM(MC) of one family of :data:`TD_MC_PAIRS` at
+    one size (every size both of its agents have). Each difference comes with the 95% bootstrap CI of
+    :func:`analysis.stats.iqm_difference_ci` (seeds resampled per group) and both groups' seed counts.
+    "Scale narrows the gap more than TD vs MC does" reads off the ``gap`` rows: the ``big - small``
+    differences below zero and larger in size than the ``TD - MC`` ones, with CIs that do not overlap.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        :func:`sized_runs` of the records of both sizes.
+    """
+    splits = list(splits)
+    final = final_values(df[(df["metric"] == "success") & df["split"].isin(splits)])
+    values = {key: group.sort_values("seed")["value"].to_numpy()
+              for key, group in final.groupby(["task", "algo", "critic", "split"])}
+    comparisons = [("big - small", algo, "", (task, algo, BIG, split), (task, algo, SMALL, split))
+                   for task, algo in sorted({(task, algo) for task, algo, _, _ in values}) for split in splits]
+    comparisons += [("TD - MC", family, size, (task, td, size, split), (task, mc, size, split))
+                    for family, (td, mc) in TD_MC_PAIRS.items()
+                    for task, size in sorted({(task, critic) for task, _, critic, _ in values})
+                    for split in splits]
+    rows = []
+    for comparison, subject, size, first, second in comparisons:
+        if first not in values or second not in values:
+            continue
+        difference, low, high = iqm_difference_ci(values[first], values[second], reps, seed)
+        rows.append({"task": first[0], "split": first[3], "comparison": comparison, "subject": subject,
+                     "critic": size, "difference": difference, "ci_low": low, "ci_high": high,
+                     "n_seeds": f"{len(values[first])} / {len(values[second])}"})
+    columns = ["task", "split", "comparison", "subject", "critic", "difference", "ci_low", "ci_high", "n_seeds"]
+    table = pd.DataFrame(rows, columns=columns)
+    table["split"] = pd.Categorical(table["split"], categories=splits)
+    return table.sort_values(["task", "split"], kind="stable").reset_index(drop=True)
 
 
 def precision_check(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:

@@ -146,6 +146,30 @@ def iqm_ci(values: Sequence[float] | np.ndarray, reps: int = DEFAULT_REPS, seed:
     return float(point[0]), float(low[0]), float(high[0])
 
 
+def iqm_difference_ci(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray,
+                      reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED,
+                      confidence: float = CONFIDENCE) -> tuple[float, float, float]:
+    """IQM(a) - IQM(b) and its percentile bootstrap CI ``(difference, low, high)``.
+
+    ``a`` and ``b`` are per-seed values of two independently trained groups (a big and a small critic,
+    a TD and an MC agent), so each bootstrap replicate resamples the seeds of each group on its own:
+    the interval says whether two groups differ by more than their seeds do, which two overlapping
+    per-group CIs cannot say.
+    """
+    groups = [np.asarray(values, dtype=float) for values in (a, b)]
+    for name, values in zip("ab", groups):
+        if values.ndim != 1 or values.size == 0 or np.isnan(values).any():
+            raise ValueError(f"{name} must be a non-empty 1-D array without NaN, got {values!r}")
+    check_positive_int(reps=reps)
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    rng = np.random.default_rng(seed)
+    replicates = [_columnwise_iqm(values[rng.integers(0, values.size, size=(values.size, reps))])
+                  for values in groups]
+    low, high = np.quantile(replicates[0] - replicates[1], [(1 - confidence) / 2, (1 + confidence) / 2])
+    return iqm(groups[0]) - iqm(groups[1]), float(low), float(high)
+
+
 def _check_one_row_per_run(df: pd.DataFrame, by: list[str]) -> None:
     """Refuse tables where a run contributes several values to a group (e.g. all its timesteps)."""
     run = ["run_dir"] if "run_dir" in df.columns else ["seed"]

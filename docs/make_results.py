@@ -28,7 +28,7 @@ from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, choose_settin
 from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
 from analysis.runs import load_runs
-from analysis.scaling import precision_check, scaling_table, size_summary, sized_runs
+from analysis.scaling import precision_check, scale_against_td_mc, scaling_table, size_summary, sized_runs
 from analysis.stats import final_summary, learning_curves, markdown_table
 from envs.tasks import FILTERED_SUFFIX
 from sb3_stitch.runs import DEFAULT_VARIANT
@@ -239,7 +239,9 @@ def scaling_block(name: str, roots: list[Path]) -> str:
     """Success per critic size, small to big, with the critic's parameter count (``<name>_summary.csv``),
     and the figures ``learning_curves`` and ``boxes_on_target`` (one curve per agent and size),
     ``small_vs_big`` (the paper's: test success and gap, small against big, per agent) and, once an
-    agent has a middle size, ``capacity`` (test success and gap against parameters)."""
+    agent has a middle size, ``capacity`` (test success and gap against parameters); then
+    :func:`~analysis.scaling.scale_against_td_mc`, the big-minus-small and TD-minus-MC differences with
+    CIs (``<name>_effects.csv``)."""
     runs = sized_runs(roots)
     summary = size_summary(runs)
     table = scaling_table(summary)
@@ -251,7 +253,17 @@ def scaling_block(name: str, roots: list[Path]) -> str:
     if summary.groupby("algo")["critic"].nunique().max() >= plots.CURVE_SIZES:
         plots.plot_capacity_curve(summary, path=out / "capacity")
     shown = table.assign(parameters=table["parameters"].map("{:,}".format))  # 17,631,244: digits grouped
-    return markdown_table(one_task_less(shown).rename(columns=SCALING_COLUMNS))
+    effects = scale_against_td_mc(runs)
+    effects.to_csv(sweep_dir(roots) / f"{name}_effects.csv", index=False)
+    effect_cells = effects.assign(difference=[
+        f"{row.difference:+.3f} [{row.ci_low:+.3f}, {row.ci_high:+.3f}]" for row in effects.itertuples()])
+    effect_cells = effect_cells.drop(columns=["ci_low", "ci_high"]).rename(columns={
+        "difference": "difference [95% CI]", "critic": "at critic", "n_seeds": "seeds (first / second)"})
+    sizes = markdown_table(one_task_less(shown).rename(columns=SCALING_COLUMNS))
+    if effects.empty:  # no agent has both sizes yet
+        return sizes
+    return (f"{sizes}\n\nScale against TD vs MC (`{name}_effects.csv`): IQM differences of final success, "
+            f"each group's seeds resampled on their own.\n\n{markdown_table(one_task_less(effect_cells))}")
 
 
 def precision_block(name: str, roots: list[Path]) -> str:

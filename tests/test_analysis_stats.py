@@ -7,7 +7,7 @@ import scipy.stats
 from rich.console import Console
 
 from analysis.stats import (STAT_COLUMNS, SUMMARY_KEYS, final_summary, format_summary, iqm, iqm_ci,
-                            iqm_intervals, learning_curves, print_summary, save_table, success_overview,
+                            iqm_difference_ci, iqm_intervals, learning_curves, print_summary, save_table, success_overview,
                             summarize)
 
 REPS = 300
@@ -39,6 +39,25 @@ def test_iqm_intervals_per_column_match_trim_mean_and_are_reproducible():
     assert np.all(low <= point) and np.all(point <= high)
     again = iqm_intervals(scores, reps=REPS, seed=3)
     np.testing.assert_array_equal(np.stack([point, low, high]), np.stack(again))
+
+
+def test_the_difference_of_two_groups_is_bracketed_by_its_interval_and_excludes_zero_only_when_apart():
+    rng = np.random.default_rng(1)
+    low_group, high_group = 0.2 + 0.05 * rng.random(5), 0.6 + 0.05 * rng.random(5)
+    difference, low, high = iqm_difference_ci(high_group, low_group, reps=REPS)
+    assert difference == pytest.approx(iqm(high_group) - iqm(low_group))
+    assert 0 < low <= difference <= high
+    # The extremes of the replicates: the largest of one group against the smallest of the other.
+    assert high <= high_group.max() - low_group.min() and low >= high_group.min() - low_group.max()
+    assert iqm_difference_ci(low_group, high_group, reps=REPS)[2] < 0  # the sign follows the order
+    overlapping = rng.random(5), rng.random(5)
+    _, low, high = iqm_difference_ci(*overlapping, reps=REPS)
+    assert low < 0 < high
+    assert iqm_difference_ci(*overlapping, reps=REPS, seed=7) == iqm_difference_ci(*overlapping, reps=REPS,
+                                                                                    seed=7)
+    assert iqm_difference_ci([0.3] * 3, [0.1] * 4, reps=REPS) == pytest.approx((0.2, 0.2, 0.2))
+    with pytest.raises(ValueError, match="b must be a non-empty 1-D array"):
+        iqm_difference_ci([0.1, 0.2], [], reps=REPS)
 
 
 def test_bootstrap_leaves_the_global_random_state_alone():

@@ -91,6 +91,9 @@ def test_the_scaling_blocks_draw_the_big_critics_beside_the_committed_small_ones
     crl = [line.split(" | ")[1] for line in scaling.splitlines() if line.startswith("| crl |")]
     assert crl == ["small", "middle", "big"]
     assert "| gcdqn_td | small |" in scaling  # the other agents' small critics, before their big runs
+    assert "| gap | big - small | crl |" in scaling  # the effects: only CRL has both sizes here
+    assert "| gap | TD - MC | C-learning | small |" in scaling and "| TD - MC | DQN | big |" not in scaling
+    assert (sweep / "scaling_effects.csv").is_file()
     precision = page.split("<!-- results:scaling_precision -->")[1]
     assert "| crl | test | 0.850 | 0.860 | 0.850 | 0.860 |" in precision
     figures = sweep / "figures" / "scaling"

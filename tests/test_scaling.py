@@ -12,7 +12,8 @@ import pytest
 import yaml
 
 from analysis import plots
-from analysis.scaling import critic_parameters, precision_check, scaling_table, size_summary, sized_runs
+from analysis.scaling import (critic_parameters, precision_check, scale_against_td_mc, scaling_table, size_summary,
+                              sized_runs)
 from sb3_stitch.common.run_state import COMPLETE, write_run_state
 from sb3_stitch.experiment import build_model, request_from_config
 from sb3_stitch.runs import write_config
@@ -110,6 +111,26 @@ def test_the_figures_place_each_agent_at_its_sizes_iqms(sizes):
         plots.plot_capacity_curve(summary, min_sizes=4)
     with pytest.raises(ValueError, match="both the 'small' and the 'huge' critic"):
         plots.plot_small_vs_big(summary, big="huge")
+
+
+def test_scale_is_set_against_td_vs_mc_on_the_same_scale(tmp_path):
+    """DQN: the big critic shrinks both agents' gap by 0.4, TD and MC differ by 0.1 at either size."""
+    for seed in range(4):
+        for variant, gap in (("default", 0.6), ("big", 0.2)):
+            for algo, offset in (("gcdqn_td", 0.0), ("gcdqn_mc", 0.1)):
+                sized_record(tmp_path, algo, variant, seed, train=0.95, test=0.95 - gap - offset + 0.01 * seed)
+    sized_record(tmp_path, "crl", "big", 0, train=0.9, test=0.5)  # no small CRL: no row for it
+    effects = scale_against_td_mc(sized_runs(tmp_path), reps=200)
+    gap = effects[effects["split"] == "gap"].set_index(["comparison", "subject", "critic"])
+    assert sorted(gap.index) == [("TD - MC", "DQN", "big"), ("TD - MC", "DQN", "small"),
+                                 ("big - small", "gcdqn_mc", ""), ("big - small", "gcdqn_td", "")]
+    assert gap.loc[("big - small", "gcdqn_td", ""), "difference"] == pytest.approx(-0.4)
+    assert gap.loc[("TD - MC", "DQN", "small"), "difference"] == pytest.approx(-0.1)
+    assert (gap["ci_low"] <= gap["difference"]).all() and (gap["difference"] <= gap["ci_high"]).all()
+    assert (gap["n_seeds"] == "4 / 4").all()
+    test = effects[effects["split"] == "test"].set_index(["comparison", "subject", "critic"])
+    assert test.loc[("big - small", "gcdqn_mc", ""), "difference"] == pytest.approx(0.4)
+    assert effects["split"].tolist()[:4] == ["test"] * 4  # splits in the order asked
 
 
 def test_the_precision_check_compares_the_difference_with_the_spread_between_seeds(tmp_path):
