@@ -14,12 +14,15 @@ this process, so a neighbour taking the core does not lower it; the median of th
 
     python bench/update_rate.py ALGO [--target td|mc] [--critic small|big] [--precision fp32|bf16]
                                 [--temperature-batch-size N] [--n-quantiles N] [--repeats 5]
-                                [--finite-check]
+                                [--finite-check] [--compile loss|bodies]
 
 ``--n-quantiles`` sets GC-QR-DQN's quantiles per action (its policy's default otherwise).
 ``--finite-check`` prices the divergence stop (``_check_finite_losses``: one finiteness test of the
 phase's mean losses, which the log reads anyway): repeats with the check and with it replaced by a no-op
 take turns, and the check's own CPU time per call is timed on its own.
+``--compile`` prices ``torch.compile`` (inductor) on this machine: of the algorithm's ``critic_loss``
+(``loss``) or of every critic network's body (``bodies``, the layers behind the input encoding); eager
+and compiled repeats take turns after one compiled warm-up, whose wall time is printed.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import torch as th
 
 import envs
 from sb3_stitch import ALGORITHMS
+from sb3_stitch.common.networks import EnsembleNetwork
 
 
 def main() -> None:
@@ -46,6 +50,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--finite-check", action="store_true",
                         help="also time train() without the per-phase finiteness check, turn about")
+    parser.add_argument("--compile", choices=["loss", "bodies"], default=None,
+                        help="also time train() with torch.compile on the loss or the networks' bodies")
     args = parser.parse_args()
     th.set_num_threads(1)
     kwargs = {} if args.target is None else {"target": args.target}
@@ -73,6 +79,8 @@ def main() -> None:
           f"{np.median(rates):.2f} updates per CPU second")
     if args.finite_check:
         finite_check_cost(model, n_updates, args.repeats)
+    if args.compile:
+        compile_gain(model, args.compile, n_updates, args.repeats)
 
 
 def update_rate(model, n_updates: int) -> float:
@@ -104,6 +112,35 @@ def finite_check_cost(model, n_updates: int, repeats: int) -> None:
           f"(ratio {rate_with / rate_without:.3f}); "
           f"{per_call * 1e6:.2f} us per call, once per train() of {n_updates} updates "
           f"({per_call / phase:.1e} of its time)")
+
+
+def compile_gain(model, part: str, n_updates: int, repeats: int) -> None:
+    """Print the update rate eager and under ``torch.compile`` of ``part`` (taking turns)."""
+    owners = [model] if part == "loss" else [m for m in model.policy.modules() if isinstance(m, EnsembleNetwork)]
+    name = "critic_loss" if part == "loss" else "body"
+    compiled = {id(owner): th.compile(getattr(owner, name)) for owner in owners}
+
+    def use(compile_it: bool) -> None:
+        for owner in owners:
+            if compile_it:
+                setattr(owner, name, compiled[id(owner)])
+            else:
+                delattr(owner, name)  # back to the class's method
+
+    use(True)
+    start = time.perf_counter()
+    model.train(n_updates, 256)
+    warm_up = time.perf_counter() - start
+    use(False)
+    eager, fused = [], []
+    for _ in range(repeats):
+        eager.append(update_rate(model, n_updates))
+        use(True)
+        fused.append(update_rate(model, n_updates))
+        use(False)
+    print(f"torch.compile of the {part}: {np.median(fused):.2f} updates per CPU second compiled, "
+          f"{np.median(eager):.2f} eager (ratio {np.median(fused) / np.median(eager):.2f}); "
+          f"first compiled train() {warm_up:.1f} s")
 
 
 if __name__ == "__main__":
