@@ -103,6 +103,27 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
     assert {t.task_id for t in paper_quarters} == {f"quarters-g6-b{boxes}" for boxes in range(1, 5)}
 
 
+def test_the_scaling_specs_run_the_check_first_then_the_big_critics_then_the_middle_size():
+    """Issue 29: at a CPU budget on 4x4 (the bf16 check, 5 agents x 5 seeds big, CRL and C-learning TD
+    middle), and the paper's 5x5 panel for a GPU cluster (both sizes, full-scale configs)."""
+    cpu = load_spec(CONFIG_DIR / "sweeps" / "scaling_few_to_many_cpu.yml", out="out").trials
+    assert [(t.variant, t.seed) for t in cpu[:4]] == [
+        ("check_fp32", 0), ("check_bf16", 0), ("check_fp32", 1), ("check_bf16", 1)]
+    assert {t.options.timesteps for t in cpu[:4]} == {200_000} and {t.algo_label for t in cpu[:4]} == {"crl"}
+    big = [t for t in cpu if t.variant == "big"]
+    assert [t.algo_label for t in big[::5]] == ["crl", "clearning_td", "gcdqn_mc", "gcdqn_td", "clearning_mc"]
+    assert len(big) == 25 and {t.options.timesteps for t in big} == {800_000}
+    middle = [t for t in cpu if t.variant == "middle"]
+    assert {t.algo_label for t in middle} == {"crl", "clearning_td"} and len(middle) == 10
+    assert len(cpu) == 4 + 25 + 10 and cpu[-1].variant == "middle"
+    assert {t.task_id for t in cpu} == {"few_to_many-g4-b3-m1"}
+    assert all(str(t.options.conf).endswith(f"tuned/{t.algo_label}.yml") for t in cpu)
+    gpu = load_spec(CONFIG_DIR / "sweeps" / "scaling_few_to_many_5x5.yml", out="out").trials
+    assert len(gpu) == 2 * 5 * 5 and {t.task_id for t in gpu} == {"few_to_many-g5-b3-m1"}
+    assert {(t.variant, Path(t.options.conf).parent.name) for t in gpu} == {("small", "zoo_configs"),
+                                                                              ("big", "big")}
+
+
 def test_the_quarters_specs_name_the_filter_they_ran_with():
     """The committed Quarters records were made with the training filter, so their specs name it (and
     pass it to train); the paper's set-up, as its authors ran it, has none (issue 30)."""
