@@ -10,7 +10,8 @@ fresh machine, so they are committed as records: per run, a folder with
   greedy success per split and the share of greedy failures stuck in a loop, the support's size and
   coverage, the closed / open label of the test split, the off-support statistics of the test
   rollouts, and per split the rank correlation of the critic's values with the exact optimal distance
-  (:func:`critic_probe`, the ground truth only the planner gives);
+  (:func:`critic_probe`, the ground truth only the planner gives), and what the training cost
+  (:func:`training_cost`, from ``progress.csv``, which is not copied);
 - ``episodes.csv``: one row per rolled-out episode (split, success, off-support fraction, first step
   off support, first solved step, optimal solution length), for the off-support and length figures;
 - ``examples.npz`` (runs evaluated on the test split): a few whole test episodes, the first of each
@@ -43,7 +44,7 @@ from analysis.playback import TrainedRun
 from analysis.runs import RUN_KEYS, complete_run_dirs, find_run_dirs, incomplete_runs, run_key
 from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import SupportIndex
-from sb3_stitch.layout import CONFIG_FILE, EVALUATIONS_FILE, RUN_STATE_FILE, SUPPORT_FILE
+from sb3_stitch.layout import CONFIG_FILE, EVALUATIONS_FILE, PROGRESS_FILE, RUN_STATE_FILE, SUPPORT_FILE
 
 RECORD_FILE = "record.json"
 EPISODES_FILE = "episodes.csv"
@@ -118,9 +119,37 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
         "critic_probe": {"pairs_per_split": PROBE_PAIRS,
                          "values": "max_a Q(s, a, g)" if run.has_value_function else None,
                          "why_none": None if run.has_value_function else NO_VALUE_FUNCTION},
+        "training": training_cost(run.run_dir),
         "splits": per_split,
     }
     return _json_ready(record), pd.concat(episodes, ignore_index=True), examples
+
+
+def training_cost(run_dir: str | Path) -> dict[str, float | int | None] | None:
+    """Wall-clock seconds the run's training took, from SB3's ``time/time_elapsed`` in ``progress.csv``.
+
+    Each process (a start or a resume) logs its own elapsed time from 0, so the cost is the sum of every
+    process's last reading: what the run cost, steps redone after a resume included. It counts from the
+    first rollout to the last logged one (evaluations included), so it is a little short of the
+    process's life. ``attempts`` is the number of processes; ``env_steps_per_s`` the run's budget over
+    that time (None for a run too short to time). None when the run left no timed row (a run made before progress logs, or a record).
+    """
+    path = Path(run_dir) / PROGRESS_FILE
+    if not path.is_file():
+        return None
+    columns = ("time/time_elapsed", "time/total_timesteps")
+    progress = pd.read_csv(path, usecols=lambda name: name in columns)
+    if any(column not in progress for column in columns):
+        return None
+    elapsed = progress["time/time_elapsed"].dropna().to_numpy(dtype=float)
+    if elapsed.size == 0:
+        return None
+    starts = np.flatnonzero(np.diff(elapsed) < 0) + 1  # where a new process begins counting again
+    ends = np.append(starts - 1, elapsed.size - 1)
+    wall = float(elapsed[ends].sum())
+    steps = int(progress["time/total_timesteps"].max())
+    return {"wall_s": wall, "attempts": int(ends.size), "env_steps": steps,
+            "env_steps_per_s": steps / wall if wall > 0 else None}
 
 
 def _split_figures(rollouts: Rollouts, greedy: Rollouts, off: OffSupport) -> dict[str, float]:
@@ -208,8 +237,8 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
 
     Columns: the run's identity (:meth:`analysis.runs.RunKey.columns`, as :func:`analysis.runs.load_runs`
     has it: ``algo`` is the agent shown, e.g. ``crl[dot]`` for a named variant), ``split``, the per-split
-    figures, the support's size and coverage, the test set-up's label and closed fraction, and
-    ``record_dir``.
+    figures, the support's size and coverage, the test set-up's label and closed fraction, the training's
+    wall time ``train_wall_s`` (NaN for records exported before it was kept) and ``record_dir``.
     """
     rows = []
     for record_dir in _record_dirs(paths):
@@ -222,12 +251,13 @@ def load_records(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:
                          "support_coverage": record["support"]["coverage"],
                          "test_label": setup.get("label"),
                          "test_closed_fraction": setup.get("closed_fraction"),
+                         "train_wall_s": (record.get("training") or {}).get("wall_s", np.nan),
                          "record_dir": str(record_dir)})
     table = pd.DataFrame(rows)
     if "critic_rank_correlation" not in table:  # every record exported before the critic probe
         table["critic_rank_correlation"] = np.nan
     return table.astype({"success_stayed": float, "success_left": float, "greedy_failures_looping": float,
-                         "critic_rank_correlation": float})
+                         "critic_rank_correlation": float, "train_wall_s": float})
 
 
 def load_episodes(paths: str | Path | Sequence[str | Path]) -> pd.DataFrame:

@@ -7,7 +7,7 @@ sizes the variants of ``zoo_configs/sweeps/scaling_few_to_many_cpu.yml`` that na
 
 - :func:`sized_runs`: the runs with their size and parameter count (what learning curves per size draw);
 - :func:`size_summary`: final IQM [95% CI] per (task, agent, size, split), with the parameter count;
-- :func:`scaling_table`: that summary laid out one row per (agent, size);
+- :func:`scaling_table`: that summary laid out one row per (agent, size), with the hours a run cost;
 - :func:`scale_against_td_mc`: the paper's comparison, "scale narrows the gap more than TD vs MC": the
   big-minus-small change per agent beside the TD-minus-MC difference per family and size, with CIs;
 - :func:`precision_check`: fp32 against bf16 per seed and IQM, and whether the difference is within
@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from analysis.records import RECORD_FILE
 from analysis.runs import final_values, load_runs, read_analysis_config, run_key
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm, iqm_difference_ci, summarize
 from sb3_stitch.experiment import build_model, request_from_config
@@ -63,14 +64,24 @@ def _count_parameters(shape: str) -> int:
 
 def sized_runs(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
     """:func:`analysis.runs.load_runs` of ``records`` with ``algo`` the plain algorithm, ``critic`` the
-    run's size (variant, or critic label for the default variant) and its ``parameters``."""
+    run's size (variant, or critic label for the default variant), its ``parameters`` and
+    ``train_hours``, what its training cost."""
     df = load_runs(records)
     keys = {run_dir: run_key(run_dir) for run_dir in df["run_dir"].unique()}
     size = {run_dir: key.critic if key.variant == DEFAULT_VARIANT else key.variant
             for run_dir, key in keys.items()}
     parameters = {run_dir: critic_parameters(read_analysis_config(run_dir)) for run_dir in keys}
     return df.assign(algo=df["run_dir"].map(lambda d: keys[d].algo), critic=df["run_dir"].map(size),
-                     parameters=df["run_dir"].map(parameters))
+                     parameters=df["run_dir"].map(parameters),
+                     train_hours=df["run_dir"].map({run_dir: _training_hours(run_dir) for run_dir in keys}))
+
+
+def _training_hours(run_dir: str | Path) -> float:
+    """The training's wall time in hours, from a record's ``record.json`` (NaN for a run directory, or a
+    record exported before :func:`analysis.records.training_cost` was kept)."""
+    path = Path(run_dir) / RECORD_FILE
+    training = json.loads(path.read_text()).get("training") if path.is_file() else None
+    return training["wall_s"] / 3600 if training else float("nan")
 
 
 def size_summary(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED) -> pd.DataFrame:
@@ -93,15 +104,20 @@ def size_summary(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT
     return summary.sort_values(["task", "algo", "parameters", "split"], kind="stable").reset_index(drop=True)
 
 
-def scaling_table(summary: pd.DataFrame) -> pd.DataFrame:
+def scaling_table(summary: pd.DataFrame, hours: pd.DataFrame | None = None) -> pd.DataFrame:
     """:func:`size_summary` as a table: one row per (task, agent, size), from small to big, with the
-    parameter count, train, test and gap as IQM [95% CI], and the seeds."""
+    parameter count, train, test and gap as IQM [95% CI], and the seeds; given the :func:`sized_runs`
+    table as ``hours``, also the median wall time of a run (NaN where its records predate the cost)."""
     keys = ["task", "algo", "critic"]
     cells = interval_cells(summary, keys)[list(SPLITS)]
     rows = summary.groupby(keys).agg(parameters=("parameters", "first"), n_seeds=("n_seeds", "min"))
     table = rows.join(cells).reset_index()
+    if hours is not None:
+        per_run = hours.drop_duplicates("run_dir").groupby(keys)["train_hours"].median()
+        table = table.join(per_run.rename("hours per run"), on=keys)
     table = table.sort_values(["task", "algo", "parameters"], kind="stable").reset_index(drop=True)
-    return table[["task", "algo", "critic", "parameters", *SPLITS, "n_seeds"]]
+    return table[["task", "algo", "critic", "parameters", *SPLITS, "n_seeds",
+                  *(["hours per run"] if hours is not None else [])]]
 
 
 def scale_against_td_mc(df: pd.DataFrame, splits: Iterable[str] = ("test", "gap"), reps: int = DEFAULT_REPS,

@@ -244,7 +244,7 @@ def scaling_block(name: str, roots: list[Path]) -> str:
     CIs (``<name>_effects.csv``)."""
     runs = sized_runs(roots)
     summary = size_summary(runs)
-    table = scaling_table(summary)
+    table = scaling_table(summary, hours=runs)
     table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
     out = figure_dir(name, roots)
     plots.plot_learning_curves(runs, path=out / "learning_curves")
@@ -252,7 +252,9 @@ def scaling_block(name: str, roots: list[Path]) -> str:
     plots.plot_small_vs_big(summary, path=out / "small_vs_big")
     if summary.groupby("algo")["critic"].nunique().max() >= plots.CURVE_SIZES:
         plots.plot_capacity_curve(summary, path=out / "capacity")
-    shown = table.assign(parameters=table["parameters"].map("{:,}".format))  # 17,631,244: digits grouped
+    shown = table.assign(parameters=table["parameters"].map("{:,}".format),  # 17,631,244: digits grouped
+                         **{"hours per run": table["hours per run"].map(
+                             lambda h: "not kept" if pd.isna(h) else f"{h:.2f}")})
     effects = scale_against_td_mc(runs)
     effects.to_csv(sweep_dir(roots) / f"{name}_effects.csv", index=False)
     effect_cells = effects.assign(difference=[

@@ -25,7 +25,7 @@ from analysis.planner import optimal_lengths, optimal_lengths_from
 from analysis.playback import TrainedRun, critic_values
 from analysis.records import (COPIED_FILES, DEFAULT_SEED, EPISODES_FILE, EXAMPLES_FILE, PROBE_PAIRS,
                               RECORD_FILE, critic_probe, export_record, export_records, load_episodes,
-                              load_examples, load_records, main)
+                              load_examples, load_records, main, training_cost)
 from analysis.runs import RUN_KEYS, load_model, load_runs
 from envs.tasks import make_task, task_from_id
 from sb3_stitch import GCBC
@@ -100,6 +100,24 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
     assert 0 < record["support"]["coverage"] <= 1 and record["support"]["n_states"] > 0
     assert record["run"] == {"algo": "gcdqn_td", "task_id": "few_to_many-g3-b2-m1", "variant": None,
                              "seed": 0, "n_timesteps": 400}
+
+
+def test_the_training_cost_sums_the_elapsed_time_of_every_process_of_a_run(runs_root, tmp_path):
+    # Started, interrupted at 300 s, resumed from an earlier checkpoint; the closing row has no time.
+    progress = ("time/total_timesteps,time/time_elapsed,train/loss\n100,10,\n200,300,0.5\n150,0,\n"
+                "300,40,0.4\n400,90,0.3\n,,0.2\n")
+    (tmp_path / "progress.csv").write_text(progress)
+    assert training_cost(tmp_path) == {"wall_s": 390.0, "attempts": 2, "env_steps": 400,
+                                       "env_steps_per_s": pytest.approx(400 / 390)}
+    (tmp_path / "progress.csv").write_text("train/loss\n0.3\n")
+    assert training_cost(tmp_path) is None
+    assert training_cost(tmp_path / "nowhere") is None
+    run_dir = run_of(runs_root)
+    record = json.loads((export_record(run_dir, tmp_path / "record", n_episodes=4) / RECORD_FILE).read_text())
+    assert record["training"] == training_cost(run_dir) and record["training"]["env_steps"] == 400
+    assert record["training"]["attempts"] == 1 and record["training"]["wall_s"] >= 0
+    table = load_records(tmp_path / "record")
+    assert (table["train_wall_s"] == record["training"]["wall_s"]).all()
 
 
 def test_examples_are_whole_test_episodes_of_the_records_rollouts(runs_root, tmp_path):

@@ -4,6 +4,7 @@ records whose configs are a committed small-critic record's with the sweep's var
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,18 @@ def test_the_scaling_table_reads_small_to_big_with_parameter_counts(sizes):
     learner = table[table["algo"] == "clearning_td"].set_index("critic")
     assert learner.loc["big", "gap"].startswith("0.600 [")
     assert learner.loc["small", "gap"].startswith("0.400 [")
+
+
+def test_the_scaling_table_gives_the_median_hours_a_run_cost_where_its_records_kept_it(tmp_path):
+    for seed, wall_s in enumerate((3600.0, 7200.0, 9000.0)):
+        run_dir = sized_record(tmp_path, "crl", "big", seed, train=0.9, test=0.8)
+        (run_dir / "record.json").write_text(json.dumps({"training": {"wall_s": wall_s, "attempts": 1}}))
+    sized_record(tmp_path, "crl", "default", 0, train=0.9, test=0.7)  # a record from before the cost
+    runs = sized_runs(tmp_path)
+    table = scaling_table(size_summary(runs, reps=50), hours=runs).set_index("critic")
+    assert table.loc["big", "hours per run"] == pytest.approx(2.0)
+    assert pd.isna(table.loc["small", "hours per run"])
+    assert "hours per run" not in scaling_table(size_summary(runs, reps=50)).columns
 
 
 def test_seeds_of_one_size_with_different_critics_are_refused(tmp_path):
