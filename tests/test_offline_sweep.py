@@ -20,7 +20,7 @@ from sb3_stitch.common.datasets import read_info
 from sb3_stitch.common.run_state import COMPLETE, read_run_state
 from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.runs import read_run_config
-from sb3_stitch.sweep.spec import SpecError, expand, load_spec
+from sb3_stitch.sweep.spec import SpecError, expand, load_spec, select_trials
 from sb3_stitch.sweep.trial import run_trial
 
 TASKS = ["no_stitching-g3-b1", "no_stitching-g3-b2"]
@@ -161,3 +161,7 @@ def test_the_shipped_offline_spec_holds_the_data_and_the_updates_fixed():
                      **{(label, regime): f"cpu/{label}.yml" for label in ("gcbc", "gcqrdqn")
                         for regime in ("quarters", "few_to_many")}}
     assert {t.algo_label for t in sweep.trials[:50]} == {"gcdqn_td", "gcdqn_mc"}  # the question first
+    # A part of it (sweep --only) makes only the datasets its trials read.
+    part = select_trials(sweep, {"dataset": ["noisy"], "task": ["quarters-g6-b4"], "seed": ["0"]})
+    assert len(part.trials) == 7 and {t.dataset.name for t in part.trials} == {"noisy"}
+    assert [(d.task_id, d.kind) for d in part.datasets] == [("quarters-g6-b4", "noisy")]

@@ -29,7 +29,7 @@ from sb3_stitch.config import CONFIG_DIR
 from sb3_stitch.layout import RUN_STATE_FILE
 from sb3_stitch.sweep.progress import TrialProgress, time_left
 from sb3_stitch.sweep.runner import SweepResult, concurrent_slots, progress_table
-from sb3_stitch.sweep.spec import SpecError, expand, load_spec
+from sb3_stitch.sweep.spec import SpecError, expand, load_spec, select_trials
 from sb3_stitch.sweep.trial import trial_log_path
 
 TINY = {"n_envs": 4, "n_timesteps": 800, "policy": "MultiInputPolicy", "buffer_size": 400,
@@ -265,6 +265,37 @@ def test_dry_run_prints_the_trials_and_starts_nothing(conf, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "4 trials (0 to skip, 0 to resume, 4 to start)" in out and not (tmp_path / "out").exists()
     assert "time left: not known until a trial of each agent has trained for a while" in out
+
+
+def test_only_runs_a_part_of_the_sweep_in_its_order_and_refuses_what_the_sweep_lacks(conf, tmp_path):
+    sweep = expand(tiny_spec(conf), out=tmp_path / "out")
+    part = select_trials(sweep, {"algo": ["crl"], "seed": ["1", "0"]})
+    assert [(t.algo_label, t.seed) for t in part.trials] == [("crl", 0), ("crl", 1)]  # the spec's order
+    assert part.trials[0].run_dir == next(t.run_dir for t in sweep.trials if t.algo_label == "crl")
+    with pytest.raises(SpecError, match=r"--only algo: \['dqn'\] not in this sweep; its values: "
+                                         r"\['gcdqn_td', 'crl'\]"):
+        select_trials(sweep, {"algo": ["dqn"]})
+    with pytest.raises(SpecError, match=r"--only colour=...: unknown key; valid keys: \['algo', 'task'"):
+        select_trials(sweep, {"colour": ["red"]})
+    two = expand(tiny_spec(conf, seed=[0, 1]) | {"groups": [{"algo": ["crl"], "seed": [0]},
+                                                            {"algo": ["gcdqn_td"], "seed": [1]}]})
+    with pytest.raises(SpecError, match="selects no trial of tiny"):
+        select_trials(two, {"algo": ["crl"], "seed": ["1"]})
+
+
+def test_the_only_option_selects_trials_on_the_command_line(conf, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "400")
+    spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
+    out = str(tmp_path / "out")
+    assert main(["sweep", str(spec), "--out", out, "--dry-run", "--only", "algo=crl", "--only", "seed=0"]) == 0
+    assert "1 trials (0 to skip, 0 to resume, 1 to start)" in capsys.readouterr().out
+    assert main(["sweep", str(spec), "--out", out, "--dry-run", "--only", "seed=0", "--only", "seed=1"]) == 0
+    assert "4 trials" in capsys.readouterr().out  # one key repeated: its values add up
+    assert main(["sweep", str(spec), "--out", out, "--dry-run", "--only", "seed=7"]) == 2
+    assert "--only seed: ['7'] not in this sweep; its values: ['0', '1']" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["sweep", str(spec), "--dry-run", "--only", "seed"])
+    assert "expected KEY=V1[,V2...]" in capsys.readouterr().err
 
 
 def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsys, monkeypatch):

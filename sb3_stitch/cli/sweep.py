@@ -24,6 +24,22 @@ if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Sweep
 
 
+def selection_arg(text: str) -> tuple[str, list[str]]:
+    """``KEY=V1,V2`` of ``--only`` as (key, values); keys are checked against the sweep's trials."""
+    key, sep, values = text.partition("=")
+    if not sep or not key or not values or "" in values.split(","):
+        raise argparse.ArgumentTypeError(f"expected KEY=V1[,V2...] (e.g. algo=gcdqn_td,crl), got {text!r}")
+    return key, values.split(",")
+
+
+def merge_selections(selections: list[tuple[str, list[str]]]) -> dict[str, list[str]]:
+    """Repeated ``--only`` of one key add values to it: ``--only seed=0 --only seed=1`` is ``seed=0,1``."""
+    merged: dict[str, list[str]] = {}
+    for key, values in selections:
+        merged.setdefault(key, []).extend(value for value in values if value not in merged.get(key, []))
+    return merged
+
+
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("spec", type=path_arg, metavar="SPEC.yml",
                         help="sweep spec (see zoo_configs/sweeps/)")
@@ -45,6 +61,9 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--resume", action="store_true",
                         help="continue a sweep whose out directory holds trials: complete ones are skipped, "
                              "interrupted ones resume, new ones start")
+    parser.add_argument("--only", type=selection_arg, action="append", default=[], metavar="KEY=V1[,V2]",
+                        help="run the part of the sweep whose trials have one of these values (repeat for "
+                             "several keys: all must match); keys: algo, task, variant, seed, dataset")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the trials, each with what --resume would do with it (skip, resume, "
                              "start), its run state and the time it still needs at the rates measured so "
@@ -156,11 +175,13 @@ def summarize_sweep(out: Path, console: Console) -> None:
 def run_sweep_command(args: argparse.Namespace, console: Console | None = None) -> int:
     # The spec module resolves every trial through the experiment layer: imported here, not while the CLI
     # package loads.
-    from sb3_stitch.sweep.spec import SpecError, load_spec
+    from sb3_stitch.sweep.spec import SpecError, load_spec, select_trials
 
     console = console or Console()
     try:
         sweep = load_spec(args.spec, args.out)
+        if args.only:
+            sweep = select_trials(sweep, merge_selections(args.only))
         output_dir(sweep.out, "--out")  # the dry run too: it plans what the real run must be able to do
     except (SpecError, ValueError, FileNotFoundError) as error:
         return report_error("sweep", error)
@@ -186,7 +207,8 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
     for name, error in result.errors.items():
         console.print(f"[red]failed[/red] {escape(name)}: {escape(error)}")
     if result.interrupted:
-        console.print(f"Sweep interrupted. Continue with: sb3-stitch sweep {args.spec} --out {out} --resume",
+        part = "".join(f" --only {key}={','.join(values)}" for key, values in merge_selections(args.only).items())
+        console.print(f"Sweep interrupted. Continue with: sb3-stitch sweep {args.spec} --out {out}{part} --resume",
                       markup=False, highlight=False, soft_wrap=True)
         return 130
     summarize_sweep(out, console)

@@ -34,8 +34,8 @@ exactly as ``sb3-stitch train`` would.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +88,37 @@ class Sweep:
     def missing_datasets(self) -> list[PlannedDataset]:
         """The datasets to make before the trials start."""
         return [dataset for dataset in self.datasets if not dataset.exists]
+
+
+# What ``--only`` selects trials by: a trial's identity, the parts of its run directory's name.
+SELECTORS = {"algo": lambda trial: trial.algo_label, "task": lambda trial: trial.task_id,
+             "variant": lambda trial: trial.variant, "seed": lambda trial: str(trial.seed),
+             "dataset": lambda trial: trial.dataset.name if trial.dataset else ""}
+
+
+def select_trials(sweep: Sweep, only: Mapping[str, Sequence[str]]) -> Sweep:
+    """The part of ``sweep`` whose trials match every selection, in the spec's order.
+
+    A sweep too long for one session runs in parts (``sweep --only algo=gcdqn_td,gcdqn_mc --only
+    seed=0,1``): each part is a sweep of its own under the same ``--out``, and a trial keeps its run
+    directory whichever part runs it. Keys are those of :data:`SELECTORS`; a key or value that no trial
+    of the sweep has is a SpecError naming the ones it has, since a typo would otherwise select nothing.
+    """
+    trials = sweep.trials
+    for key, values in only.items():
+        if key not in SELECTORS:
+            raise SpecError(f"--only {key}=...: unknown key; valid keys: {list(SELECTORS)}")
+        present = list(dict.fromkeys(SELECTORS[key](trial) for trial in sweep.trials))
+        unknown = [value for value in values if value not in present]
+        if unknown:
+            raise SpecError(f"--only {key}: {unknown} not in this sweep; its values: {present}")
+        trials = tuple(trial for trial in trials if SELECTORS[key](trial) in values)
+    if not trials:
+        raise SpecError(f"--only {dict(only)} selects no trial of {sweep.name} (each value exists, "
+                        f"but not together)")
+    read = {trial.dataset.path for trial in trials if trial.dataset}
+    return replace(sweep, trials=trials,
+                               datasets=tuple(dataset for dataset in sweep.datasets if dataset.path in read))
 
 
 def split_algo_label(label: str, where: str) -> tuple[str, str | None]:
