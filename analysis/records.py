@@ -131,8 +131,9 @@ def training_cost(run_dir: str | Path) -> dict[str, float | int | None] | None:
     Each process (a start or a resume) logs its own elapsed time from 0, so the cost is the sum of every
     process's last reading: what the run cost, steps redone after a resume included. It counts from the
     first rollout to the last logged one (evaluations included), so it is a little short of the
-    process's life. ``attempts`` is the number of processes; ``env_steps_per_s`` the run's budget over
-    that time (None for a run too short to time). None when the run left no timed row (a run made before progress logs, or a record).
+    process's life. ``attempts`` is the number of processes; ``timesteps`` the run's clock at its end
+    (SB3's ``num_timesteps``: env steps online, gradient updates offline) and ``timesteps_per_s`` that
+    over the wall time (None for a run too short to time). None when the run left no timed row (a run made before progress logs, or a record).
     """
     path = Path(run_dir) / PROGRESS_FILE
     if not path.is_file():
@@ -148,8 +149,8 @@ def training_cost(run_dir: str | Path) -> dict[str, float | int | None] | None:
     ends = np.append(starts - 1, elapsed.size - 1)
     wall = float(elapsed[ends].sum())
     steps = int(progress["time/total_timesteps"].max())
-    return {"wall_s": wall, "attempts": int(ends.size), "env_steps": steps,
-            "env_steps_per_s": steps / wall if wall > 0 else None}
+    return {"wall_s": wall, "attempts": int(ends.size), "timesteps": steps,
+            "timesteps_per_s": steps / wall if wall > 0 else None}
 
 
 def _split_figures(rollouts: Rollouts, greedy: Rollouts, off: OffSupport) -> dict[str, float]:

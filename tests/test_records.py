@@ -107,14 +107,14 @@ def test_the_training_cost_sums_the_elapsed_time_of_every_process_of_a_run(runs_
     progress = ("time/total_timesteps,time/time_elapsed,train/loss\n100,10,\n200,300,0.5\n150,0,\n"
                 "300,40,0.4\n400,90,0.3\n,,0.2\n")
     (tmp_path / "progress.csv").write_text(progress)
-    assert training_cost(tmp_path) == {"wall_s": 390.0, "attempts": 2, "env_steps": 400,
-                                       "env_steps_per_s": pytest.approx(400 / 390)}
+    assert training_cost(tmp_path) == {"wall_s": 390.0, "attempts": 2, "timesteps": 400,
+                                       "timesteps_per_s": pytest.approx(400 / 390)}
     (tmp_path / "progress.csv").write_text("train/loss\n0.3\n")
     assert training_cost(tmp_path) is None
     assert training_cost(tmp_path / "nowhere") is None
     run_dir = run_of(runs_root)
     record = json.loads((export_record(run_dir, tmp_path / "record", n_episodes=4) / RECORD_FILE).read_text())
-    assert record["training"] == training_cost(run_dir) and record["training"]["env_steps"] == 400
+    assert record["training"] == training_cost(run_dir) and record["training"]["timesteps"] == 400
     assert record["training"]["attempts"] == 1 and record["training"]["wall_s"] >= 0
     table = load_records(tmp_path / "record")
     assert (table["train_wall_s"] == record["training"]["wall_s"]).all()
