@@ -133,7 +133,8 @@ def training_cost(run_dir: str | Path) -> dict[str, float | int | None] | None:
     first rollout to the last logged one (evaluations included), so it is a little short of the
     process's life. ``attempts`` is the number of processes; ``timesteps`` the run's clock at its end
     (SB3's ``num_timesteps``: env steps online, gradient updates offline) and ``timesteps_per_s`` that
-    over the wall time (None for a run too short to time). None when the run left no timed row (a run made before progress logs, or a record).
+    over the wall time (None for a run too short to time). None when the run left no timed row (a run
+    made before progress logs, or a record).
     """
     path = Path(run_dir) / PROGRESS_FILE
     if not path.is_file():

@@ -142,7 +142,8 @@ def scale_against_td_mc(df: pd.DataFrame, splits: Iterable[str] = ("test", "gap"
     values = {key: group.sort_values("seed")["value"].to_numpy()
               for key, group in final.groupby(["task", "algo", "critic", "split"])}
     comparisons = [("big - small", algo, "", (task, algo, BIG, split), (task, algo, SMALL, split))
-                   for task, algo in sorted({(task, algo) for task, algo, _, _ in values}) for split in splits]
+                   for task, algo in sorted({(task, algo) for task, algo, _, _ in values})
+                   for split in splits]
     comparisons += [("TD - MC", family, size, (task, td, size, split), (task, mc, size, split))
                     for family, (td, mc) in TD_MC_PAIRS.items()
                     for task, size in sorted({(task, critic) for task, _, critic, _ in values})
@@ -155,7 +156,8 @@ def scale_against_td_mc(df: pd.DataFrame, splits: Iterable[str] = ("test", "gap"
         rows.append({"task": first[0], "split": first[3], "comparison": comparison, "subject": subject,
                      "critic": size, "difference": difference, "ci_low": low, "ci_high": high,
                      "n_seeds": f"{len(values[first])} / {len(values[second])}"})
-    columns = ["task", "split", "comparison", "subject", "critic", "difference", "ci_low", "ci_high", "n_seeds"]
+    columns = ["task", "split", "comparison", "subject", "critic", "difference", "ci_low", "ci_high",
+               "n_seeds"]
     table = pd.DataFrame(rows, columns=columns)
     table["split"] = pd.Categorical(table["split"], categories=splits)
     return table.sort_values(["task", "split"], kind="stable").reset_index(drop=True)

@@ -116,7 +116,8 @@ def finite_check_cost(model, n_updates: int, repeats: int) -> None:
 
 def compile_gain(model, part: str, n_updates: int, repeats: int) -> None:
     """Print the update rate eager and under ``torch.compile`` of ``part`` (taking turns)."""
-    owners = [model] if part == "loss" else [m for m in model.policy.modules() if isinstance(m, EnsembleNetwork)]
+    owners = ([model] if part == "loss"
+              else [module for module in model.policy.modules() if isinstance(module, EnsembleNetwork)])
     name = "critic_loss" if part == "loss" else "body"
     compiled = {id(owner): th.compile(getattr(owner, name)) for owner in owners}
 

@@ -7,8 +7,8 @@ import scipy.stats
 from rich.console import Console
 
 from analysis.stats import (STAT_COLUMNS, SUMMARY_KEYS, final_summary, format_summary, iqm, iqm_ci,
-                            iqm_difference_ci, iqm_intervals, learning_curves, print_summary, save_table, success_overview,
-                            summarize)
+                            iqm_difference_ci, iqm_intervals, learning_curves, print_summary, save_table,
+                            success_overview, summarize)
 
 REPS = 300
 

@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from analysis import plots
-from analysis.scaling import (critic_parameters, precision_check, scale_against_td_mc, scaling_table, size_summary,
-                              sized_runs)
+from analysis.scaling import (critic_parameters, precision_check, scale_against_td_mc, scaling_table,
+                              size_summary, sized_runs)
 from sb3_stitch.common.run_state import COMPLETE, write_run_state
 from sb3_stitch.experiment import build_model, request_from_config
 from sb3_stitch.runs import write_config
@@ -131,7 +131,8 @@ def test_scale_is_set_against_td_vs_mc_on_the_same_scale(tmp_path):
     for seed in range(4):
         for variant, gap in (("default", 0.6), ("big", 0.2)):
             for algo, offset in (("gcdqn_td", 0.0), ("gcdqn_mc", 0.1)):
-                sized_record(tmp_path, algo, variant, seed, train=0.95, test=0.95 - gap - offset + 0.01 * seed)
+                test = 0.95 - gap - offset + 0.01 * seed
+                sized_record(tmp_path, algo, variant, seed, train=0.95, test=test)
     sized_record(tmp_path, "crl", "big", 0, train=0.9, test=0.5)  # no small CRL: no row for it
     effects = scale_against_td_mc(sized_runs(tmp_path), reps=200)
     gap = effects[effects["split"] == "gap"].set_index(["comparison", "subject", "critic"])

@@ -287,11 +287,12 @@ def test_the_only_option_selects_trials_on_the_command_line(conf, tmp_path, caps
     monkeypatch.setenv("COLUMNS", "400")
     spec = write_spec(tmp_path / "spec.yml", tiny_spec(conf))
     out = str(tmp_path / "out")
-    assert main(["sweep", str(spec), "--out", out, "--dry-run", "--only", "algo=crl", "--only", "seed=0"]) == 0
+    dry_run = ["sweep", str(spec), "--out", out, "--dry-run"]
+    assert main([*dry_run, "--only", "algo=crl", "--only", "seed=0"]) == 0
     assert "1 trials (0 to skip, 0 to resume, 1 to start)" in capsys.readouterr().out
-    assert main(["sweep", str(spec), "--out", out, "--dry-run", "--only", "seed=0", "--only", "seed=1"]) == 0
+    assert main([*dry_run, "--only", "seed=0", "--only", "seed=1"]) == 0
     assert "4 trials" in capsys.readouterr().out  # one key repeated: its values add up
-    assert main(["sweep", str(spec), "--out", out, "--dry-run", "--only", "seed=7"]) == 2
+    assert main([*dry_run, "--only", "seed=7"]) == 2
     assert "--only seed: ['7'] not in this sweep; its values: ['0', '1']" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["sweep", str(spec), "--dry-run", "--only", "seed"])

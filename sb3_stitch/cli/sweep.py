@@ -207,8 +207,10 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
     for name, error in result.errors.items():
         console.print(f"[red]failed[/red] {escape(name)}: {escape(error)}")
     if result.interrupted:
-        part = "".join(f" --only {key}={','.join(values)}" for key, values in merge_selections(args.only).items())
-        console.print(f"Sweep interrupted. Continue with: sb3-stitch sweep {args.spec} --out {out}{part} --resume",
+        part = "".join(f" --only {key}={','.join(values)}"
+                       for key, values in merge_selections(args.only).items())
+        console.print(f"Sweep interrupted. Continue with: sb3-stitch sweep {args.spec} --out {out}{part} "
+                      f"--resume",
                       markup=False, highlight=False, soft_wrap=True)
         return 130
     summarize_sweep(out, console)
