@@ -126,31 +126,38 @@ def measure_run(run_dir: str | Path, n_episodes: int = DEFAULT_EPISODES, seed: i
 
 
 def training_cost(run_dir: str | Path) -> dict[str, float | int | None] | None:
-    """Wall-clock seconds the run's training took, from SB3's ``time/time_elapsed`` in ``progress.csv``.
+    """Wall-clock seconds the run's kept training took, from SB3's ``time/time_elapsed`` in ``progress.csv``.
 
-    Each process (a start or a resume) logs its own elapsed time from 0, so the cost is the sum of every
-    process's last reading: what the run cost, steps redone after a resume included. It counts from the
-    first rollout to the last logged one (evaluations included), so it is a little short of the
-    process's life. ``attempts`` is the number of processes; ``timesteps`` the run's clock at its end
-    (SB3's ``num_timesteps``: env steps online, gradient updates offline) and ``timesteps_per_s`` that
-    over the wall time (None for a run too short to time). None when the run left no timed row (a run
-    made before progress logs, or a record).
+    Each process (a start or a resume) logs its own elapsed time from 0, and a resume cuts the log back
+    to its checkpoint, so the sum of every process's last kept reading is what the run's work cost from
+    its first rollout to its last logged one (evaluations included; a killed process's time after its
+    last checkpoint is not counted: it is not part of the run, and a run that nobody stops does not pay
+    it). Rows are assigned to processes by ``time/process_start``
+    (:meth:`~sb3_stitch.common.off_policy.GoalConditionedAlgorithm.dump_logs`); logs written before
+    that column by where the elapsed time drops. ``processes`` is the number of processes with kept
+    rows; ``timesteps`` the run's clock at its end (SB3's ``num_timesteps``: env steps online, gradient
+    updates offline) and ``timesteps_per_s`` that over the wall time (None for a run too short to
+    time). None when the run left no timed row (a run made before progress logs, or a record).
     """
     path = Path(run_dir) / PROGRESS_FILE
-    if not path.is_file():
+    if not path.is_file() or path.stat().st_size == 0:
         return None
-    columns = ("time/time_elapsed", "time/total_timesteps")
+    columns = ("time/time_elapsed", "time/total_timesteps", "time/process_start")
     progress = pd.read_csv(path, usecols=lambda name: name in columns)
-    if any(column not in progress for column in columns):
+    if any(column not in progress for column in columns[:2]):
         return None
-    elapsed = progress["time/time_elapsed"].dropna().to_numpy(dtype=float)
-    if elapsed.size == 0:
+    timed = progress.dropna(subset=["time/time_elapsed"])
+    if timed.empty:
         return None
-    starts = np.flatnonzero(np.diff(elapsed) < 0) + 1  # where a new process begins counting again
-    ends = np.append(starts - 1, elapsed.size - 1)
+    elapsed = timed["time/time_elapsed"].to_numpy(dtype=float)
+    if "time/process_start" in timed and timed["time/process_start"].notna().all():
+        new_process = np.diff(timed["time/process_start"].to_numpy()) != 0
+    else:
+        new_process = np.diff(elapsed) < 0
+    ends = np.append(np.flatnonzero(new_process), elapsed.size - 1)  # each process's last kept row
     wall = float(elapsed[ends].sum())
     steps = int(progress["time/total_timesteps"].max())
-    return {"wall_s": wall, "attempts": int(ends.size), "timesteps": steps,
+    return {"wall_s": wall, "processes": int(ends.size), "timesteps": steps,
             "timesteps_per_s": steps / wall if wall > 0 else None}
 
 

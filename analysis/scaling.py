@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis.records import RECORD_FILE
+from analysis.records import RECORD_FILE, training_cost
 from analysis.runs import final_values, load_runs, read_analysis_config, run_key
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm, iqm_difference_ci, summarize
 from sb3_stitch.experiment import build_model, request_from_config
@@ -77,10 +77,10 @@ def sized_runs(records: str | Path | Iterable[str | Path]) -> pd.DataFrame:
 
 
 def _training_hours(run_dir: str | Path) -> float:
-    """The training's wall time in hours, from a record's ``record.json`` (NaN for a run directory, or a
-    record exported before :func:`analysis.records.training_cost` was kept)."""
+    """The training's wall time in hours: a record's ``record.json``, a run directory's own log
+    (:func:`analysis.records.training_cost`), NaN for a record exported before the cost was kept."""
     path = Path(run_dir) / RECORD_FILE
-    training = json.loads(path.read_text()).get("training") if path.is_file() else None
+    training = json.loads(path.read_text()).get("training") if path.is_file() else training_cost(run_dir)
     return training["wall_s"] / 3600 if training else float("nan")
 
 
@@ -107,7 +107,8 @@ def size_summary(df: pd.DataFrame, reps: int = DEFAULT_REPS, seed: int = DEFAULT
 def scaling_table(summary: pd.DataFrame, hours: pd.DataFrame | None = None) -> pd.DataFrame:
     """:func:`size_summary` as a table: one row per (task, agent, size), from small to big, with the
     parameter count, train, test and gap as IQM [95% CI], and the seeds; given the :func:`sized_runs`
-    table as ``hours``, also the median wall time of a run (NaN where its records predate the cost)."""
+    table as ``hours``, also the median wall time of a run, over the runs whose cost is known (NaN where
+    none is: records that predate it)."""
     keys = ["task", "algo", "critic"]
     cells = interval_cells(summary, keys)[list(SPLITS)]
     rows = summary.groupby(keys).agg(parameters=("parameters", "first"), n_seeds=("n_seeds", "min"))
@@ -130,7 +131,9 @@ def scale_against_td_mc(df: pd.DataFrame, splits: Iterable[str] = ("test", "gap"
     one size (every size both of its agents have). Each difference comes with the 95% bootstrap CI of
     :func:`analysis.stats.iqm_difference_ci` (seeds resampled per group) and both groups' seed counts.
     "Scale narrows the gap more than TD vs MC does" reads off the ``gap`` rows: the ``big - small``
-    differences below zero and larger in size than the ``TD - MC`` ones, with CIs that do not overlap.
+    differences below zero and larger in size than the ``TD - MC`` ones, with CIs that do not overlap
+    (a conservative reading rule, not a test: the two kinds of rows share groups). Missing values are
+    dropped per group, as :func:`analysis.stats.summarize` drops them.
 
     Parameters
     ----------
@@ -139,8 +142,9 @@ def scale_against_td_mc(df: pd.DataFrame, splits: Iterable[str] = ("test", "gap"
     """
     splits = list(splits)
     final = final_values(df[(df["metric"] == "success") & df["split"].isin(splits)])
-    values = {key: group.sort_values("seed")["value"].to_numpy()
+    values = {key: group.sort_values("seed")["value"].dropna().to_numpy()
               for key, group in final.groupby(["task", "algo", "critic", "split"])}
+    values = {key: seeds for key, seeds in values.items() if seeds.size}
     comparisons = [("big - small", algo, "", (task, algo, BIG, split), (task, algo, SMALL, split))
                    for task, algo in sorted({(task, algo) for task, algo, _, _ in values})
                    for split in splits]

@@ -154,7 +154,8 @@ def iqm_difference_ci(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.n
     ``a`` and ``b`` are per-seed values of two independently trained groups (a big and a small critic,
     a TD and an MC agent), so each bootstrap replicate resamples the seeds of each group on its own:
     the interval says whether two groups differ by more than their seeds do, which two overlapping
-    per-group CIs cannot say.
+    per-group CIs cannot say. With 4-5 seeds per group a percentile interval covers somewhat less than
+    ``confidence``: read an interval that barely excludes 0 as suggestive.
     """
     groups = [np.asarray(values, dtype=float) for values in (a, b)]
     for name, values in zip("ab", groups):

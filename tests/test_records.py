@@ -103,19 +103,27 @@ def test_a_record_holds_the_copied_files_and_the_measured_figures(runs_root, tmp
 
 
 def test_the_training_cost_sums_the_elapsed_time_of_every_process_of_a_run(runs_root, tmp_path):
-    # Started, interrupted at 300 s, resumed from an earlier checkpoint; the closing row has no time.
-    progress = ("time/total_timesteps,time/time_elapsed,train/loss\n100,10,\n200,300,0.5\n150,0,\n"
-                "300,40,0.4\n400,90,0.3\n,,0.2\n")
-    (tmp_path / "progress.csv").write_text(progress)
-    assert training_cost(tmp_path) == {"wall_s": 390.0, "attempts": 2, "timesteps": 400,
-                                       "timesteps_per_s": pytest.approx(400 / 390)}
-    (tmp_path / "progress.csv").write_text("train/loss\n0.3\n")
-    assert training_cost(tmp_path) is None
+    # Started at step 0, checkpointed at 100 (10 s), killed later; the resume cut the log back to the
+    # checkpoint and went on from step 100, its clock from 0. Evaluation and closing rows have no time.
+    rows = [(100, 10, 0), ("", "", ""), (200, 40, 100), (300, 90, 100), ("", "", "")]
+    lines = ["time/total_timesteps,time/time_elapsed,time/process_start,train/loss"]
+    lines += [f"{steps},{elapsed},{start},0.5" for steps, elapsed, start in rows]
+    (tmp_path / "progress.csv").write_text("\n".join(lines) + "\n")
+    assert training_cost(tmp_path) == {"wall_s": 100.0, "processes": 2, "timesteps": 300,
+                                       "timesteps_per_s": pytest.approx(3.0)}
+    # Without the start column (older logs) only a drop of the elapsed time shows a new process.
+    old = "time/total_timesteps,time/time_elapsed\n100,10\n200,300\n300,40\n400,90\n"
+    (tmp_path / "progress.csv").write_text(old)
+    assert training_cost(tmp_path)["wall_s"] == 390.0 and training_cost(tmp_path)["processes"] == 2
+    for text in ("train/loss\n0.3\n", ""):  # no timed row; a log opened before its first row
+        (tmp_path / "progress.csv").write_text(text)
+        assert training_cost(tmp_path) is None
     assert training_cost(tmp_path / "nowhere") is None
     run_dir = run_of(runs_root)
     record = json.loads((export_record(run_dir, tmp_path / "record", n_episodes=4) / RECORD_FILE).read_text())
     assert record["training"] == training_cost(run_dir) and record["training"]["timesteps"] == 400
-    assert record["training"]["attempts"] == 1 and record["training"]["wall_s"] >= 0
+    assert record["training"]["processes"] == 1 and record["training"]["wall_s"] >= 0
+    assert "time/process_start" in pd.read_csv(run_dir / "progress.csv").columns
     table = load_records(tmp_path / "record")
     assert (table["train_wall_s"] == record["training"]["wall_s"]).all()
 

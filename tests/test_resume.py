@@ -162,8 +162,12 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(algo, conf, reference, tm
     process.wait()
     killed = read_run_state(run_dir)
     assert killed.state == "interrupted" and killed.stale  # recorded as running, its process is gone
+    resumed_from = latest_checkpoint(checkpoint_dir).num_timesteps
     assert main(["train", "--resume", str(run_dir)]) == 0
     assert_same_run(reference[algo], run_dir)
+    # Each row says which process wrote it: the log's kept rows are the first process's, then the resume's.
+    starts = pd.read_csv(run_dir / "progress.csv")["time/process_start"].dropna()
+    assert starts.unique().tolist() == [0, resumed_from] and starts.is_monotonic_increasing
 
 
 def test_resume_extends_a_finished_run_and_refuses_other_options(conf, reference, tmp_path, capsys):

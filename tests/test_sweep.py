@@ -272,6 +272,7 @@ def test_only_runs_a_part_of_the_sweep_in_its_order_and_refuses_what_the_sweep_l
     part = select_trials(sweep, {"algo": ["crl"], "seed": ["1", "0"]})
     assert [(t.algo_label, t.seed) for t in part.trials] == [("crl", 0), ("crl", 1)]  # the spec's order
     assert part.trials[0].run_dir == next(t.run_dir for t in sweep.trials if t.algo_label == "crl")
+    assert select_trials(sweep, {"dataset": ["online"]}).trials == sweep.trials  # no dataset: online
     with pytest.raises(SpecError, match=r"--only algo: \['dqn'\] not in this sweep; its values: "
                                          r"\['gcdqn_td', 'crl'\]"):
         select_trials(sweep, {"algo": ["dqn"]})

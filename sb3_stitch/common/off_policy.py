@@ -449,6 +449,16 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         callback.on_training_end()
         return self
 
+    def dump_logs(self) -> None:
+        """SB3's log row, plus ``time/process_start``: the step this process started (or resumed) from.
+
+        SB3's ``time/time_elapsed`` counts from each process's start, so a resumed run's log restarts it
+        at 0; the start step marks which rows belong to which process, which the elapsed time alone
+        cannot tell when a resume follows an early checkpoint (:func:`analysis.records.training_cost`).
+        """
+        self.logger.record("time/process_start", self._num_timesteps_at_start, exclude="tensorboard")
+        super().dump_logs()
+
     def collect_rollouts(self, env: VecEnv, callback: BaseCallback, train_freq: TrainFreq, replay_buffer,
                          action_noise=None, learning_starts: int = 0,
                          log_interval: int | None = None) -> RolloutReturn:

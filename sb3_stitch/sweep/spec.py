@@ -90,10 +90,11 @@ class Sweep:
         return [dataset for dataset in self.datasets if not dataset.exists]
 
 
+ONLINE = "online"  # the dataset value --only selects online trials by
 # What ``--only`` selects trials by: a trial's identity, the parts of its run directory's name.
 SELECTORS = {"algo": lambda trial: trial.algo_label, "task": lambda trial: trial.task_id,
              "variant": lambda trial: trial.variant, "seed": lambda trial: str(trial.seed),
-             "dataset": lambda trial: trial.dataset.name if trial.dataset else ""}
+             "dataset": lambda trial: trial.dataset.name if trial.dataset else ONLINE}
 
 
 def select_trials(sweep: Sweep, only: Mapping[str, Sequence[str]]) -> Sweep:
@@ -117,8 +118,8 @@ def select_trials(sweep: Sweep, only: Mapping[str, Sequence[str]]) -> Sweep:
         raise SpecError(f"--only {dict(only)} selects no trial of {sweep.name} (each value exists, "
                         f"but not together)")
     read = {trial.dataset.path for trial in trials if trial.dataset}
-    return replace(sweep, trials=trials,
-                               datasets=tuple(dataset for dataset in sweep.datasets if dataset.path in read))
+    datasets = tuple(dataset for dataset in sweep.datasets if dataset.path in read)
+    return replace(sweep, trials=trials, datasets=datasets)
 
 
 def split_algo_label(label: str, where: str) -> tuple[str, str | None]:
