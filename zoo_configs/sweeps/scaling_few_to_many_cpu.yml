@@ -13,11 +13,14 @@
 #   3. a middle size (residual, width 512, 1 block of 4 layers) for CRL and C-learning TD, 5 seeds, for
 #      the capacity curve (test success and gap against parameter count).
 # Cost (bench/update_profile.py and bench/train_throughput.py, one thread, this 2-core machine): a big
-# bf16 update costs ~0.3-0.5 s for GCDQN / C-learning and ~0.6-0.7 s for CRL with
-# temperature_batch_size 64, so a 12,500-update run is ~1.2-1.7 h (DQN, C-learning) and ~2.3 h (CRL)
-# with collection and evaluation; the five agents x 5 seeds are ~45 CPU-hours, the bf16 check ~3
-# (its fp32 half is ~2x slower), the middle size ~8: over 8 sessions of 2 trials at a time. Run it in
-# parts with --resume, from a worktree pinned at one commit:
+# bf16 update costs ~0.3 s for GCDQN, ~0.45 s for C-learning and ~0.9-1.3 s for CRL, whose tuned config
+# (like experiment 1's small runs) measures the temperature on all 256 rows: six big forwards of the
+# state-action encoder per row. A 12,500-update run is then ~1.2 h (DQN), ~1.8 h (C-learning) and
+# ~3.5-4.5 h (CRL) on a quiet core with collection and evaluation; the bf16 check ran at 150-220 s per
+# rollout of 100 updates with 3-4 processes on the 2 cores. The five agents x 5 seeds are ~55 CPU-hours,
+# the bf16 check ~5 (its fp32 half is ~2x slower), the middle size ~10: many sessions of 2 trials at a
+# time. Run it in parts (`--only algo=gcdqn_mc --only variant=big` runs the cheapest of the paper's three
+# "benefit the most" agents by itself) with --resume, from a worktree pinned at one commit:
 #   git worktree add ../sweep-scaling HEAD && cd ../sweep-scaling
 #   sb3-stitch sweep zoo_configs/sweeps/scaling_few_to_many_cpu.yml --out runs/scaling_few_to_many_cpu [--resume]
 #   python -m analysis.records runs/scaling_few_to_many_cpu --out docs/results/scaling_few_to_many_cpu --skip-existing
