@@ -38,6 +38,9 @@ if TYPE_CHECKING:
     from sb3_stitch.sweep.spec import Sweep, Trial
 
 REFRESH_S = 1.0
+# How long an interrupted sweep waits for its trials to reach their next safe point and checkpoint: one
+# rollout, which for a big critic on a loaded CPU takes minutes (100 fp32 updates of the big CRL: ~5 min).
+STOP_GRACE_S = 900.0
 
 
 @dataclass
@@ -181,7 +184,14 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
         # `sweep --resume` continues them.
         for ref in running:
             ray.cancel(ref)
-        ray.wait(list(running), num_returns=len(running), timeout=60)
+        if running:
+            console.print(f"waiting up to {STOP_GRACE_S / 60:.0f} min for {len(running)} running trial(s) to "
+                          f"checkpoint at their next safe point (Ctrl-C again stops them now: they resume "
+                          f"from their last checkpoint)", markup=False, highlight=False, soft_wrap=True)
+            try:
+                ray.wait(list(running), num_returns=len(running), timeout=STOP_GRACE_S)
+            except KeyboardInterrupt:
+                pass
         for trial in running.values():
             result.states[trial.name] = "interrupted"
         result.interrupted = True
