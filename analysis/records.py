@@ -5,7 +5,10 @@ support index, tensorboard events). The results of docs/results.md need far less
 fresh machine, so they are committed as records: per run, a folder with
 
 - ``config.yml``, ``evaluations.csv`` and ``run_state.json``, copied unchanged (so a record is a run
-  directory without a model, and :func:`analysis.runs.load_runs` reads it as one);
+  directory without a model, and :func:`analysis.runs.load_runs` reads it as one), except an offline
+  run's dataset path: an absolute path on the machine that trained it, so the record keeps the
+  dataset's metadata beside it (task, kind, epsilon, seed, planner version), which names it, and a
+  null path (:func:`portable_config`);
 - ``record.json``: figures measured once, at export time, from the model and the training support:
   greedy success per split and the share of greedy failures stuck in a loop, the support's size and
   coverage, the closed / open label of the test split, the off-support statistics of the test
@@ -45,6 +48,7 @@ from analysis.runs import RUN_KEYS, complete_run_dirs, find_run_dirs, incomplete
 from sb3_stitch.common.rollouts import Rollouts, rollout
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.layout import CONFIG_FILE, EVALUATIONS_FILE, PROGRESS_FILE, RUN_STATE_FILE, SUPPORT_FILE
+from sb3_stitch.runs import read_run_config, write_config
 
 RECORD_FILE = "record.json"
 EPISODES_FILE = "episodes.csv"
@@ -185,6 +189,15 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
+def portable_config(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` as a record keeps it: an offline run's dataset without its absolute path (the
+    metadata beside it, from the dataset's own, says which dataset it was and how to make it again)."""
+    dataset = config.get("dataset")
+    if not dataset or dataset.get("path") is None or not Path(dataset["path"]).is_absolute():
+        return config
+    return {**config, "dataset": {**dataset, "path": None}}
+
+
 def export_record(run_dir: str | Path, record_dir: str | Path, n_episodes: int = DEFAULT_EPISODES,
                   seed: int = DEFAULT_SEED) -> Path:
     """Write the record of the complete run ``run_dir`` into ``record_dir`` (replacing an older one)."""
@@ -198,6 +211,9 @@ def export_record(run_dir: str | Path, record_dir: str | Path, n_episodes: int =
     record_dir.mkdir(parents=True)
     for name in COPIED_FILES:
         shutil.copy2(run_dir / name, record_dir / name)
+    config = read_run_config(run_dir)
+    if portable_config(config) != config:
+        write_config(record_dir, portable_config(config))
     (record_dir / RECORD_FILE).write_text(json.dumps(record, indent=1) + "\n")
     episodes.to_csv(record_dir / EPISODES_FILE, index=False)
     if examples is not None:

@@ -273,6 +273,9 @@ def request_from_config(config: Mapping[str, Any]) -> TrainRequest:
     if algo not in ALGORITHMS:
         raise ConfigError(f"config.yml names algo_name {algo!r}, not one of {sorted(ALGORITHMS)}")
     dataset = config.get("dataset")
+    if dataset is not None and dataset.get("path") is None:
+        raise ConfigError("config.yml names its dataset by its metadata only (a committed record's config): "
+                          "make the dataset again with `sb3-stitch dataset` and set dataset.path to it")
     return TrainRequest(algo, ALGORITHMS[algo], make_task(**config["task"]),
                         recorded_config_path(config["conf"]["file"]), config["conf"]["section"],
                         dict(config["hyperparams"]), int(config["n_envs"]), int(config["n_timesteps"]),

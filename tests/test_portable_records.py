@@ -70,3 +70,17 @@ def test_a_run_config_with_an_old_absolute_path_still_resumes():
 def test_the_migration_rewrites_only_the_conf_file_line(old, new):
     text = f"algo: crl\nfile: /elsewhere/x.yml\nconf:\n  file: {old}\n  section: default\neval:\n  freq: 1\n"
     assert migration().rewrite(text) == text.replace(f"  file: {old}", f"  file: {new}")
+
+
+def test_a_record_keeps_an_offline_runs_dataset_by_its_metadata_without_the_machines_path():
+    from analysis.records import portable_config
+    from sb3_stitch.errors import ConfigError
+
+    metadata = {"task_id": "quarters-g6-b1", "kind": "noisy", "epsilon": 0.2, "seed": 0}
+    config = {"algo": "gcdqn_td", "dataset": {"path": "/home/someone/datasets/noisy", **metadata}}
+    assert portable_config(config) == {"algo": "gcdqn_td", "dataset": {"path": None, **metadata}}
+    assert config["dataset"]["path"] == "/home/someone/datasets/noisy"  # the run's own config is left alone
+    for kept in ({"algo": "crl", "dataset": None}, {"dataset": {"path": "datasets/noisy", **metadata}}):
+        assert portable_config(kept) == kept
+    with pytest.raises(ConfigError, match="names its dataset by its metadata only"):
+        request_from_config({"algo_name": "gcdqn", "dataset": {"path": None, **metadata}})

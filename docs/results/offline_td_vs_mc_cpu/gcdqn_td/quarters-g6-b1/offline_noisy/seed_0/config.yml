@@ -61,7 +61,7 @@ support:
 device: cpu
 clock: updates
 dataset:
-  path: /work/sweep-s14b/datasets/quarters-g6-b1/noisy
+  path: null
   task_id: quarters-g6-b1
   kind: noisy
   epsilon: 0.2
