@@ -27,8 +27,9 @@ from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, choose_settin
                                   first_failures, length_table, offline_table, support_table, tuning_table)
 from analysis.horizon import episode_length_table
 from analysis.records import load_episodes, load_examples
-from analysis.runs import load_runs
-from analysis.scaling import precision_check, scale_against_td_mc, scaling_table, size_summary, sized_runs
+from analysis.runs import find_run_dirs, load_runs, run_key
+from analysis.scaling import (PRECISIONS, precision_check, scale_against_td_mc, scaling_table, size_summary,
+                              sized_runs)
 from analysis.stats import final_summary, learning_curves, markdown_table
 from envs.tasks import FILTERED_SUFFIX
 from sb3_stitch.runs import DEFAULT_VARIANT
@@ -270,7 +271,12 @@ def scaling_block(name: str, roots: list[Path]) -> str:
 
 def precision_block(name: str, roots: list[Path]) -> str:
     """fp32 against bf16 per seed and IQM, with whether the difference is within seed noise
-    (``<name>.csv``)."""
+    (``<name>.csv``); while one precision has no record yet, which runs are in."""
+    keys = sorted(run_key(root) for root in find_run_dirs(roots))
+    if len({key.variant for key in keys}) < len(PRECISIONS):
+        runs = ", ".join(f"{key.algo} {PRECISIONS.get(key.variant, key.variant)} seed {key.seed}"
+                         for key in keys)
+        return f"*The check needs both precisions; in so far: {runs}.*"
     table = precision_check(roots)
     table.to_csv(sweep_dir(roots) / f"{name}.csv", index=False)
     return markdown_table(one_task_less(table).rename(columns={"algo": "agent"}))

@@ -80,6 +80,7 @@ def test_the_scaling_blocks_draw_the_big_critics_beside_the_committed_small_ones
     from test_scaling import sized_record
 
     sweep = make_results.RESULTS / make_results.SCALING
+    shutil.rmtree(sweep, ignore_errors=True)  # the committed records of this sweep, replaced by these
     for seed in range(2):
         for variant in ("big", "middle", "check_fp32", "check_bf16"):
             sized_record(sweep, "crl", variant, seed, train=0.9, test=0.85 + 0.01 * seed)
