@@ -180,8 +180,9 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
     console = console or Console()
     try:
         sweep = load_spec(args.spec, args.out)
-        if args.only:
-            sweep = select_trials(sweep, merge_selections(args.only))
+        only = merge_selections(args.only)
+        if only:
+            sweep = select_trials(sweep, only)
         output_dir(sweep.out, "--out")  # the dry run too: it plans what the real run must be able to do
     except (SpecError, ValueError, FileNotFoundError) as error:
         return report_error("sweep", error)
@@ -207,8 +208,7 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
     for name, error in result.errors.items():
         console.print(f"[red]failed[/red] {escape(name)}: {escape(error)}")
     if result.interrupted:
-        part = "".join(f" --only {key}={','.join(values)}"
-                       for key, values in merge_selections(args.only).items())
+        part = "".join(f" --only {key}={','.join(values)}" for key, values in only.items())
         console.print(f"Sweep interrupted. Continue with: sb3-stitch sweep {args.spec} --out {out}{part} "
                       f"--resume",
                       markup=False, highlight=False, soft_wrap=True)
