@@ -165,3 +165,20 @@ def test_the_shipped_offline_spec_holds_the_data_and_the_updates_fixed():
     part = select_trials(sweep, {"dataset": ["noisy"], "task": ["quarters-g6-b4"], "seed": ["0"]})
     assert len(part.trials) == 7 and {t.dataset.name for t in part.trials} == {"noisy"}
     assert [(d.task_id, d.kind) for d in part.datasets] == [("quarters-g6-b4", "noisy")]
+
+
+def test_the_env_goals_ablation_gives_half_of_each_batch_the_episodes_own_goal():
+    sweep = load_spec(CONFIG_DIR / "sweeps" / "offline_env_goals_cpu.yml", out="out")
+    assert [t.algo_label for t in sweep.trials[::5]] == ["gcbc", "crl", "gcdqn_td", "gcdqn_mc"]  # cheap first
+    assert {(t.task_id, t.dataset.name, t.n_timesteps, t.clock) for t in sweep.trials} == {
+        ("quarters-g6-b1", "noisy", 20_000, "updates")}
+    mixtures = {t.algo_label: (t.variant, t.options.params) for t in sweep.trials}
+    assert mixtures["gcbc"] == mixtures["crl"] == (
+        "offline_noisy_env_goals", ("goal_mixture.future=0.5", "goal_mixture.env=0.5"))
+    assert mixtures["gcdqn_td"] == mixtures["gcdqn_mc"] == (  # DQN keeps its future:random ratio
+        "offline_noisy_env_goals_random",
+        ("goal_mixture.future=0.25", "goal_mixture.random=0.25", "goal_mixture.env=0.5"))
+    # The same dataset as the main offline sweep's cell, so the two differ by the goals alone.
+    main_sweep = load_spec(CONFIG_DIR / "sweeps" / "offline_td_vs_mc_cpu.yml", out="out")
+    cell = {(d.task_id, d.kind, d.episodes, d.epsilon, d.seed) for d in main_sweep.datasets}
+    assert {(d.task_id, d.kind, d.episodes, d.epsilon, d.seed) for d in sweep.datasets} <= cell
