@@ -52,6 +52,7 @@ EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13'
 EXACT_UNFILTERED = "quarters_6x6_unfiltered_cpu"  # zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml
 EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_long_cpu.yml: DQN-TD, 6M steps
 OFFLINE = "offline_td_vs_mc_cpu"  # zoo_configs/sweeps/offline_td_vs_mc_cpu.yml: issue 32, data held fixed
+OFFLINE_ENV_GOALS = "offline_env_goals_cpu"  # zoo_configs/sweeps/offline_env_goals_cpu.yml
 TASK_4X4 = "few_to_many-g4-b3-m1"
 TASK_5X5 = "few_to_many-g5-b3-m1"
 QUARTERS_6X6 = "quarters-g6-b?-filtered"  # the records of issue 13, made with the training filter
@@ -354,6 +355,7 @@ BLOCKS = {
     "scaling_precision": Block("precision", SCALING, f"*/{TASK_4X4}/check_*"),
     "box_count": Block("box_count", BOX_COUNT, "*/*/default"),
     "offline_td_vs_mc": Block("offline", OFFLINE, "*/*/offline_*"),
+    "offline_env_goals": Block("offline", OFFLINE_ENV_GOALS, "*/*/offline_*"),
 }
 
 
