@@ -30,9 +30,8 @@ import pandas as pd
 from envs.codes import HAS_BOX
 from envs.validation import check_positive_int
 from sb3_stitch.argtypes import path_arg, positive_int, seed_int
-from sb3_stitch.common.buffers import GOAL_SOURCES, GoalRelabelingReplayBuffer, buffer_size_for
-from sb3_stitch.common.datasets import fill_buffer, read_dataset
-from sb3_stitch.common.off_policy import reward_functions
+from sb3_stitch.common.buffers import GOAL_SOURCES
+from sb3_stitch.common.datasets import read_dataset
 from sb3_stitch.dqn.gcdqn import GCDQN
 
 COLUMNS = ("source", "rows", "mean_target", "max_target", "zero", "above_1", "goal_box_carried")
@@ -57,17 +56,13 @@ def mc_target_table(dataset: str | Path, goal_mixture: Mapping[str, float] | Non
     """
     check_positive_int(n_rows=n_rows)
     offline = read_dataset(dataset)
-    episodes, task = offline.episodes, offline.info.task
-    env = task.make_vec_env(offline.info.split, n_envs=1)
-    compute_reward, goal_key = reward_functions(env)
-    mixture = dict(GCDQN.default_goal_mixture if goal_mixture is None else goal_mixture)
-    np.random.seed(seed)  # the buffer seeds its sampler from NumPy's global RNG
-    buffer = GoalRelabelingReplayBuffer(buffer_size_for(episodes.lengths, 1), env.observation_space,
-                                        env.action_space, device="cpu", compute_reward=compute_reward,
-                                        goal_key=goal_key, goal_mixture=mixture, gamma=gamma,
-                                        compute_mc_returns=True)
-    fill_buffer(buffer, episodes)
-    batch = buffer.sample(n_rows)
+    task = offline.info.task
+    # GCDQN-MC's own loader builds the buffer its training samples from (rewards, goal keys, MC returns);
+    # the dataset sets the buffer's size, so the model starts with the smallest one.
+    model = GCDQN("MultiInputPolicy", task.make_vec_env(offline.info.split, n_envs=1), target="mc",
+                  gamma=gamma, goal_mixture=goal_mixture, buffer_size=2, seed=seed, device="cpu")
+    model.load_dataset(offline.episodes)
+    batch, mixture = model.replay_buffer.sample(n_rows), model.goal_mixture
     targets = batch.mc_returns.view(-1).numpy()
     sources = np.asarray(GOAL_SOURCES)[batch.goal_sources.numpy()]
     goals = batch.observations["desired_goal"].numpy()
