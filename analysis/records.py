@@ -212,8 +212,9 @@ def export_record(run_dir: str | Path, record_dir: str | Path, n_episodes: int =
     for name in COPIED_FILES:
         shutil.copy2(run_dir / name, record_dir / name)
     config = read_run_config(run_dir)
-    if portable_config(config) != config:
-        write_config(record_dir, portable_config(config))
+    portable = portable_config(config)
+    if portable != config:
+        write_config(record_dir, portable)
     (record_dir / RECORD_FILE).write_text(json.dumps(record, indent=1) + "\n")
     episodes.to_csv(record_dir / EPISODES_FILE, index=False)
     if examples is not None:
