@@ -354,6 +354,7 @@ BLOCKS = {
                      beside=((SCALING, f"*/{TASK_4X4}/middle"), (EXPERIMENTS, RECORDS_4X4))),
     "scaling_precision": Block("precision", SCALING, f"*/{TASK_4X4}/check_*"),
     "box_count": Block("box_count", BOX_COUNT, "*/*/default"),
+    "box_count_horizon": Block("horizon", BOX_COUNT, EPISODE_LENGTHS),
     "offline_td_vs_mc": Block("offline", OFFLINE, "*/*/offline_*"),
     "offline_env_goals": Block("offline", OFFLINE_ENV_GOALS, "*/*/offline_*"),
 }
