@@ -124,6 +124,24 @@ def test_the_scaling_specs_run_the_check_first_then_the_big_critics_then_the_mid
                                                                               ("big", "big")}
 
 
+def test_the_paper_scale_specs_of_issue_31_name_the_papers_set_ups():
+    """CMD against CRL with the l2 energy on 5x5 and 6x6 (3 boxes), and the box count on 5x5 with 4
+    boxes for the paper's three agents, all with the full-scale configs (a GPU cluster's runs)."""
+    quasimetric = load_spec(CONFIG_DIR / "sweeps" / "quasimetric_few_to_many.yml", out="out").trials
+    assert {(t.algo_label, t.variant, t.task_id) for t in quasimetric} == {
+        (algo, variant, f"few_to_many-g{grid}-b3-m1") for algo, variant in (("cmd", "default"), ("crl", "l2"))
+        for grid in (5, 6)}
+    assert len(quasimetric) == 2 * 2 * 5
+    assert all(t.options.params == ("policy_kwargs.energy=l2",) for t in quasimetric if t.variant == "l2")
+    box_count = load_spec(CONFIG_DIR / "sweeps" / "box_count_few_to_many.yml", out="out").trials
+    assert {t.task_id for t in box_count} == {"no_stitching-g5-b4",
+                                              *(f"few_to_many-g5-b4-m{m}" for m in (1, 2, 3))}
+    assert {t.algo_label for t in box_count} == {"gcdqn_td", "crl", "clearning_td"} and len(box_count) == 60
+    for trial in (*quasimetric, *box_count):
+        assert Path(trial.options.conf).parent.name == "zoo_configs"
+        assert trial.options.timesteps is None  # the config's own 500M env steps
+
+
 def test_the_quarters_specs_name_the_filter_they_ran_with():
     """The committed Quarters records were made with the training filter, so their specs name it (and
     pass it to train); the paper's set-up, as its authors ran it, has none (issue 30)."""
