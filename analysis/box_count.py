@@ -4,7 +4,8 @@ The tasks are Few-to-Many with one box count and 1 .. n_boxes - 1 of them on tar
 at test), and No Stitching with the same boxes, where none starts on target (train = test): the
 paper's figure all_three_setups_generalized as a table, per agent and n_on_target, with each setting's
 closed/open label and support coverage from the records (as :func:`analysis.experiments.support_table`
-reads them).
+reads them), and the paper's ranking sentence ("DQN, using TD updates, consistently sustains the highest
+performance") as differences with CIs (:func:`box_count_ranking`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pandas as pd
 from analysis.experiments import common_label
 from analysis.records import load_records
 from analysis.runs import final_values, find_run_dirs, load_runs
-from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, summarize
+from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm_difference_ci, summarize
 from envs.tasks import task_from_id
 
 SPLITS = ("train", "test", "gap")
@@ -76,3 +77,39 @@ def box_count_table(records: str | Path | Iterable[str | Path], summary: pd.Data
         support_coverage=("support_coverage", "mean"))
     table = table.join(support.round(3), on=["task", "algo"])
     return table.sort_values(["grid_size", "algo", "n_on_target"], kind="stable").reset_index(drop=True)
+
+
+def box_count_ranking(records: str | Path | Iterable[str | Path], reference: str = "gcdqn_td",
+                      splits: Iterable[str] = ("test", "gap"), reps: int = DEFAULT_REPS,
+                      seed: int = DEFAULT_SEED) -> pd.DataFrame:
+    """``reference`` against every other agent, per setting: IQM(reference) - IQM(other) of final success.
+
+    Two overlapping per-agent CIs cannot say whether one agent beats another; the CI of the difference
+    (:func:`analysis.stats.iqm_difference_ci`, each agent's seeds resampled on their own) can. One row
+    per (grid size, n_on_target, split, other agent) where both agents have records, with both seed
+    counts; the paper's sentence holds at a setting where the ``test`` difference's CI lies above zero.
+
+    Raises ValueError when ``reference`` has no records.
+    """
+    df = load_runs(find_run_dirs(records))
+    splits = list(splits)
+    final = final_values(df[(df["metric"] == "success") & df["split"].isin(splits)])
+    if reference not in set(final["algo"]):
+        raise ValueError(f"reference {reference!r} has no records; agents: {sorted(set(final['algo']))}")
+    values = {key: group.sort_values("seed")["value"].dropna().to_numpy()
+              for key, group in final.groupby(["task", "algo", "split"])}
+    rows = []
+    for (task, algo, split), others in values.items():
+        best = values.get((task, reference, split))
+        if algo == reference or best is None or not best.size or not others.size:
+            continue
+        difference, low, high = iqm_difference_ci(best, others, reps, seed)
+        rows.append({**task_setting(task), "split": split, "comparison": f"{reference} - {algo}",
+                     "difference": difference, "ci_low": low, "ci_high": high,
+                     "n_seeds": f"{best.size} / {others.size}"})
+    columns = ["grid_size", "n_boxes", "n_on_target", "split", "comparison", "difference", "ci_low",
+               "ci_high", "n_seeds"]
+    table = pd.DataFrame(rows, columns=columns)
+    table["split"] = pd.Categorical(table["split"], categories=splits)
+    return table.sort_values(["grid_size", "comparison", "n_on_target", "split"],
+                             kind="stable").reset_index(drop=True)

@@ -22,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import plots
-from analysis.box_count import box_count_summary, box_count_table
+from analysis.box_count import box_count_ranking, box_count_summary, box_count_table
 from analysis.experiments import (LENGTH_COLUMNS, SUPPORT_COLUMNS, choose_settings, experiment_table,
                                   first_failures, length_table, offline_table, support_table, tuning_table)
 from analysis.horizon import episode_length_table
@@ -292,12 +292,23 @@ BOX_COUNT_COLUMNS = {"algo": "agent", "grid_size": "grid", "n_boxes": "boxes",
 
 def box_count_block(name: str, roots: list[Path]) -> str:
     """Train, test and gap per agent and boxes on target (``<name>_summary.csv``), with each setting's
-    closed/open label and coverage, and the figure ``figures/<name>/by_n_on_target``."""
+    closed/open label and coverage, and the figure ``figures/<name>/by_n_on_target``; then DQN-TD's lead
+    over each other agent with CIs (:func:`~analysis.box_count.box_count_ranking`, ``<name>_ranking.csv``)."""
     summary = box_count_summary(roots)
     table = box_count_table(roots, summary)
     table.to_csv(sweep_dir(roots) / f"{name}_summary.csv", index=False)
     plots.plot_by_n_on_target(summary, path=figure_dir(name, roots) / "by_n_on_target")
-    return markdown_table(table[list(BOX_COUNT_COLUMNS)].rename(columns=BOX_COUNT_COLUMNS))
+    shown = markdown_table(table[list(BOX_COUNT_COLUMNS)].rename(columns=BOX_COUNT_COLUMNS))
+    ranking = box_count_ranking(roots)
+    ranking.to_csv(sweep_dir(roots) / f"{name}_ranking.csv", index=False)
+    if ranking.empty:  # DQN-TD alone so far
+        return shown
+    cells = ranking.assign(difference=[f"{row.difference:+.3f} [{row.ci_low:+.3f}, {row.ci_high:+.3f}]"
+                                       for row in ranking.itertuples()])
+    cells = cells.drop(columns=["ci_low", "ci_high"]).rename(columns={
+        **BOX_COUNT_COLUMNS, "difference": "difference [95% CI]", "n_seeds": "seeds (first / second)"})
+    return (f"{shown}\n\nDQN-TD against the others (`{name}_ranking.csv`): IQM differences of final "
+            f"success, each agent's seeds resampled on their own.\n\n{markdown_table(cells)}")
 
 
 def offline_block(name: str, roots: list[Path]) -> str:

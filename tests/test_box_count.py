@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from analysis import plots
-from analysis.box_count import box_count_summary, box_count_table, task_setting
+from analysis.box_count import box_count_ranking, box_count_summary, box_count_table, task_setting
 from sb3_stitch.common.run_state import COMPLETE, write_run_state
 from sb3_stitch.runs import write_config
 
@@ -79,3 +79,20 @@ def test_tasks_of_one_grid_with_different_box_counts_are_refused(records):
     box_record(records, "gcdqn_td", "few_to_many-g4-b3-m1", 0, 1.0, 0.5, "closed", 1.0)
     with pytest.raises(ValueError, match="one box count"):
         box_count_summary(records, reps=50)
+
+
+def test_the_ranking_gives_dqn_tds_lead_where_both_agents_ran(records):
+    """CRL ran with 1 on target only: one comparison per split there, DQN-TD's test success 0.8 against
+    CRL's 0.5 and its gap 0.2 against 0.3 (every seed alike, so the CI is the point)."""
+    box_record(records, "crl", "few_to_many-g4-b4-m1", 3, 0.8, 0.3, "closed", 0.6)  # a weaker fourth seed
+    ranking = box_count_ranking(records, reps=200)
+    assert ranking[["n_on_target", "split", "comparison", "n_seeds"]].values.tolist() == [
+        [1, "test", "gcdqn_td - crl", "3 / 4"], [1, "gap", "gcdqn_td - crl", "3 / 4"]]
+    test, gap = ranking.itertuples()
+    assert test.difference == pytest.approx(0.3) and test.ci_low == pytest.approx(0.3)
+    # CRL's IQM is 0.5 (the middle two of four); a resample with 3 or 4 draws of the weak seed (5% of
+    # them) takes it to 0.3, so the 97.5% end is DQN-TD's lead of 0.5.
+    assert test.ci_high == pytest.approx(0.5)
+    assert gap.difference == pytest.approx(-0.1)
+    with pytest.raises(ValueError, match="reference 'gcdqn_mc' has no records"):
+        box_count_ranking(records, reference="gcdqn_mc")
