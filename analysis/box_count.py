@@ -17,7 +17,7 @@ import pandas as pd
 
 from analysis.experiments import common_label
 from analysis.records import load_records
-from analysis.runs import final_values, find_run_dirs, load_runs
+from analysis.runs import final_values, find_run_dirs, load_runs, seed_values
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm_difference_ci, summarize
 from envs.tasks import task_from_id
 
@@ -96,12 +96,11 @@ def box_count_ranking(records: str | Path | Iterable[str | Path], reference: str
     final = final_values(df[(df["metric"] == "success") & df["split"].isin(splits)])
     if reference not in set(final["algo"]):
         raise ValueError(f"reference {reference!r} has no records; agents: {sorted(set(final['algo']))}")
-    values = {key: group.sort_values("seed")["value"].dropna().to_numpy()
-              for key, group in final.groupby(["task", "algo", "split"])}
+    values = seed_values(final, ["task", "algo", "split"])
     rows = []
     for (task, algo, split), others in values.items():
         best = values.get((task, reference, split))
-        if algo == reference or best is None or not best.size or not others.size:
+        if algo == reference or best is None:
             continue
         difference, low, high = iqm_difference_ci(best, others, reps, seed)
         rows.append({**task_setting(task), "split": split, "comparison": f"{reference} - {algo}",

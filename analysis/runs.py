@@ -13,6 +13,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import numpy as np
 import pandas as pd
 
 from sb3_stitch.common.run_state import read_run_state
@@ -250,3 +251,14 @@ def final_values(df: pd.DataFrame) -> pd.DataFrame:
     df = df.reset_index(drop=True)  # idxmax returns labels: they must be unique
     last = df.groupby([*run, "split", "metric"], sort=False)["timesteps"].idxmax()
     return df.loc[last.sort_values().to_numpy()].reset_index(drop=True)
+
+
+def seed_values(final: pd.DataFrame, by: Sequence[str]) -> dict[tuple, np.ndarray]:
+    """The values of each group of ``by`` in seed order, NaN dropped and empty groups left out.
+
+    What a comparison of two independently trained groups resamples (one value per seed), from rows of
+    :func:`final_values`.
+    """
+    groups = {key: group.sort_values("seed")["value"].dropna().to_numpy()
+              for key, group in final.groupby(list(by))}
+    return {key: seeds for key, seeds in groups.items() if seeds.size}

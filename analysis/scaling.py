@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.records import RECORD_FILE, training_cost
-from analysis.runs import final_values, load_runs, read_analysis_config, run_key
+from analysis.runs import final_values, load_runs, read_analysis_config, run_key, seed_values
 from analysis.stats import DEFAULT_REPS, DEFAULT_SEED, interval_cells, iqm, iqm_difference_ci, summarize
 from sb3_stitch.experiment import build_model, request_from_config
 from sb3_stitch.runs import DEFAULT_VARIANT
@@ -142,9 +142,7 @@ def scale_against_td_mc(df: pd.DataFrame, splits: Iterable[str] = ("test", "gap"
     """
     splits = list(splits)
     final = final_values(df[(df["metric"] == "success") & df["split"].isin(splits)])
-    values = {key: group.sort_values("seed")["value"].dropna().to_numpy()
-              for key, group in final.groupby(["task", "algo", "critic", "split"])}
-    values = {key: seeds for key, seeds in values.items() if seeds.size}
+    values = seed_values(final, ["task", "algo", "critic", "split"])
     comparisons = [("big - small", algo, "", (task, algo, BIG, split), (task, algo, SMALL, split))
                    for task, algo in sorted({(task, algo) for task, algo, _, _ in values})
                    for split in splits]

@@ -237,6 +237,15 @@ SCALING_COLUMNS = {"algo": "agent", "critic": "critic", "parameters": "critic pa
                    "n_seeds": "seeds"}
 
 
+def difference_cells(differences: pd.DataFrame) -> pd.DataFrame:
+    """A table of group differences (``difference``, ``ci_low``, ``ci_high``, ``n_seeds``) with each
+    difference and its CI in one signed cell, as the page shows them."""
+    cells = differences.assign(difference=[f"{row.difference:+.3f} [{row.ci_low:+.3f}, {row.ci_high:+.3f}]"
+                                           for row in differences.itertuples()])
+    return cells.drop(columns=["ci_low", "ci_high"]).rename(columns={
+        "difference": "difference [95% CI]", "n_seeds": "seeds (first / second)"})
+
+
 def scaling_block(name: str, roots: list[Path]) -> str:
     """Success per critic size, small to big, with the critic's parameter count (``<name>_summary.csv``),
     and the figures ``learning_curves`` and ``boxes_on_target`` (one curve per agent and size),
@@ -259,10 +268,7 @@ def scaling_block(name: str, roots: list[Path]) -> str:
                              lambda h: "not kept" if pd.isna(h) else f"{h:.2f}")})
     effects = scale_against_td_mc(runs)
     effects.to_csv(sweep_dir(roots) / f"{name}_effects.csv", index=False)
-    effect_cells = effects.assign(difference=[
-        f"{row.difference:+.3f} [{row.ci_low:+.3f}, {row.ci_high:+.3f}]" for row in effects.itertuples()])
-    effect_cells = effect_cells.drop(columns=["ci_low", "ci_high"]).rename(columns={
-        "difference": "difference [95% CI]", "critic": "at critic", "n_seeds": "seeds (first / second)"})
+    effect_cells = difference_cells(effects).rename(columns={"critic": "at critic"})
     sizes = markdown_table(one_task_less(shown).rename(columns=SCALING_COLUMNS))
     if effects.empty:  # no agent has both sizes yet
         return sizes
@@ -303,10 +309,7 @@ def box_count_block(name: str, roots: list[Path]) -> str:
     ranking.to_csv(sweep_dir(roots) / f"{name}_ranking.csv", index=False)
     if ranking.empty:  # DQN-TD alone so far
         return shown
-    cells = ranking.assign(difference=[f"{row.difference:+.3f} [{row.ci_low:+.3f}, {row.ci_high:+.3f}]"
-                                       for row in ranking.itertuples()])
-    cells = cells.drop(columns=["ci_low", "ci_high"]).rename(columns={
-        **BOX_COUNT_COLUMNS, "difference": "difference [95% CI]", "n_seeds": "seeds (first / second)"})
+    cells = difference_cells(ranking).rename(columns=BOX_COUNT_COLUMNS)
     return (f"{shown}\n\nDQN-TD against the others (`{name}_ranking.csv`): IQM differences of final "
             f"success, each agent's seeds resampled on their own.\n\n{markdown_table(cells)}")
 
