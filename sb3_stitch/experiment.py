@@ -45,7 +45,7 @@ from sb3_stitch.common.checkpoints import Checkpoint, RunCheckpointer, latest_ch
 from sb3_stitch.common.datasets import check_dataset_task, read_dataset, read_info
 from sb3_stitch.common.evaluation import check_splits
 from sb3_stitch.common.networks import PRECISIONS
-from sb3_stitch.common.off_policy import TARGETS, check_device
+from sb3_stitch.common.off_policy import DEFAULT_TRAIN_FREQ, TARGETS, check_device
 from sb3_stitch.common.policies import CRITIC_SIZES
 from sb3_stitch.common.run_logger import RunLogState
 from sb3_stitch.common.run_state import (COMPLETE, FAILED, INTERRUPTED, RUNNING, RunState, read_run_state,
@@ -252,7 +252,8 @@ def resolve(options: TrainOptions, dataset_made_later: bool = False) -> TrainReq
         if options.timesteps is not None:
             n_timesteps = options.timesteps
         else:  # the online run's updates: one phase of gradient_steps per rollout
-            rollouts = -(-n_timesteps // rollout_size(hyperparams.get("train_freq", 100), n_envs))
+            rollout = rollout_size(hyperparams.get("train_freq", DEFAULT_TRAIN_FREQ), n_envs)
+            rollouts = -(-n_timesteps // rollout)
             n_timesteps = rollouts * int(hyperparams.get("gradient_steps", 100))
         n_envs = 1  # never stepped: one env gives the model its spaces and reward, and the clock its unit
     return TrainRequest(options.algo, ALGORITHMS[options.algo], task, conf, name, hyperparams, n_envs,
@@ -334,6 +335,14 @@ def rollout_size(train_freq: Any, n_envs: int) -> int:
     """
     frequency = getattr(train_freq, "frequency", train_freq)
     return int(frequency if isinstance(frequency, int) else frequency[0]) * int(n_envs)
+
+
+def planned_budget(request: TrainRequest) -> int:
+    """The budget a run of ``request`` trains to: ``n_timesteps`` rounded up to whole rollouts, as
+    :meth:`Experiment.start` rounds it (without a notice), so that a sweep compares a run's recorded
+    budget with the one its spec now asks for."""
+    train_freq = request.hyperparams.get("train_freq", DEFAULT_TRAIN_FREQ)
+    return whole_rollouts(request.n_timesteps, rounding_unit(request, train_freq), "n_timesteps", None)
 
 
 def rounding_unit(request: TrainRequest, train_freq: Any) -> int:

@@ -8,6 +8,8 @@ with only what is specific to its algorithm. The ``env`` fixture they use lives 
 
 from __future__ import annotations
 
+import io
+import zipfile
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -158,3 +160,34 @@ TINY_CONFIG = {
     "gradient_steps": 2,
     "policy_kwargs": {"net_arch": {"arch": "mlp", "hidden_sizes": [16]}},
 }
+
+
+def flat_state(path: Path) -> dict[str, object]:
+    """Every tensor and number of the policy and of its optimizers in a model.zip, by path."""
+    archive = zipfile.ZipFile(path)
+    flat: dict[str, object] = {}
+
+    def walk(value, prefix):
+        if isinstance(value, dict):
+            for key, item in value.items():
+                walk(item, f"{prefix}/{key}")
+        elif isinstance(value, (list, tuple)):
+            for i, item in enumerate(value):
+                walk(item, f"{prefix}/{i}")
+        else:
+            flat[prefix] = value
+
+    for name in ("policy.pth", "policy.optimizer.pth", "policy.temperature_optimizer.pth"):
+        walk(torch.load(io.BytesIO(archive.read(name)), weights_only=False), name)
+    return flat
+
+
+def assert_same_model(expected_zip: Path, actual_zip: Path) -> None:
+    """Two saved models hold bitwise the same weights and optimizer states (a run that ends as another)."""
+    expected, actual = flat_state(expected_zip), flat_state(actual_zip)
+    assert expected.keys() == actual.keys()
+    for key, value in expected.items():
+        if torch.is_tensor(value):
+            assert torch.equal(value, actual[key]), f"{key} differs"
+        else:
+            assert value == actual[key], f"{key} differs"

@@ -12,7 +12,7 @@ import pytest
 import torch
 import yaml
 
-from algo_fixtures import TINY_CONFIG
+from algo_fixtures import TINY_CONFIG, assert_same_model
 from analysis.datasets import generate, make_dataset
 from envs import BoxMovingVecEnv, make_task
 from sb3_stitch import ALGORITHMS, GCDQN, evaluate_stitching
@@ -22,7 +22,6 @@ from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, read_run_state
 from sb3_stitch.common.support import SupportIndex
 from sb3_stitch.errors import DatasetError
 from sb3_stitch.experiment import Experiment, TrainOptions
-from test_resume import flat_state
 
 TASK = make_task("no_stitching", grid_size=3, n_boxes=1)
 AGENTS = [("gcdqn", {"target": "td"}), ("gcdqn", {"target": "mc"}), ("clearning", {"target": "td"}),
@@ -100,15 +99,34 @@ def test_a_stopped_offline_run_resumes_to_the_same_result(dataset, conf, tmp_pat
     resumed = Experiment.prepare(TrainOptions(resume=experiment.run_dir, device="cpu", no_progress_bar=True))
     assert resumed.model.num_timesteps == 14 and resumed.model.replay_buffer.size() > 0
     assert resumed.run().state == COMPLETE
-    expected = flat_state(reference.run_dir / "model.zip")
-    actual = flat_state(experiment.run_dir / "model.zip")
-    assert expected.keys() == actual.keys()
-    for key, value in expected.items():
-        assert torch.equal(value, actual[key]) if torch.is_tensor(value) else value == actual[key], key
+    assert_same_model(reference.run_dir / "model.zip", experiment.run_dir / "model.zip")
     assert ((reference.run_dir / "evaluations.csv").read_bytes()
             == (experiment.run_dir / "evaluations.csv").read_bytes())
     logged = pd.read_csv(experiment.run_dir / "progress.csv")["time/total_timesteps"]
     assert logged.equals(pd.read_csv(reference.run_dir / "progress.csv")["time/total_timesteps"])
+
+
+@pytest.mark.parametrize("algo, kwargs", AGENTS)
+def test_an_extended_offline_run_is_the_run_of_the_longer_budget(algo, kwargs, dataset, conf, tmp_path,
+                                                                  one_torch_thread):
+    """``--resume --timesteps`` on a finished offline run (a sweep whose budget was raised) ends bitwise
+    as the run trained to that budget from the start: no update depends on the total. Its evaluations
+    are the longer run's, and the shorter run's closing one (16 is no multiple of the interval 6)."""
+    options = TrainOptions(algo=algo, task="no_stitching", grid_size=3, n_boxes=1, conf=conf, dataset=dataset,
+                           timesteps=16, eval_freq=6, eval_episodes=4, device="cpu", no_progress_bar=True,
+                           **kwargs)
+    short = Experiment.prepare(replace(options, run_dir=tmp_path / "short"))
+    assert short.run().state == COMPLETE
+    extended = Experiment.prepare(TrainOptions(resume=short.run_dir, timesteps=30, device="cpu",
+                                               no_progress_bar=True))
+    assert extended.run().num_timesteps == 30
+    longer = Experiment.prepare(replace(options, timesteps=30, run_dir=tmp_path / "long"))
+    assert longer.run().state == COMPLETE
+    assert_same_model(longer.run_dir / "model.zip", short.run_dir / "model.zip")
+    evaluations = pd.read_csv(short.run_dir / "evaluations.csv")
+    assert 16 in set(evaluations["timesteps"])
+    pd.testing.assert_frame_equal(evaluations[evaluations["timesteps"] != 16].reset_index(drop=True),
+                                  pd.read_csv(longer.run_dir / "evaluations.csv"))
 
 
 def test_train_dataset_runs_end_to_end_from_the_command_line(conf, tmp_path, one_torch_thread, capsys):

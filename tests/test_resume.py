@@ -9,7 +9,6 @@ is exercised.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import shutil
@@ -17,14 +16,13 @@ import signal
 import subprocess
 import sys
 import time
-import zipfile
 from pathlib import Path
 
 import pandas as pd
 import pytest
-import torch
 import yaml
 
+from algo_fixtures import assert_same_model
 from envs import BoxMovingVecEnv
 from sb3_stitch.cli import main
 from sb3_stitch.common.checkpoints import (CheckpointError, latest_checkpoint, read_checkpoint,
@@ -50,34 +48,8 @@ def run_dir_of(root: Path, algo: str) -> Path:
     return root / ALGOS[algo] / "no_stitching-g3-b1" / "seed_1"
 
 
-def flat_state(path: Path) -> dict[str, object]:
-    """Every tensor and number of the policy and of both optimizers in a model.zip, by path."""
-    archive = zipfile.ZipFile(path)
-    flat: dict[str, object] = {}
-
-    def walk(value, prefix):
-        if isinstance(value, dict):
-            for key, item in value.items():
-                walk(item, f"{prefix}/{key}")
-        elif isinstance(value, (list, tuple)):
-            for i, item in enumerate(value):
-                walk(item, f"{prefix}/{i}")
-        else:
-            flat[prefix] = value
-
-    for name in ("policy.pth", "policy.optimizer.pth", "policy.temperature_optimizer.pth"):
-        walk(torch.load(io.BytesIO(archive.read(name)), weights_only=False), name)
-    return flat
-
-
 def assert_same_run(reference: Path, resumed: Path) -> None:
-    expected, actual = flat_state(reference / "model.zip"), flat_state(resumed / "model.zip")
-    assert expected.keys() == actual.keys()
-    for key, value in expected.items():
-        if torch.is_tensor(value):
-            assert torch.equal(value, actual[key]), f"{key} differs after resuming"
-        else:
-            assert value == actual[key], f"{key} differs after resuming"
+    assert_same_model(reference / "model.zip", resumed / "model.zip")
     assert (reference / "evaluations.csv").read_bytes() == (resumed / "evaluations.csv").read_bytes()
     progress = pd.read_csv(resumed / "progress.csv")
     # One row per rollout (they have time/fps), then the closing update and evaluation at the last step.

@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 import yaml
 
+from algo_fixtures import assert_same_model
 from envs import BoxMovingVecEnv
 from sb3_stitch.cli import main
 from sb3_stitch.cli.train import train
@@ -227,10 +228,12 @@ def test_two_trials_in_one_run_directory_are_refused(conf, tmp_path):
 
 
 def test_time_left_falls_back_from_the_trials_rate_to_its_task_then_its_agent():
-    spec = [*[("dqn", "a", "default")] * 4, ("dqn", "b", "default"), ("dqn", "c", "big"), ("dqn", "b", "big"),
-            ("dqn", "b", "tiny"), ("dqn", "a", "default"), ("crl", "a", "default")]
-    trials = [SimpleNamespace(algo_label=algo, task_id=task, variant=variant, n_timesteps=1200)
-              for algo, task, variant in spec]
+    spec = [*[("dqn", "a", "default", 1000)] * 3, ("dqn", "a", "default", 1200),
+            ("dqn", "b", "default", 1200), ("dqn", "c", "big", 1200), ("dqn", "b", "big", 1200),
+            ("dqn", "b", "tiny", 1200),
+            ("dqn", "a", "default", 1000), ("crl", "a", "default", 1200), ("cmd", "a", "default", 1200)]
+    trials = [SimpleNamespace(algo_label=algo, task_id=task, variant=variant, n_timesteps=budget)
+              for algo, task, variant, budget in spec]
     progress = [
         TrialProgress(state=COMPLETE, steps=1000, total=1000, steps_per_s=10.0, elapsed=500),
         # Resumed from its checkpoint (400, not the 600 it reached), up to the budget it records.
@@ -246,9 +249,11 @@ def test_time_left_falls_back_from_the_trials_rate_to_its_task_then_its_agent():
         TrialProgress(state="running", steps=150, total=1000, steps_per_s=1000.0, elapsed=30,
                       resume_from=100),
         TrialProgress(),  # crl: no rate anywhere
+        # Complete at 600 of a budget raised to 1200: extended from its final checkpoint, at its own rate.
+        TrialProgress(state=COMPLETE, steps=600, total=600, steps_per_s=10.0, elapsed=500, resume_from=600),
     ]
     assert time_left(trials, progress) == pytest.approx([0.0, 20.0, 10.0, 40.0, 40.0, 20.0, 20.0, 1200 / 45,
-                                                         30.0, None])
+                                                         30.0, None, 60.0])
 
 
 def test_the_live_table_costs_running_trials_from_where_they_are(conf, tmp_path):
@@ -325,22 +330,22 @@ def test_dry_run_says_what_resume_would_do_with_each_trial(conf, tmp_path, capsy
     for trial in (done, stopped, stateless, corrupt):
         trial.run_dir.mkdir(parents=True)
         (trial.run_dir / "config.yml").write_text("algo: gcdqn_td\n")
-    write_run_state(done.run_dir, COMPLETE, 400, 400)
-    write_run_state(stopped.run_dir, INTERRUPTED, 100, 400)
+    write_run_state(done.run_dir, COMPLETE, 800, 800)
+    write_run_state(stopped.run_dir, INTERRUPTED, 100, 800)
     (corrupt.run_dir / RUN_STATE_FILE).write_text("{")
     # The complete run trained at 20 env steps/s; its last progress row (the closing update) has no rate.
-    progress = "time/total_timesteps,time/fps,time/time_elapsed,train/loss\n400,20,200,0.1\n,,,0.2\n"
+    progress = "time/total_timesteps,time/fps,time/time_elapsed,train/loss\n800,20,200,0.1\n,,,0.2\n"
     (done.run_dir / "progress.csv").write_text(progress)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    # The stopped trial of the same agent and task has no checkpoint: 400 steps left at that rate. crl
+    # The stopped trial of the same agent and task has no checkpoint: 800 steps left at that rate. crl
     # has no rate yet, and the unreadable trial none to give.
-    assert re.search(r"interrupted at 100 / 400 env steps\s*│\s*20 s", out)
-    assert re.search(r"complete at 400 / 400 env steps\s*│\s*-", out)
+    assert re.search(r"interrupted at 100 / 800 env steps\s*│\s*40 s", out)
+    assert re.search(r"complete at 800 / 800 env steps\s*│\s*-", out)
     assert "plus 2 trials of agents with no measured rate yet" in out
     # A begun run without a run state is resumed by the sweep (planned_action), not skipped.
     assert "4 trials (1 to skip, 2 to resume, 0 to start, 1 unreadable)" in out
-    assert "complete at 400 / 400 env steps" in out and "interrupted at 100 / 400 env steps" in out
+    assert "complete at 800 / 800 env steps" in out and "interrupted at 100 / 800 env steps" in out
     assert "no run state" in out and "is not a valid run state" in out
     assert f"run directories: {tmp_path / 'out'}/<algo>/<task>/<variant>/seed_<seed>" in out
 
@@ -366,6 +371,45 @@ def test_a_diverged_trial_is_neither_resumed_nor_restarted(conf, tmp_path, capsy
     assert read_run_state(trial.run_dir).num_timesteps == 200  # nothing trained
     other = write_run_state(trial.run_dir, FAILED, 200, 400, error="RuntimeError: a worker died")
     assert planned_action(trial.run_dir, other) == "resume"  # any other failure is resumed as before
+
+
+@pytest.mark.parametrize("algo", ["gcdqn_td", "clearning_mc", "crl", "cmd", "gcqrdqn", "gcbc"])
+def test_a_raised_budget_extends_a_complete_trial_exactly_and_a_lowered_one_is_refused(
+        algo, conf, tmp_path, capsys, monkeypatch, one_torch_thread):
+    """Raising a spec's timesteps and resuming trains each complete run on from its final checkpoint,
+    ending bitwise as a run of the longer budget from the start; lowering it below a complete run is an
+    error, never a silent skip."""
+    from sb3_stitch.sweep.trial import EXTEND, OVER_BUDGET, TrialError, planned_action, run_trial
+
+    monkeypatch.setenv("COLUMNS", "400")
+    spec = tiny_spec(conf, algo=[algo], seed=[0])
+    short = write_spec(tmp_path / "short.yml", spec | {"base": {**spec["base"], "timesteps": 400}})
+    long = write_spec(tmp_path / "long.yml", spec | {"base": {**spec["base"], "timesteps": 810}})
+    out = tmp_path / "out"
+    trial = load_spec(short, out=out).trials[0]
+    assert run_trial(trial.options, trial.run_dir, budget=trial.n_timesteps)["state"] == COMPLETE
+    longer = load_spec(long, out=out).trials[0]
+    assert longer.run_dir == trial.run_dir and longer.n_timesteps == 840  # whole rollouts of 40 steps
+    assert planned_action(trial.run_dir, read_run_state(trial.run_dir), longer.n_timesteps) == EXTEND
+    assert main(["sweep", str(long), "--out", str(out), "--dry-run"]) == 0
+    assert "1 trials (0 to skip, 0 to resume, 0 to start, 1 to extend)" in capsys.readouterr().out
+    summary = run_trial(longer.options, longer.run_dir, budget=longer.n_timesteps)
+    assert (summary["state"], summary["num_timesteps"]) == (COMPLETE, 840)
+    log = trial_log_path(trial.run_dir).read_text()
+    assert "extending from the checkpoint at 400 env steps, to 840 env steps" in log
+    fresh = load_spec(long, out=tmp_path / "fresh").trials[0]
+    run_trial(fresh.options, fresh.run_dir, budget=fresh.n_timesteps)
+    assert_same_model(fresh.run_dir / "model.zip", trial.run_dir / "model.zip")
+    evaluations = [run_dir / "evaluations.csv" for run_dir in (fresh.run_dir, trial.run_dir)]
+    assert evaluations[0].read_bytes() == evaluations[1].read_bytes()
+
+    assert planned_action(trial.run_dir, read_run_state(trial.run_dir), 400) == OVER_BUDGET
+    assert main(["sweep", str(short), "--out", str(out), "--dry-run"]) == 0
+    assert "1 trials (0 to skip, 0 to resume, 0 to start, 1 over budget)" in capsys.readouterr().out
+    with pytest.raises(TrialError, match="complete at 840 / 840 env steps, more than the spec's 400; a run "
+                                         "cannot be shortened"):
+        run_trial(trial.options, trial.run_dir, budget=400)
+    assert read_run_state(trial.run_dir).num_timesteps == 840
 
 
 # --------------------------------------------------------------------------------------- local Ray

@@ -74,7 +74,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
 def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     """The trials in the order they start, each with what ``--resume`` would do with it and why.
 
-    The action (skip a complete run, resume a begun one from its checkpoint, start) is the sweep's own
+    The action (skip a complete run, extend one whose budget the spec has raised, resume a begun one
+    from its checkpoint, start; a complete run over the spec's budget is refused) is the sweep's own
     rule (:func:`sb3_stitch.sweep.trial.planned_action`), so a sweep continued over sessions can be
     planned from the dry run alone; so is its cost: each trial's time left
     (:func:`sb3_stitch.sweep.progress.time_left`) and their sum, at ``concurrency`` trials at a time.
@@ -82,26 +83,31 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     from sb3_stitch.common.run_state import read_run_state
     from sb3_stitch.sweep.progress import (TrialProgress, format_duration, read_progress, time_left,
                                            time_left_summary)
-    from sb3_stitch.sweep.trial import DIVERGED, RESUME, SKIP, START, planned_action
+    from sb3_stitch.sweep.trial import (DIVERGED, EXTEND, OVER_BUDGET, RESUME, SKIP, START,
+                                        planned_action)
 
-    rows, progress, counts = [], [], {SKIP: 0, RESUME: 0, START: 0, DIVERGED: 0, "unreadable": 0}
+    refused = (DIVERGED, OVER_BUDGET, "unreadable")
+    rows, progress = [], []
+    counts = dict.fromkeys((SKIP, RESUME, START, EXTEND, *refused), 0)
     for trial in sweep.trials:
         try:
             state = read_run_state(trial.run_dir)
         except ValueError as error:  # the sweep itself would stop on this trial
             action, detail, info = "unreadable", str(error), TrialProgress()
         else:
-            action = planned_action(trial.run_dir, state)
+            action = planned_action(trial.run_dir, state, trial.n_timesteps)
             detail = state.describe() if state else ("no run state" if action == RESUME else "not started")
             info = read_progress(trial.run_dir, resume_point=True)
         counts[action] += 1
         rows.append((trial, action, detail))
         progress.append(info)
-    # The sweep trains neither an unreadable trial (it stops) nor a diverged one: no time left to give.
-    left = [None if action in ("unreadable", DIVERGED) else seconds
+    # The sweep trains no unreadable trial (it stops), diverged or over-budget one: no time left to give.
+    left = [None if action in refused else seconds
             for (_, action, _), seconds in zip(rows, time_left(sweep.trials, progress))]
     summary = ", ".join(f"{counts[action]} to {action}" for action in (SKIP, RESUME, START))
-    for action in (DIVERGED, "unreadable"):
+    if counts[EXTEND]:
+        summary += f", {counts[EXTEND]} to {EXTEND}"
+    for action in refused:
         if counts[action]:
             summary += f", {counts[action]} {action}"
     # Each run directory is <out>/<algo>/<task>/<variant>/seed_<seed>: said once in the caption rather than
@@ -198,7 +204,8 @@ def run_sweep_command(args: argparse.Namespace, console: Console | None = None) 
     if existing and not args.resume:
         return report_error("sweep", f"{len(existing)} of the {len(sweep.trials)} trials already have run "
                                      f"directories under {out}; pass --resume to continue the sweep "
-                                     f"(complete trials are skipped) or choose another --out")
+                                     f"(complete trials are skipped, or extended where the spec's budget "
+                                     f"has grown) or choose another --out")
     try:
         make_datasets(sweep, console)
     except ValueError as error:  # DatasetError is a ConfigError, a ValueError

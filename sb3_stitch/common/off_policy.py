@@ -37,6 +37,8 @@ from sb3_stitch.config import check_finite, check_values, constructor_parameters
 from sb3_stitch.errors import ConfigError, TrainingDivergedError
 
 TEMPERATURE_GOALS = ("random", "fresh_random", "batch")
+# Env steps of every env per rollout, as in the paper (100 steps, then a phase of updates).
+DEFAULT_TRAIN_FREQ = 100
 TARGETS = ("td", "mc")  # the critic targets of the algorithms that have both (GCDQN, C-learning)
 
 
@@ -120,7 +122,7 @@ class GoalConditionedAlgorithm(OffPolicyAlgorithm):
         batch_size: int = 256,
         tau: float = 0.005,
         gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 100,
+        train_freq: int | tuple[int, str] = DEFAULT_TRAIN_FREQ,
         gradient_steps: int = 100,
         goal_mixture: dict[str, float] | None = None,
         temperature_goals: str = "random",

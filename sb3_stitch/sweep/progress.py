@@ -59,8 +59,9 @@ def header_and_tail(path: Path, n_lines: int = 1) -> tuple[list[str], list[list[
 
 def read_progress(run_dir: str | os.PathLike, attempts: int = 0, resume_point: bool = False
                   ) -> TrialProgress:
-    """What the run directory says of a trial; ``resume_point`` also reads where a resume would start
-    (its latest checkpoint; the run state's step count is later for a run that failed mid-way)."""
+    """What the run directory says of a trial; ``resume_point`` also reads where a resume (or the
+    extension of a complete run) would start: its latest checkpoint, since the run state's step count
+    is later for a run that failed mid-way."""
     run_dir = Path(run_dir)
     state = read_run_state(run_dir)
     if state is None:
@@ -86,7 +87,7 @@ def read_progress(run_dir: str | os.PathLike, attempts: int = 0, resume_point: b
         elif metric == "success" and split == "test":
             test = float(value)
     resume_from = 0
-    if resume_point and not state.is_complete:
+    if resume_point:
         checkpoint = latest_checkpoint(run_dir / CHECKPOINT_DIR, verify_hashes=False)
         resume_from = checkpoint.num_timesteps if checkpoint else 0
     return TrialProgress(state.state, steps, state.n_timesteps, rate, train, test, attempts, elapsed,
@@ -96,13 +97,13 @@ def read_progress(run_dir: str | os.PathLike, attempts: int = 0, resume_point: b
 def time_left(trials: Sequence[Trial], progress: Sequence[TrialProgress]) -> list[float | None]:
     """Seconds each trial still needs if the sweep is resumed now; None where no rate is known yet.
 
-    A begun trial continues from its ``resume_from`` up to the budget its run state records, a new one
-    from 0 up to the trial's budget. Its rate is its own (env steps per second of its latest process,
-    SB3's ``time/fps``, which includes evaluations) once that process has trained
+    A trial trains up to its budget (:attr:`~sb3_stitch.sweep.spec.Trial.n_timesteps`, which a resume
+    or an extension trains a begun run to) from its ``resume_from``, 0 for a new one; a complete trial
+    needs 0 unless its budget has grown since. Its rate is its own (env steps per second of its latest
+    process, SB3's ``time/fps``, which includes evaluations) once that process has trained
     :data:`MIN_RATE_SECONDS`; else the median rate of the sweep's measured trials of the same agent,
     task and variant, else of the same agent and variant, else of the same agent: one agent's cost per
-    step barely depends on the seed, so a sweep's first trials say what the rest will cost. Complete
-    trials need 0.
+    step barely depends on the seed, so a sweep's first trials say what the rest will cost.
 
     Parameters
     ----------
@@ -121,14 +122,14 @@ def time_left(trials: Sequence[Trial], progress: Sequence[TrialProgress]) -> lis
                 measured[key].append(info.steps_per_s)
     left: list[float | None] = []
     for trial, info in zip(trials, progress):
-        if info.state == COMPLETE:
+        if info.state == COMPLETE and info.steps >= trial.n_timesteps:
             left.append(0.0)
             continue
         if info.steps_per_s > 0 and info.elapsed >= MIN_RATE_SECONDS:
             rate = info.steps_per_s
         else:
             rate = next((statistics.median(measured[key]) for key in keys(trial) if measured.get(key)), None)
-        steps = max((info.total or trial.n_timesteps) - info.resume_from, 0)
+        steps = max(trial.n_timesteps - info.resume_from, 0)
         left.append(steps / rate if rate else None)
     return left
 

@@ -30,8 +30,7 @@ from sb3_stitch.common.run_state import COMPLETE, read_run_state
 from sb3_stitch.layout import CONFIG_FILE
 from sb3_stitch.signals import STOP_SIGNALS
 from sb3_stitch.sweep.progress import TrialProgress, read_progress, time_left, time_left_summary
-from sb3_stitch.sweep.trial import (DIVERGED, SKIP, attempts_so_far, diverged_trial_message, planned_action,
-                                    run_trial)
+from sb3_stitch.sweep.trial import SKIP, attempts_so_far, planned_action, refusal_message, run_trial
 
 if TYPE_CHECKING:
     from sb3_stitch.experiment import TrainOptions
@@ -63,10 +62,10 @@ def existing_trials(sweep: Sweep) -> list[Trial]:
     return [trial for trial in sweep.trials if (trial.run_dir / CONFIG_FILE).is_file()]
 
 
-def _ray_trial(options: TrainOptions, run_dir: str, num_threads: int) -> dict[str, Any]:
+def _ray_trial(options: TrainOptions, run_dir: str, num_threads: int, budget: int) -> dict[str, Any]:
     import ray
 
-    summary = run_trial(options, run_dir, num_threads)
+    summary = run_trial(options, run_dir, num_threads, budget)
     summary["node_id"] = ray.get_runtime_context().get_node_id()
     return summary
 
@@ -114,7 +113,7 @@ def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialP
         if done == "running":
             costed.append(replace(info, resume_from=info.steps))
         elif done in ("complete", "skipped", "failed"):
-            costed.append(replace(info, state=COMPLETE))
+            costed.append(TrialProgress(state=COMPLETE, steps=trial.n_timesteps))
         else:
             costed.append(replace(info, state=None, resume_from=(resume_points or {}).get(trial.name, 0)))
         table.add_row(trial.name, state, f"{info.steps:,} / {info.total:,}" if info.total else "-",
@@ -130,7 +129,8 @@ def progress_table(sweep: Sweep, result: SweepResult, progress: dict[str, TrialP
 def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0,
               max_concurrent: int | None = None, retries: int = 2, address: str | None = None,
               num_threads: int = 1, console: Console | None = None) -> SweepResult:
-    """Run every trial of ``sweep`` that is not complete yet; returns what happened to each."""
+    """Run every trial of ``sweep`` that is not complete at its budget yet (a complete run of a smaller
+    budget is extended); returns what happened to each."""
     import ray
 
     console = console or Console()
@@ -138,12 +138,13 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
     todo: list[Trial] = []
     for trial in sweep.trials:
         state = read_run_state(trial.run_dir)
-        action = planned_action(trial.run_dir, state)
+        action = planned_action(trial.run_dir, state, trial.n_timesteps)
+        refusal = refusal_message(action, trial.run_dir, state, trial.n_timesteps)
         if action == SKIP:
             result.states[trial.name] = "skipped"
-        elif action == DIVERGED:  # reported as the failure it is, without a process to find that out
+        elif refusal is not None:  # reported as the failure it is, without a process to find that out
             result.states[trial.name] = "failed"
-            result.errors[trial.name] = diverged_trial_message(trial.run_dir, state)
+            result.errors[trial.name] = refusal
         else:
             todo.append(trial)
     init_ray(address)
@@ -164,7 +165,8 @@ def run_sweep(sweep: Sweep, cpus_per_trial: float = 1, gpus_per_trial: float = 0
             while waiting or running:
                 while waiting and len(running) < limit:
                     trial = waiting.pop(0)
-                    running[task.remote(trial.options, str(trial.run_dir), num_threads)] = trial
+                    running[task.remote(trial.options, str(trial.run_dir), num_threads,
+                                        trial.n_timesteps)] = trial
                     result.states[trial.name] = "running"
                 done, _ = ray.wait(list(running), num_returns=1, timeout=REFRESH_S)
                 for ref in done:

@@ -43,7 +43,7 @@ from envs import make_task, task_from_id
 from sb3_stitch import ALGORITHMS
 from sb3_stitch.config import find_config_file, read_yaml
 from sb3_stitch.errors import ConfigError, SpecError
-from sb3_stitch.experiment import TrainOptions, algorithms_with, resolve
+from sb3_stitch.experiment import TrainOptions, algorithms_with, planned_budget, resolve
 from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, check_path_part
 from sb3_stitch.sweep.datasets import DatasetEntry, PlannedDataset, parse_datasets
 
@@ -68,7 +68,9 @@ class Trial:
     seed: int
     run_dir: Path
     options: TrainOptions = field(repr=False)
-    n_timesteps: int = field(repr=False)  # the budget its config and options resolve to, in ``clock``
+    # The budget its config and options resolve to, in ``clock``, rounded up to whole rollouts as the run
+    # rounds it: what ``--resume`` trains the run to (extending a complete run with a smaller budget).
+    n_timesteps: int = field(repr=False)
     clock: str = field(default="env steps", repr=False)  # "updates" for an offline trial
     dataset: PlannedDataset | None = field(default=None, repr=False)
 
@@ -320,5 +322,5 @@ def _trial(combo: Mapping[str, Any], variants: Mapping[str, Any], datasets: Mapp
         raise SpecError(f"{where} ({label}, {task_id}, {run_variant}): {error}") from None
     resolved_label = algo_label(algo, request.hyperparams)
     run_dir = out / resolved_label / task.task_id / run_variant / f"seed_{seed}"
-    return Trial(resolved_label, task.task_id, run_variant, seed, run_dir, options, request.n_timesteps,
+    return Trial(resolved_label, task.task_id, run_variant, seed, run_dir, options, planned_budget(request),
                  request.clock, dataset)

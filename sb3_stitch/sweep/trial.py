@@ -1,10 +1,13 @@
-"""One sweep trial: an :class:`~sb3_stitch.experiment.Experiment` that starts, resumes or is skipped by its
-run state.
+"""One sweep trial: an :class:`~sb3_stitch.experiment.Experiment` that starts, resumes, extends or is
+skipped by its run state.
 
 This is what a Ray task executes, and it knows nothing of Ray: whether the run directory holds a
-complete run (skip it), a stopped or killed one (resume from its checkpoint) or nothing (start)
-is read from the directory itself, so a retry after a dead worker and a ``sweep --resume`` after a
-dead driver take the same path. Every attempt is logged to ``<run_dir>.log`` beside the run directory.
+complete run (skip it, or extend it from its final checkpoint when the spec's budget has grown), a
+stopped or killed one (resume from its checkpoint) or nothing (start) is read from the directory
+itself, so a retry after a dead worker and a ``sweep --resume`` after a dead driver take the same path.
+An extended run is the run the longer budget would have trained from the start, bit for bit: nothing
+in training depends on the total (the evaluations keep the run's own interval, and draw from their
+own stream). Every attempt is logged to ``<run_dir>.log`` beside the run directory.
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ from sb3_stitch.experiment import Experiment, Outcome, TrainOptions, diverged
 from sb3_stitch.layout import CHECKPOINT_DIR, CONFIG_FILE
 from sb3_stitch.runs import read_run_config
 
-SKIP, RESUME, START, DIVERGED = "skip", "resume", "start", "diverged"
+SKIP, EXTEND, RESUME, START = "skip", "extend", "resume", "start"
+DIVERGED, OVER_BUDGET = "diverged", "over budget"
 # A diverged trial's resume would repeat its diverging updates exactly (its config is the run's).
 DIVERGED_TRIAL_HINT = ("a sweep neither resumes nor restarts a diverged trial: change its settings in the "
                        "spec (a new variant is a new trial), or delete its run directory to run it again")
@@ -47,16 +51,22 @@ def attempts_so_far(run_dir: str | os.PathLike) -> int:
     return sum(line.startswith("attempt ") for line in path.read_text().splitlines())
 
 
-def planned_action(run_dir: str | os.PathLike, state: RunState | None) -> str:
-    """What a sweep does with a trial whose run directory holds ``state`` (its :func:`read_run_state`).
+def planned_action(run_dir: str | os.PathLike, state: RunState | None, budget: int | None = None) -> str:
+    """What a sweep does with a trial whose run directory holds ``state`` (its :func:`read_run_state`),
+    when its spec asks for ``budget`` (:attr:`~sb3_stitch.sweep.spec.Trial.n_timesteps`; None: the run's
+    own).
 
-    ``SKIP`` a complete run, ``DIVERGED`` a run stopped by a non-finite loss (left as it is: see
-    :data:`DIVERGED_TRIAL_HINT`), ``RESUME`` a begun one (its ``config.yml`` exists: stopped, killed,
-    failed otherwise or older than run states), ``START`` the rest. The one rule behind
-    :func:`run_trial`, the sweep's choice of trials to launch and ``sweep --dry-run``.
+    ``SKIP`` a complete run of that budget, ``EXTEND`` a complete run of a smaller one, ``OVER_BUDGET``
+    one of a larger (a run cannot be shortened: see :func:`over_budget_message`), ``DIVERGED`` a run
+    stopped by a non-finite loss (left as it is: see :data:`DIVERGED_TRIAL_HINT`), ``RESUME`` a begun
+    one (its ``config.yml`` exists: stopped, killed, failed otherwise or older than run states),
+    ``START`` the rest. The one rule behind :func:`run_trial`, the sweep's choice of trials to launch
+    and ``sweep --dry-run``.
     """
     if state is not None and state.is_complete:
-        return SKIP
+        if budget is None or budget == state.n_timesteps:
+            return SKIP
+        return EXTEND if budget > state.n_timesteps else OVER_BUDGET
     if diverged(state):
         return DIVERGED
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
@@ -67,24 +77,40 @@ def diverged_trial_message(run_dir: str | os.PathLike, state: RunState) -> str:
     return f"{run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}"
 
 
-def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: int = 1) -> dict[str, Any]:
-    """Run, resume or skip the trial that ``options`` train into ``run_dir``.
+def over_budget_message(run_dir: str | os.PathLike, state: RunState, budget: int) -> str:
+    """What a sweep reports for a trial that :func:`planned_action` calls ``OVER_BUDGET``."""
+    return (f"{run_dir}: the run is {state.describe()}, more than the spec's {budget:,}; a run cannot be "
+            f"shortened: give the spec its earlier budget, or another --out for the shorter runs")
+
+
+def refusal_message(action: str, run_dir: str | os.PathLike, state: RunState, budget: int) -> str | None:
+    """Why a sweep trains a trial of this :func:`planned_action` not at all (None: it trains or skips it)."""
+    if action == DIVERGED:
+        return diverged_trial_message(run_dir, state)
+    return over_budget_message(run_dir, state, budget) if action == OVER_BUDGET else None
+
+
+def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: int = 1,
+              budget: int | None = None) -> dict[str, Any]:
+    """Run, resume, extend or skip the trial that ``options`` train into ``run_dir``, to ``budget`` (the
+    trial's :attr:`~sb3_stitch.sweep.spec.Trial.n_timesteps`; None: a begun run's own budget).
 
     Returns a summary ``{"state", "num_timesteps", "attempt", "host", "pid"}``. Raises
-    :class:`TrialError` when training itself fails.
+    :class:`TrialError` when training itself fails, or the run cannot train to ``budget``.
     """
     run_dir = Path(run_dir)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     state = read_run_state(run_dir)
     attempt = attempts_so_far(run_dir) + 1
     where = f"on {socket.gethostname()} (pid {os.getpid()})"
-    action = planned_action(run_dir, state)
-    if action == DIVERGED:
-        raise TrialError(diverged_trial_message(run_dir, state))
+    action = planned_action(run_dir, state, budget)
+    refusal = refusal_message(action, run_dir, state, budget)
+    if refusal is not None:
+        raise TrialError(refusal)
     if action == SKIP:
         return {"state": state.state, "num_timesteps": state.num_timesteps, "attempt": attempt - 1,
                 "host": socket.gethostname(), "pid": os.getpid(), "skipped": True}
-    if action == RESUME:
+    if action in (RESUME, EXTEND):
         if state is not None and state.state == RUNNING:
             # The scheduler runs one attempt of a trial at a time: a "running" state left by a previous
             # attempt on another host (whose pid cannot be checked from here) belongs to a dead process.
@@ -93,8 +119,11 @@ def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: in
         clock = read_run_config(run_dir, required=()).get("clock", "env steps")
         start = (f"checkpoint at {checkpoint.num_timesteps:,} {clock}" if checkpoint
                  else "step 0 (no checkpoint)")
-        line = f"attempt {attempt} {where}: resuming from the {start}"
-        options = TrainOptions(resume=run_dir, no_progress_bar=True, num_threads=num_threads)
+        verb = "extending" if action == EXTEND else "resuming"
+        to = f", to {budget:,} {clock}" if budget is not None else ""
+        line = f"attempt {attempt} {where}: {verb} from the {start}{to}"
+        options = TrainOptions(resume=run_dir, timesteps=budget, no_progress_bar=True,
+                               num_threads=num_threads)
     else:
         line = f"attempt {attempt} {where}: starting"
         options = replace(options, no_progress_bar=True, num_threads=num_threads, overwrite=True)
