@@ -84,6 +84,11 @@ def test_the_shipped_specs_expand_to_the_documented_trials():
         ("cmd", "few_to_many-g4-b3-m1", 800_000), ("cmd", "few_to_many-g5-b3-m1", 3_000_000)}
     assert len(quasimetric) == 2 * 5
     assert all(str(t.options.conf).endswith("tuned/cmd.yml") for t in quasimetric)
+    # The longer budget: CMD's 800k runs extended to 2.4M (the same evaluations), beside CRL's.
+    long = load_spec(CONFIG_DIR / "sweeps" / "quasimetric_few_to_many_long_cpu.yml", out="out").trials
+    assert {(t.algo_label, t.task_id, t.n_timesteps, t.options.eval_freq) for t in long} == {
+        (algo, "few_to_many-g4-b3-m1", 2_400_000, 80_000) for algo in ("cmd", "crl")}
+    assert len(long) == 2 * 5 and quasimetric[0].run_dir == long[0].run_dir
     tuning_quarters = load_spec(CONFIG_DIR / "sweeps" / "tuning_quarters.yml", out="out")
     assert (len(tuning_quarters.trials) == 4 * 4
             and {t.task_id for t in tuning_quarters.trials} == {"quarters-g6-b1-filtered"})
