@@ -169,11 +169,12 @@ def test_the_shipped_offline_spec_holds_the_data_and_the_updates_fixed():
 
 def test_the_env_goals_ablation_gives_half_of_each_batch_the_episodes_own_goal():
     sweep = load_spec(CONFIG_DIR / "sweeps" / "offline_env_goals_cpu.yml", out="out")
-    assert [t.algo_label for t in sweep.trials[::5]] == ["gcbc", "crl", "gcdqn_td", "gcdqn_mc"]  # cheap first
+    assert [t.algo_label for t in sweep.trials[::5]] == ["gcbc", "crl", "gcdqn_td", "gcdqn_mc",  # cheap first
+                                                         "clearning_mc"]
     assert {(t.task_id, t.dataset.name, t.n_timesteps, t.clock) for t in sweep.trials} == {
         ("quarters-g6-b1", "noisy", 20_000, "updates")}
     mixtures = {t.algo_label: (t.variant, t.options.params) for t in sweep.trials}
-    assert mixtures["gcbc"] == mixtures["crl"] == (
+    assert mixtures["gcbc"] == mixtures["crl"] == mixtures["clearning_mc"] == (
         "offline_noisy_env_goals", ("goal_mixture.future=0.5", "goal_mixture.env=0.5"))
     assert mixtures["gcdqn_td"] == mixtures["gcdqn_mc"] == (  # DQN keeps its future:random ratio
         "offline_noisy_env_goals_random",

@@ -11,7 +11,9 @@
 # 0.01-0.055 without, 5 seeds); CRL 0.445 / 0.175 at 8,000 (0.050 / 0.010 without, same seed); DQN-MC
 # 0.000 / 0.000 at 8,000 (unchanged). Cost, from the offline sweep's records (one thread, two trials on
 # the 2 cores): GCBC 3-4 min a seed, DQN-TD and -MC 8-17, CRL 25-30; 5 seeds of the four agents about
-# 5 CPU-hours. Trials run GCBC first, then CRL, then DQN-TD and -MC.
+# 5 CPU-hours. Trials run GCBC first, then CRL, then DQN-TD and -MC, then C-learning MC (the third MC
+# critic, future goals like CRL's; ~15 min a seed at the offline sweep's 22 updates/s, added after the
+# first four agents' runs, which it leaves as they are: `--only algo=clearning_mc` runs it alone).
 #   sb3-stitch sweep zoo_configs/sweeps/offline_env_goals_cpu.yml --out runs/offline_env_goals_cpu [--resume]
 #   python -m analysis.records runs/offline_env_goals_cpu --out docs/results/offline_env_goals_cpu --skip-existing
 #   python docs/make_results.py
@@ -25,7 +27,7 @@ base:
   eval_freq: 4_000
   eval_episodes: 200
 axes:
-  algo: [gcbc, crl, gcdqn_td, gcdqn_mc]
+  algo: [gcbc, crl, gcdqn_td, gcdqn_mc, clearning_mc]
   conf: ["zoo_configs/cpu/{algo}.yml"]
   task: [quarters-g6-b1]
   dataset: [noisy]
@@ -38,3 +40,4 @@ groups:
   - {algo: [crl], conf: ["zoo_configs/cpu/tuned_quarters/{label}.yml"], variant: [env_goals]}
   - {algo: [gcdqn_td], conf: ["zoo_configs/cpu/tuned_quarters/{label}.yml"], variant: [env_goals_random]}
   - {algo: [gcdqn_mc], conf: ["zoo_configs/cpu/tuned_quarters/gcdqn_td.yml"], variant: [env_goals_random]}
+  - {algo: [clearning_mc], conf: ["zoo_configs/cpu/tuned_quarters/{label}.yml"], variant: [env_goals]}
