@@ -51,6 +51,8 @@ PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
 EXACT = "quarters_6x6_cpu"  # zoo_configs/sweeps/quarters_6x6_cpu.yml: issue 13's experiments 1 and 2
 EXACT_UNFILTERED = "quarters_6x6_unfiltered_cpu"  # zoo_configs/sweeps/quarters_6x6_unfiltered_cpu.yml
 EXACT_LONG = "quarters_6x6_b4_long_cpu"  # zoo_configs/sweeps/quarters_6x6_b4_long_cpu.yml: DQN-TD, 6M steps
+# zoo_configs/sweeps/quarters_6x6_unfiltered_b4_long_cpu.yml: DQN-TD, 6M steps, no training filter
+EXACT_UNFILTERED_LONG = "quarters_6x6_unfiltered_b4_long_cpu"
 OFFLINE = "offline_td_vs_mc_cpu"  # zoo_configs/sweeps/offline_td_vs_mc_cpu.yml: issue 32, data held fixed
 OFFLINE_ENV_GOALS = "offline_env_goals_cpu"  # zoo_configs/sweeps/offline_env_goals_cpu.yml
 TASK_4X4 = "few_to_many-g4-b3-m1"
@@ -361,6 +363,8 @@ BLOCKS = {
     "exact_support": Block("support", EXACT, RECORDS_EXACT),
     "exact_length": Block("length", EXACT, RECORDS_EXACT),
     "exact_horizon": Block("horizon", EXACT, EPISODE_LENGTHS),
+    "exact_unfiltered_long": Block("filter", EXACT_UNFILTERED_LONG, RECORDS_UNFILTERED,
+                                   beside=((EXACT_LONG, RECORDS_EXACT),)),
     "exact_long": Block("curves", EXACT_LONG, RECORDS_EXACT, options=BOTH_SPLITS),
     "exact_long_horizon": Block("horizon", EXACT_LONG, EPISODE_LENGTHS),
     # Issue 29: the big critic's records, the middle size's and the small-critic records of experiment 1.
