@@ -365,6 +365,7 @@ BLOCKS = {
     "exact_horizon": Block("horizon", EXACT, EPISODE_LENGTHS),
     "exact_unfiltered_long": Block("filter", EXACT_UNFILTERED_LONG, RECORDS_UNFILTERED,
                                    beside=((EXACT_LONG, RECORDS_EXACT),)),
+    "exact_unfiltered_long_horizon": Block("horizon", EXACT_UNFILTERED_LONG, EPISODE_LENGTHS),
     "exact_long": Block("curves", EXACT_LONG, RECORDS_EXACT, options=BOTH_SPLITS),
     "exact_long_horizon": Block("horizon", EXACT_LONG, EPISODE_LENGTHS),
     # Issue 29: the big critic's records, the middle size's and the small-critic records of experiment 1.
