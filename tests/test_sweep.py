@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import signal
 import threading
 import time
@@ -384,7 +385,8 @@ def test_a_raised_budget_extends_a_complete_trial_exactly_and_a_lowered_one_is_r
     """Raising a spec's timesteps and resuming trains each complete run on from its final checkpoint,
     ending bitwise as a run of the longer budget from the start; lowering it below a complete run is an
     error, never a silent skip."""
-    from sb3_stitch.sweep.trial import EXTEND, OVER_BUDGET, TrialError, planned_action, run_trial
+    from sb3_stitch.sweep.trial import (EXTEND, NO_CHECKPOINT, OVER_BUDGET, TrialError, planned_action,
+                                        run_trial)
 
     monkeypatch.setenv("COLUMNS", "400")
     spec = tiny_spec(conf, algo=[algo], seed=[0])
@@ -407,6 +409,13 @@ def test_a_raised_budget_extends_a_complete_trial_exactly_and_a_lowered_one_is_r
     assert_same_model(fresh.run_dir / "model.zip", trial.run_dir / "model.zip")
     evaluations = [run_dir / "evaluations.csv" for run_dir in (fresh.run_dir, trial.run_dir)]
     assert evaluations[0].read_bytes() == evaluations[1].read_bytes()
+
+    # A record copied without its checkpoint cannot be extended: refused before anything trains.
+    record = tmp_path / "records" / trial.run_dir.relative_to(out)
+    shutil.copytree(trial.run_dir, record, ignore=shutil.ignore_patterns("checkpoint*"))
+    assert planned_action(record, read_run_state(record), 880) == NO_CHECKPOINT
+    with pytest.raises(TrialError, match="holds no checkpoint to extend it from"):
+        run_trial(trial.options, record, budget=880)
 
     assert planned_action(trial.run_dir, read_run_state(trial.run_dir), 400) == OVER_BUDGET
     assert main(["sweep", str(short), "--out", str(out), "--dry-run"]) == 0

@@ -83,10 +83,10 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
     from sb3_stitch.common.run_state import read_run_state
     from sb3_stitch.sweep.progress import (TrialProgress, format_duration, read_progress, time_left,
                                            time_left_summary)
-    from sb3_stitch.sweep.trial import (DIVERGED, EXTEND, OVER_BUDGET, RESUME, SKIP, START,
+    from sb3_stitch.sweep.trial import (DIVERGED, EXTEND, NO_CHECKPOINT, OVER_BUDGET, RESUME, SKIP, START,
                                         planned_action)
 
-    refused = (DIVERGED, OVER_BUDGET, "unreadable")
+    refused = (DIVERGED, OVER_BUDGET, NO_CHECKPOINT, "unreadable")
     rows, progress = [], []
     counts = dict.fromkeys((SKIP, RESUME, START, EXTEND, *refused), 0)
     for trial in sweep.trials:
@@ -101,7 +101,8 @@ def print_trials(sweep: Sweep, console: Console, concurrency: int = 1) -> None:
         counts[action] += 1
         rows.append((trial, action, detail))
         progress.append(info)
-    # The sweep trains no unreadable trial (it stops), diverged or over-budget one: no time left to give.
+    # The sweep trains no unreadable trial (it stops), nor a diverged, over-budget or checkpointless one
+    # it would extend: no time left to give.
     left = [None if action in refused else seconds
             for (_, action, _), seconds in zip(rows, time_left(sweep.trials, progress))]
     summary = ", ".join(f"{counts[action]} to {action}" for action in (SKIP, RESUME, START))

@@ -28,7 +28,7 @@ from sb3_stitch.layout import CHECKPOINT_DIR, CONFIG_FILE
 from sb3_stitch.runs import read_run_config
 
 SKIP, EXTEND, RESUME, START = "skip", "extend", "resume", "start"
-DIVERGED, OVER_BUDGET = "diverged", "over budget"
+DIVERGED, OVER_BUDGET, NO_CHECKPOINT = "diverged", "over budget", "no checkpoint"
 # A diverged trial's resume would repeat its diverging updates exactly (its config is the run's).
 DIVERGED_TRIAL_HINT = ("a sweep neither resumes nor restarts a diverged trial: change its settings in the "
                        "spec (a new variant is a new trial), or delete its run directory to run it again")
@@ -56,8 +56,9 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None, budget: i
     when its spec asks for ``budget`` (:attr:`~sb3_stitch.sweep.spec.Trial.n_timesteps`; None: the run's
     own).
 
-    ``SKIP`` a complete run of that budget, ``EXTEND`` a complete run of a smaller one, ``OVER_BUDGET``
-    one of a larger (a run cannot be shortened: see :func:`over_budget_message`), ``DIVERGED`` a run
+    ``SKIP`` a complete run of that budget, ``EXTEND`` a complete run of a smaller one (``NO_CHECKPOINT``
+    where it holds no checkpoint to go on from, as a record copied without one), ``OVER_BUDGET`` one of
+    a larger (a run cannot be shortened: see :func:`over_budget_message`), ``DIVERGED`` a run
     stopped by a non-finite loss (left as it is: see :data:`DIVERGED_TRIAL_HINT`), ``RESUME`` a begun
     one (its ``config.yml`` exists: stopped, killed, failed otherwise or older than run states),
     ``START`` the rest. The one rule behind :func:`run_trial`, the sweep's choice of trials to launch
@@ -66,7 +67,9 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None, budget: i
     if state is not None and state.is_complete:
         if budget is None or budget == state.n_timesteps:
             return SKIP
-        return EXTEND if budget > state.n_timesteps else OVER_BUDGET
+        if budget < state.n_timesteps:
+            return OVER_BUDGET
+        return EXTEND if (Path(run_dir) / CHECKPOINT_DIR).is_dir() else NO_CHECKPOINT
     if diverged(state):
         return DIVERGED
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
@@ -87,6 +90,10 @@ def refusal_message(action: str, run_dir: str | os.PathLike, state: RunState, bu
     """Why a sweep trains a trial of this :func:`planned_action` not at all (None: it trains or skips it)."""
     if action == DIVERGED:
         return diverged_trial_message(run_dir, state)
+    if action == NO_CHECKPOINT:
+        return (f"{run_dir}: the run is {state.describe()}, less than the spec's {budget:,}, and holds no "
+                f"checkpoint to extend it from (a record without its {CHECKPOINT_DIR}/?): copy the run "
+                f"directory whole, or train it again under another --out")
     return over_budget_message(run_dir, state, budget) if action == OVER_BUDGET else None
 
 
