@@ -44,6 +44,7 @@ TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
 EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
 EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
 QUASIMETRIC = "quasimetric_few_to_many_cpu"  # zoo_configs/sweeps/quasimetric_few_to_many_cpu.yml: CMD
+QUASIMETRIC_LONG = "quasimetric_few_to_many_long_cpu"  # the same spec's _long_cpu.yml: CMD and CRL to 2.4M
 TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml (Quarters 6x6, 1 box)
 TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarters_4x4.yml (the proxy)
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes
@@ -350,6 +351,7 @@ BLOCKS = {
     "probe_5x5": Block("curves", EXPERIMENTS, f"*/{TASK_5X5}/*"),
     "quasimetric": Block("experiment", QUASIMETRIC, RECORDS_4X4,
                          beside=((EXPERIMENTS, f"crl/{TASK_4X4}/default"),)),
+    "quasimetric_long": Block("experiment", QUASIMETRIC_LONG, RECORDS_4X4),
     "tuning_quarters": Block("tuning", TUNING_QUARTERS),
     "tuning_quarters_4x4": Block("tuning", TUNING_QUARTERS_4X4),
     "tuned_quarters": Block("choice", tuned="tuned_quarters"),
@@ -366,6 +368,9 @@ BLOCKS = {
     "exact_unfiltered_long": Block("filter", EXACT_UNFILTERED_LONG, RECORDS_UNFILTERED,
                                    beside=((EXACT_LONG, RECORDS_EXACT),)),
     "exact_unfiltered_long_horizon": Block("horizon", EXACT_UNFILTERED_LONG, EPISODE_LENGTHS),
+    # Issue 30's encoding ablation: DQN-TD's unfiltered 4-box runs with one-hot cells and with raw codes.
+    "encoding": Block("experiment", EXACT_UNFILTERED, "gcdqn_td/quarters-g6-b4/*",
+                      options={"labels": {"gcdqn_td": "gcdqn_td (one-hot)"}}),
     "exact_long": Block("curves", EXACT_LONG, RECORDS_EXACT, options=BOTH_SPLITS),
     "exact_long_horizon": Block("horizon", EXACT_LONG, EPISODE_LENGTHS),
     # Issue 29: the big critic's records, the middle size's and the small-critic records of experiment 1.
