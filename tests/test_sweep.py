@@ -28,7 +28,7 @@ from sb3_stitch.cli.train import train
 from sb3_stitch.common.checkpoints import latest_checkpoint
 from sb3_stitch.common.run_state import COMPLETE, INTERRUPTED, read_run_state, write_run_state
 from sb3_stitch.config import CONFIG_DIR
-from sb3_stitch.layout import RUN_STATE_FILE
+from sb3_stitch.layout import CHECKPOINT_DIR, RUN_STATE_FILE
 from sb3_stitch.sweep.progress import TrialProgress, time_left
 from sb3_stitch.sweep.runner import SweepResult, concurrent_slots, progress_table
 from sb3_stitch.sweep.spec import SpecError, expand, load_spec, select_trials
@@ -414,8 +414,10 @@ def test_a_raised_budget_extends_a_complete_trial_exactly_and_a_lowered_one_is_r
     record = tmp_path / "records" / trial.run_dir.relative_to(out)
     shutil.copytree(trial.run_dir, record, ignore=shutil.ignore_patterns("checkpoint*"))
     assert planned_action(record, read_run_state(record), 880) == NO_CHECKPOINT
-    with pytest.raises(TrialError, match="holds no checkpoint to extend it from"):
+    with pytest.raises(TrialError, match="holds no complete checkpoint to extend it from"):
         run_trial(trial.options, record, budget=880)
+    (record / CHECKPOINT_DIR).mkdir()  # an empty checkpoint folder is no checkpoint either
+    assert planned_action(record, read_run_state(record), 880) == NO_CHECKPOINT
 
     assert planned_action(trial.run_dir, read_run_state(trial.run_dir), 400) == OVER_BUDGET
     assert main(["sweep", str(short), "--out", str(out), "--dry-run"]) == 0

@@ -58,7 +58,7 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None, budget: i
 
     ``SKIP`` a complete run of that budget, ``EXTEND`` a complete run of a smaller one (``NO_CHECKPOINT``
     where it holds no checkpoint to go on from, as a record copied without one), ``OVER_BUDGET`` one of
-    a larger (a run cannot be shortened: see :func:`over_budget_message`), ``DIVERGED`` a run
+    a larger (a run cannot be shortened: see :func:`refusal_message`), ``DIVERGED`` a run
     stopped by a non-finite loss (left as it is: see :data:`DIVERGED_TRIAL_HINT`), ``RESUME`` a begun
     one (its ``config.yml`` exists: stopped, killed, failed otherwise or older than run states),
     ``START`` the rest. The one rule behind :func:`run_trial`, the sweep's choice of trials to launch
@@ -69,7 +69,9 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None, budget: i
             return SKIP
         if budget < state.n_timesteps:
             return OVER_BUDGET
-        return EXTEND if (Path(run_dir) / CHECKPOINT_DIR).is_dir() else NO_CHECKPOINT
+        # A checkpoint folder left empty or half-written is no checkpoint either: resuming would fail.
+        has_checkpoint = latest_checkpoint(Path(run_dir) / CHECKPOINT_DIR, verify_hashes=False)
+        return EXTEND if has_checkpoint is not None else NO_CHECKPOINT
     if diverged(state):
         return DIVERGED
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
@@ -80,21 +82,18 @@ def diverged_trial_message(run_dir: str | os.PathLike, state: RunState) -> str:
     return f"{run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}"
 
 
-def over_budget_message(run_dir: str | os.PathLike, state: RunState, budget: int) -> str:
-    """What a sweep reports for a trial that :func:`planned_action` calls ``OVER_BUDGET``."""
-    return (f"{run_dir}: the run is {state.describe()}, more than the spec's {budget:,}; a run cannot be "
-            f"shortened: give the spec its earlier budget, or another --out for the shorter runs")
-
-
 def refusal_message(action: str, run_dir: str | os.PathLike, state: RunState, budget: int) -> str | None:
     """Why a sweep trains a trial of this :func:`planned_action` not at all (None: it trains or skips it)."""
     if action == DIVERGED:
         return diverged_trial_message(run_dir, state)
     if action == NO_CHECKPOINT:
         return (f"{run_dir}: the run is {state.describe()}, less than the spec's {budget:,}, and holds no "
-                f"checkpoint to extend it from (a record without its {CHECKPOINT_DIR}/?): copy the run "
-                f"directory whole, or train it again under another --out")
-    return over_budget_message(run_dir, state, budget) if action == OVER_BUDGET else None
+                f"complete checkpoint to extend it from (a record without its {CHECKPOINT_DIR}/?): copy "
+                f"the run directory whole, or train it again under another --out")
+    if action == OVER_BUDGET:
+        return (f"{run_dir}: the run is {state.describe()}, more than the spec's {budget:,}; a run cannot "
+                f"be shortened: give the spec its earlier budget, or another --out for the shorter runs")
+    return None
 
 
 def run_trial(options: TrainOptions, run_dir: str | os.PathLike, num_threads: int = 1,
