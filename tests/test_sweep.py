@@ -164,6 +164,15 @@ def test_the_quarters_specs_name_the_filter_they_ran_with():
     raw = [t for t in unfiltered if t.variant == "raw"]
     assert {t.task_id for t in raw} == {"quarters-g6-b4"}
     assert raw[0].options.params == ("policy_kwargs.encoding=raw",)
+    # The long spec extends both encodings' 4-box runs: the same run directories below its --out, so the
+    # copied 2M runs are the ones it trains on, the one-hot trials first.
+    long = load_spec(CONFIG_DIR / "sweeps" / "quarters_6x6_unfiltered_b4_long_cpu.yml", out="out").trials
+    assert [(t.variant, t.seed) for t in long] == [(v, seed) for v in ("default", "raw") for seed in range(5)]
+    short = {(t.variant, t.seed): t for t in unfiltered
+             if (t.algo_label, t.task_id) == ("gcdqn_td", "quarters-g6-b4")}
+    for trial in long:
+        assert trial.run_dir == short[trial.variant, trial.seed].run_dir and trial.n_timesteps == 6_003_200
+        assert trial.options.params == short[trial.variant, trial.seed].options.params
 
 
 def test_expansion_is_the_product_of_the_axes(conf, tmp_path):

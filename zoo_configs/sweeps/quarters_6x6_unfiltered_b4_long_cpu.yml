@@ -12,8 +12,13 @@
 #   python -m analysis.records runs/quarters_6x6_unfiltered_b4_long_cpu \
 #       --out docs/results/quarters_6x6_unfiltered_b4_long_cpu --skip-existing
 # Without the 2M runs at hand, the trials start from 0 (three times the cost).
+# The raw variant (issue 30's encoding ablation: raw cell codes, as the authors' paper-era runs fed the
+# grid) extends the spec's raw 2M runs the same way (the cp above copies them too): with raw codes DQN-TD
+# had learned nothing by 2M (0.000 train success on every seed, 0.2 boxes on target of 4, where one-hot
+# had 2.7), so only a longer budget can say whether the encoding changes the 4-box verdict. The one-hot
+# trials come first and are unchanged.
 # Cost (one thread per trial, two at a time): DQN-TD's 2M runs took 9-15 min quiet, so 18-30 min per
-# extension, 1.5-2.5 CPU-hours for the five.
+# extension, 1.5-2.5 CPU-hours for the five of each variant.
 name: quarters_6x6_unfiltered_b4_long_cpu
 base:
   timesteps: 6_000_000
@@ -24,3 +29,9 @@ axes:
   conf: ["zoo_configs/cpu/tuned_quarters/{label}.yml"]
   task: [quarters-g6-b4]
   seed: [0, 1, 2, 3, 4]
+  variant:
+    default: {}
+    raw: {policy_kwargs: {encoding: raw}}
+groups:  # one-hot first (complete), then raw
+  - {variant: [default]}
+  - {variant: [raw]}
