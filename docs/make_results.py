@@ -44,7 +44,8 @@ TUNING = "tuning_few_to_many"  # zoo_configs/sweeps/tuning_few_to_many.yml
 EXPERIMENTS = "few_to_many_cpu"  # zoo_configs/sweeps/few_to_many_cpu.yml: experiments 1, 2 and the 5x5 probe
 EXPERIMENTS_5X5 = "mc_vs_td_few_to_many_5x5_cpu"  # zoo_configs/sweeps/mc_vs_td_few_to_many_5x5_cpu.yml
 QUASIMETRIC = "quasimetric_few_to_many_cpu"  # zoo_configs/sweeps/quasimetric_few_to_many_cpu.yml: CMD
-QUASIMETRIC_LONG = "quasimetric_few_to_many_long_cpu"  # the same spec's _long_cpu.yml: CMD and CRL to 2.4M
+# zoo_configs/sweeps/quasimetric_few_to_many_long_cpu.yml: CMD and CRL to 2.4M env steps
+QUASIMETRIC_LONG = "quasimetric_few_to_many_long_cpu"
 TUNING_QUARTERS = "tuning_quarters"  # zoo_configs/sweeps/tuning_quarters.yml (Quarters 6x6, 1 box)
 TUNING_QUARTERS_4X4 = "tuning_quarters_4x4"  # zoo_configs/sweeps/tuning_quarters_4x4.yml (the proxy)
 PROBE_QUARTERS = "probe_quarters_6x6"  # DQN-TD on Quarters 6x6, 1-4 boxes

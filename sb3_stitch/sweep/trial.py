@@ -77,15 +77,10 @@ def planned_action(run_dir: str | os.PathLike, state: RunState | None, budget: i
     return RESUME if (Path(run_dir) / CONFIG_FILE).is_file() else START
 
 
-def diverged_trial_message(run_dir: str | os.PathLike, state: RunState) -> str:
-    """What a sweep reports for a trial that :func:`planned_action` calls ``DIVERGED``."""
-    return f"{run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}"
-
-
 def refusal_message(action: str, run_dir: str | os.PathLike, state: RunState, budget: int) -> str | None:
     """Why a sweep trains a trial of this :func:`planned_action` not at all (None: it trains or skips it)."""
     if action == DIVERGED:
-        return diverged_trial_message(run_dir, state)
+        return f"{run_dir}: the run is {state.describe()}; {DIVERGED_TRIAL_HINT}"
     if action == NO_CHECKPOINT:
         return (f"{run_dir}: the run is {state.describe()}, less than the spec's {budget:,}, and holds no "
                 f"complete checkpoint to extend it from (a record without its {CHECKPOINT_DIR}/?): copy "

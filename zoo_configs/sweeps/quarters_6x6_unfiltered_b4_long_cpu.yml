@@ -14,8 +14,8 @@
 # Without the 2M runs at hand, the trials start from 0 (three times the cost).
 # The raw variant (issue 30's encoding ablation: raw cell codes, as the authors' paper-era runs fed the
 # grid) extends the spec's raw 2M runs the same way (the cp above copies them too): with raw codes DQN-TD
-# had learned nothing by 2M (0.000 train success on every seed, 0.2 boxes on target of 4, where one-hot
-# had 2.7), so only a longer budget can say whether the encoding changes the 4-box verdict. The one-hot
+# had learned nothing by 2M (0.000 train success on every seed, 0.23-0.32 boxes on target of 4, where
+# one-hot had 2.49-3.18), so only a longer budget can say whether the encoding changes the 4-box verdict. The one-hot
 # trials come first and are unchanged.
 # Cost (one thread per trial, two at a time): DQN-TD's 2M runs took 9-15 min quiet, so 18-30 min per
 # extension, 1.5-2.5 CPU-hours for the five of each variant.
