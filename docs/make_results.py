@@ -339,6 +339,8 @@ RECORDS_EXACT = f"*/{QUARTERS_6X6}/default"
 RECORDS_UNFILTERED = "*/quarters-g6-b?/default"
 ENERGY = {"labels": {"crl": "crl (l2, tuned)"}}  # the energy experiments' CRL is the tuned l2 one
 BOTH_SPLITS = {"splits": ("train", "test")}  # a probe's curves on both splits
+ENCODINGS = "gcdqn_td/quarters-g6-b4/*"  # the default (one-hot) variant and the raw one
+ONE_HOT = {"labels": {"gcdqn_td": "gcdqn_td (one-hot)"}}  # the default variant's encoding, named
 BLOCKS = {
     "tuning": Block("tuning", TUNING),
     "mc_vs_td": Block("experiment", EXPERIMENTS, RECORDS_4X4),
@@ -369,9 +371,10 @@ BLOCKS = {
     "exact_unfiltered_long": Block("filter", EXACT_UNFILTERED_LONG, RECORDS_UNFILTERED,
                                    beside=((EXACT_LONG, RECORDS_EXACT),)),
     "exact_unfiltered_long_horizon": Block("horizon", EXACT_UNFILTERED_LONG, EPISODE_LENGTHS),
-    # Issue 30's encoding ablation: DQN-TD's unfiltered 4-box runs with one-hot cells and with raw codes.
-    "encoding": Block("experiment", EXACT_UNFILTERED, "gcdqn_td/quarters-g6-b4/*",
-                      options={"labels": {"gcdqn_td": "gcdqn_td (one-hot)"}}),
+    # Issue 30's encoding ablation: DQN-TD's unfiltered 4-box runs with one-hot cells and with raw codes,
+    # at 2M env steps and extended to 6M.
+    "encoding": Block("experiment", EXACT_UNFILTERED, ENCODINGS, options=ONE_HOT),
+    "encoding_long": Block("experiment", EXACT_UNFILTERED_LONG, ENCODINGS, options=ONE_HOT),
     "exact_long": Block("curves", EXACT_LONG, RECORDS_EXACT, options=BOTH_SPLITS),
     "exact_long_horizon": Block("horizon", EXACT_LONG, EPISODE_LENGTHS),
     # Issue 29: the big critic's records, the middle size's and the small-critic records of experiment 1.
