@@ -110,18 +110,27 @@ def read_yaml(path: Path) -> Any:
         raise ValueError(f"{where}: malformed YAML ({problem})") from None
 
 
+def read_named_yaml(path: Path, kind: str, example: str | Path,
+                    error: type[ConfigError] = ConfigError) -> Any:
+    """The content of a YAML file the user named as ``kind`` (e.g. "config file").
+
+    A directory (the usual slip: the folder of the files), a missing file or malformed YAML is ``error``
+    naming ``kind`` and the path, the directory case with ``example`` of a file to give instead.
+    """
+    if path.is_dir():
+        raise error(f"{kind} {path} is a directory; give a YAML file (e.g. {example})")
+    if not path.is_file():
+        raise error(f"{kind} {path} does not exist")
+    try:
+        return read_yaml(path)
+    except ValueError as problem:
+        raise error(str(problem)) from None
+
+
 def load_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a YAML config: a mapping of section name (env id or ``default``) to a mapping of keys."""
     path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"config file {path} is a directory; give a YAML file in it "
-                          f"(e.g. {path / 'gcdqn.yml'})")
-    if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist")
-    try:
-        sections = read_yaml(path)
-    except ValueError as error:
-        raise ConfigError(str(error)) from None
+    sections = read_named_yaml(path, "config file", path / "gcdqn.yml")
     if not isinstance(sections, dict) or not sections:
         raise ConfigError(f"config file {path} must map section names (env ids or {DEFAULT_SECTION!r}) to "
                           f"hyperparameters, got {type(sections).__name__}")

@@ -13,7 +13,9 @@ import yaml
 from envs import BoxMovingVecEnv, make_task
 from sb3_stitch import GCDQN
 from sb3_stitch.cli import main
+from sb3_stitch.errors import SpecError
 from sb3_stitch.runs import load_model
+from sb3_stitch.sweep.spec import load_spec
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +71,13 @@ def test_a_malformed_yaml_config_names_the_file_and_line(tmp_path, capsys):
     conf.write_text("default:\n  n_envs: 4\n  policy_kwargs: {net_arch: [16\n")
     assert main(["train", "--conf", str(conf), "--run-dir", str(tmp_path / "runs")]) == 2
     assert f"{conf}, line 4: malformed YAML" in capsys.readouterr().err
+
+
+def test_a_malformed_sweep_spec_is_a_spec_error_naming_the_file_and_line(tmp_path):
+    spec = tmp_path / "bad.yml"
+    spec.write_text("name: bad\naxes: {algo: [gcdqn_td\n")
+    with pytest.raises(SpecError, match=f"{spec}, line 3: malformed YAML"):
+        load_spec(spec)
 
 
 def test_negative_seed_names_the_option(capsys):
@@ -506,7 +515,8 @@ def test_a_checkpoint_replaced_while_it_is_read_is_no_checkpoint_there(finished_
 # ------------------------------------------------------------------- misleading messages (issue 28)
 def test_a_config_or_spec_that_is_a_directory_is_called_one(tmp_path, capsys):
     assert main(["train", "--conf", str(tmp_path), "--run-dir", str(tmp_path / "runs")]) == 2
-    assert f"config file {tmp_path} is a directory; give a YAML file in it" in capsys.readouterr().err
+    assert (f"config file {tmp_path} is a directory; give a YAML file (e.g. {tmp_path / 'gcdqn.yml'})"
+            in capsys.readouterr().err)
     assert main(["sweep", str(tmp_path), "--dry-run"]) == 2
     assert f"sweep spec {tmp_path} is a directory" in capsys.readouterr().err
 

@@ -41,7 +41,7 @@ from typing import Any
 
 from envs import make_task, task_from_id
 from sb3_stitch import ALGORITHMS
-from sb3_stitch.config import find_config_file, read_yaml
+from sb3_stitch.config import find_config_file, read_named_yaml
 from sb3_stitch.errors import ConfigError, SpecError
 from sb3_stitch.experiment import TrainOptions, algorithms_with, planned_budget, resolve
 from sb3_stitch.runs import DEFAULT_VARIANT, algo_label, check_path_part
@@ -181,12 +181,7 @@ def _axis_values(name: str, values: Any, where: str) -> list[Any] | dict[str, An
 def load_spec(path: str | Path, out: str | Path | None = None) -> Sweep:
     """Read, expand and check the spec at ``path``; trials run under ``out`` (default ``runs/<name>``)."""
     path = Path(path)
-    if path.is_dir():
-        raise SpecError(f"sweep spec {path} is a directory; give a YAML spec file (e.g. "
-                        f"zoo_configs/sweeps/comparison.yml)")
-    if not path.is_file():
-        raise SpecError(f"sweep spec {path} does not exist")
-    spec = read_yaml(path)
+    spec = read_named_yaml(path, "sweep spec", "zoo_configs/sweeps/comparison.yml", SpecError)
     if not isinstance(spec, Mapping):
         raise SpecError(f"{path} must hold a mapping with keys {list(SPEC_KEYS)}")
     return expand(spec, out, str(path))
