@@ -24,7 +24,8 @@ import numpy as np
 import pandas as pd
 
 from analysis.records import load_episodes, load_records
-from analysis.runs import RunKey, final_values, find_run_dirs, load_runs, read_analysis_config, run_key
+from analysis.runs import (RunKey, final_values, find_run_dirs, load_runs, read_analysis_config,
+                           retained_values, run_key)
 from analysis.stats import (DEFAULT_REPS, DEFAULT_SEED, format_interval, interval_cells, iqm, iqm_ci,
                             summarize)
 
@@ -96,7 +97,9 @@ def converged(df: pd.DataFrame) -> pd.DataFrame:
 
 def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEFAULT_REPS,
                      seed: int = DEFAULT_SEED) -> pd.DataFrame:
-    """Final success per (task, agent): IQM [95% stratified bootstrap CI] on train, test, gap; greedy too.
+    """Final success per (task, agent): IQM [95% stratified bootstrap CI] on train, test, gap and the share
+    of train success kept at test (``retained``, :func:`analysis.runs.retained_values`; over the seeds
+    that learned anything); greedy too.
 
     Boltzmann success (the paper's metric) is the last training-time evaluation of ``evaluations.csv``;
     greedy success is the records' ``greedy_success`` (same number of episodes, measured at export),
@@ -112,8 +115,12 @@ def experiment_table(records: str | Path | Iterable[str | Path], reps: int = DEF
         task, algo = critics[critics > 1].index[0]
         raise ValueError(f"the table has one row per (task, agent), but {algo} on {task} has records of "
                          f"{critics.max()} critic sizes: pass the records of one critic size at a time")
-    summary = summarize(final_values(df[df["metric"] == "success"]), reps=reps, seed=seed)
-    wide = interval_cells(summary, keys)[["train", "test", "gap"]]
+    final = final_values(df[df["metric"] == "success"])
+    summary = summarize(final, reps=reps, seed=seed)
+    # A bootstrap of its own: rliable draws column after column, so a share column in the same matrix
+    # would move the other columns' intervals.
+    retained = summarize(retained_values(final), reps=reps, seed=seed)
+    wide = interval_cells(pd.concat([summary, retained]), keys)[["train", "test", "gap", "retained"]]
     table = wide.join(summary.groupby(keys)["n_seeds"].min())
     greedy = load_records(records).rename(columns={"greedy_success": "value"})
     greedy_iqm = summarize(greedy.assign(critic="-", metric="-"), by=[*keys, "split"], reps=reps, seed=seed)

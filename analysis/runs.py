@@ -253,6 +253,28 @@ def final_values(df: pd.DataFrame) -> pd.DataFrame:
     return df.loc[last.sort_values().to_numpy()].reset_index(drop=True)
 
 
+def retained_values(final: pd.DataFrame) -> pd.DataFrame:
+    """Each run's final test value over its final train value, as rows of split ``"retained"``.
+
+    The gap ``train - test`` grows with train success itself: a critic at 0.2 train cannot lose more
+    than 0.2, one at 0.9 can lose 0.9. The share of train success kept at test compares agents, and
+    budgets, that learned the training task to different degrees. A run with train value 0 has no share
+    (NaN, which :func:`analysis.stats.summarize` drops), since it has learned nothing to keep.
+
+    Parameters
+    ----------
+    final : pandas.DataFrame
+        Rows of :func:`final_values` of one metric, with a ``train`` and a ``test`` row per run.
+    """
+    if final["metric"].nunique() > 1:
+        raise ValueError(f"the share kept at test is of one metric; got {sorted(final['metric'].unique())}")
+    run = ["run_dir"] if "run_dir" in final.columns else list(RUN_KEYS)
+    train = final[final["split"] == "train"].set_index(run)
+    test = final[final["split"] == "test"].set_index(run)["value"].reindex(train.index)
+    share = test / train["value"].where(train["value"] > 0)
+    return train.assign(split="retained", value=share).reset_index()
+
+
 def seed_values(final: pd.DataFrame, by: Sequence[str]) -> dict[tuple, np.ndarray]:
     """The values of each group of ``by`` in seed order, NaN dropped and empty groups left out.
 

@@ -130,7 +130,7 @@ def experiment_block(name: str, roots: list[Path], labels: dict[str, str] | None
     figures(name, roots, by_box_count)
     return markdown_table(one_task_less(table).rename(columns={
         "algo": "agent", "train": "train success", "test": "test success", "gap": "gap (train - test)",
-        "n_seeds": "seeds", "train_at_80": "train at 80%",
+        "retained": "test / train", "n_seeds": "seeds", "train_at_80": "train at 80%",
         "greedy test stuck": "greedy test failures stuck in a loop"}))
 
 

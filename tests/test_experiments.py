@@ -17,8 +17,8 @@ from analysis import plots
 from analysis.experiments import (SUPPORT_COLUMNS, choose_settings, converged, experiment_table,
                                   length_matched, offline_table, support_table, tuning_table)
 from analysis.records import export_records, load_episodes, load_records
-from analysis.runs import load_runs
-from analysis.stats import iqm, markdown_table
+from analysis.runs import final_values, load_runs, retained_values
+from analysis.stats import iqm, markdown_table, summarize
 from sb3_stitch.cli import main as cli_main
 from sb3_stitch.common.run_state import COMPLETE, write_run_state
 from sb3_stitch.runs import write_config
@@ -125,8 +125,9 @@ def records(tmp_path_factory) -> Path:
 
 def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence(records):
     table = experiment_table(records, reps=200)
-    assert list(table.columns) == ["task", "algo", "train", "test", "gap", "n_seeds", "greedy train",
-                                   "greedy test", "greedy test stuck", "train_at_80", "converged"]
+    assert list(table.columns) == ["task", "algo", "train", "test", "gap", "retained", "n_seeds",
+                                   "greedy train", "greedy test", "greedy test stuck", "train_at_80",
+                                   "converged"]
     (row,) = table.itertuples(index=False)
     assert row.algo == "gcdqn_td" and row.n_seeds == 3
     df = load_runs(records)
@@ -134,11 +135,31 @@ def test_the_experiment_table_holds_iqm_intervals_greedy_success_and_convergence
     for split in ("train", "test", "gap"):
         expected = iqm(final.loc[final["split"] == split, "value"].to_numpy())
         assert getattr(row, split).startswith(f"{expected:.3f} [")
+    by_seed = final.pivot(index="seed", columns="split", values="value")
+    learned = by_seed[by_seed["train"] > 0]
+    shares = (learned["test"] / learned["train"]).to_numpy()
+    assert len(learned) > 0 and row.retained.startswith(f"{iqm(shares):.3f} [")
     assert row.task == "few_to_many-g3-b2-m1"
-    assert 0.0 <= row._6 <= 1.0 and 0.0 <= row._7 <= 1.0  # greedy train / test IQM
+    assert 0.0 <= row._7 <= 1.0 and 0.0 <= row._8 <= 1.0  # greedy train / test IQM
     looping = load_records(records).query("split == 'test'")["greedy_failures_looping"]
-    assert looping.notna().any() and row._8 == pytest.approx(looping.mean(), abs=5e-4)
+    assert looping.notna().any() and row._9 == pytest.approx(looping.mean(), abs=5e-4)
     assert experiment_table(iter([records]), reps=200).equals(table)  # an iterable is read once
+
+
+def test_the_share_kept_at_test_is_per_seed_and_leaves_out_seeds_that_learned_nothing(tmp_path):
+    shares = {0: (0.8, 0.4), 1: (0.5, 0.5), 2: (0.4, 0.1), 3: (0.0, 0.0)}  # seed: (train, test)
+    for seed, (train, test) in shares.items():
+        fake_record(tmp_path, "crl", "default",
+                    {"train": [0.1, train], "test": [0.0, test], "gap": [0.1, train - test]}, seed)
+    final = final_values(load_runs(tmp_path))
+    retained = retained_values(final).set_index("seed")
+    assert set(retained["split"]) == {"retained"} and retained["timesteps"].eq(200).all()
+    assert retained["value"].iloc[:3].tolist() == pytest.approx([0.5, 1.0, 0.25])
+    assert np.isnan(retained.loc[3, "value"])  # 0 of 0: nothing learned, nothing to keep
+    summary = summarize(retained_values(final), reps=200).iloc[0]
+    assert summary["iqm"] == pytest.approx(iqm(np.array([0.5, 1.0, 0.25]))) and summary["n_seeds"] == 3
+    with pytest.raises(ValueError, match="one metric"):
+        retained_values(pd.concat([final, final.assign(metric="boxes_on_target")]))
 
 
 def test_the_experiment_table_refuses_to_mix_critic_sizes(tmp_path):
