@@ -31,6 +31,7 @@ from analysis.runs import find_run_dirs, load_runs, run_key
 from analysis.scaling import (PRECISIONS, precision_check, scale_against_td_mc, scaling_table, size_summary,
                               sized_runs)
 from analysis.stats import final_summary, learning_curves, markdown_table
+from analysis.train_matched import train_matched_table
 from envs.tasks import FILTERED_SUFFIX
 from sb3_stitch.runs import DEFAULT_VARIANT
 
@@ -318,6 +319,17 @@ def box_count_block(name: str, roots: list[Path]) -> str:
             f"success, each agent's seeds resampled on their own.\n\n{markdown_table(cells)}")
 
 
+def train_matched_block(name: str, roots: list[Path]) -> str:
+    """Each agent read where its train success first reaches 0.25 and 0.5, interpolated between
+    evaluations (``<name>.csv``; :func:`analysis.train_matched.train_matched_table`): test success at
+    equal train success."""
+    table = train_matched_table(roots)
+    table.to_csv(sweep_dir(roots) / f"{name}.csv", index=False)
+    return markdown_table(one_task_less(table).rename(columns={
+        "algo": "agent", "level": "train success reached", "reached": "runs that reach it",
+        "timesteps": "env steps (median)", "train": "train success there", "test": "test success there"}))
+
+
 def offline_block(name: str, roots: list[Path]) -> str:
     """Offline runs per task, dataset kind and agent: success on train, test and the gap, and each
     split's critic rank correlation with the exact distance (``<name>.csv``;
@@ -333,7 +345,7 @@ def offline_block(name: str, roots: list[Path]) -> str:
 DRAWERS = {"tuning": tuning_block, "choice": choice_block, "experiment": experiment_block,
            "filter": filter_block, "curves": curve_block, "support": support_block, "length": length_block,
            "horizon": horizon_block, "scaling": scaling_block, "precision": precision_block,
-           "box_count": box_count_block, "offline": offline_block}
+           "box_count": box_count_block, "offline": offline_block, "train_matched": train_matched_block}
 RECORDS_4X4, RECORDS_5X5 = f"*/{TASK_4X4}/default", f"*/{TASK_5X5}/default"
 RECORDS_EXACT = f"*/{QUARTERS_6X6}/default"
 RECORDS_UNFILTERED = "*/quarters-g6-b?/default"
@@ -355,6 +367,9 @@ BLOCKS = {
     "quasimetric": Block("experiment", QUASIMETRIC, RECORDS_4X4,
                          beside=((EXPERIMENTS, f"crl/{TASK_4X4}/default"),)),
     "quasimetric_long": Block("experiment", QUASIMETRIC_LONG, RECORDS_4X4),
+    # CMD's long runs beside CRL's experiment-1 runs, which pass both levels within their 800k steps.
+    "quasimetric_train_matched": Block("train_matched", QUASIMETRIC_LONG, f"cmd/{TASK_4X4}/default",
+                                       beside=((EXPERIMENTS, f"crl/{TASK_4X4}/default"),)),
     "tuning_quarters": Block("tuning", TUNING_QUARTERS),
     "tuning_quarters_4x4": Block("tuning", TUNING_QUARTERS_4X4),
     "tuned_quarters": Block("choice", tuned="tuned_quarters"),
