@@ -58,11 +58,12 @@ def at_train_level(df: pd.DataFrame, level: float) -> pd.DataFrame:
     before = curves.groupby(run)[read].shift(1).add_prefix("before_")
     curves = curves.join(before)
     first = curves[curves["train"] >= level].groupby(run).head(1)
-    # The share of the step from the evaluation before at which train success equals the level (1 where
-    # there is no evaluation before: the first one is read as it is).
-    step = ((level - first["before_train"]) / (first["train"] - first["before_train"])).fillna(1.0)
-    at = {column: first[f"before_{column}"].fillna(first[column])
-          + step * (first[column] - first[f"before_{column}"].fillna(first[column])) for column in read}
+    # Interpolate from the evaluation before to this one; a run's first evaluation has none before it,
+    # so it starts from itself and is read as it is (step 1).
+    start = {column: first[f"before_{column}"].fillna(first[column]) for column in read}
+    step = ((level - start["train"]) / (first["train"] - start["train"])).where(
+        first["before_train"].notna(), 1.0)
+    at = {column: start[column] + step * (first[column] - start[column]) for column in read}
     return first[run].assign(**at).sort_values(list(RUN_KEYS), kind="stable").reset_index(drop=True)
 
 
@@ -81,8 +82,8 @@ def train_matched_table(records: str | Path | Iterable[str | Path], levels: Sequ
     index = pd.MultiIndex.from_tuples([(*key, level) for key in runs.index for level in levels],
                                       names=[*keys, "level"])
     first = pd.concat([at_train_level(df, level).assign(level=level) for level in levels], ignore_index=True)
-    run = [column for column in ("run_dir", "critic", "seed") if column in first.columns]
-    tidy = first.melt(id_vars=[*keys, *run, "level"], value_vars=list(SPLITS), var_name="split")
+    tidy = first.melt(id_vars=[column for column in first.columns if column not in SPLITS],
+                      value_vars=list(SPLITS), var_name="split")
     cells = pd.DataFrame(index=index, columns=list(SPLITS))
     if not tidy.empty:
         summary = summarize(tidy, by=[*keys, "level", "split"], reps=reps, seed=seed)
